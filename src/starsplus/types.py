@@ -1,0 +1,151 @@
+"""Plain data types shared by every layer: the network, the requests, stop kinds, vehicle states.
+
+These are the bottom floor: they import nothing from the rest of the package. Arrays are
+NumPy, one array per field (struct of arrays), so the numba kernels can take them directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from .geo import project_local
+
+
+class StopKind(IntEnum):
+    """Kinds of stops in a vehicle's stop list and in ``stops.parquet`` (paper, Fig. 'stops')."""
+
+    START = 0  #: where a vehicle is at the start of the simulation (log only)
+    PICKUP = 1  #: Wait Stop + Pick Up of the paper: reach the pickup node, hold for the rider, board
+    DROPOFF = 2  #: Drop Off
+    ROAM = 3  #: rebalancing destination (the rebalancer's dummy request)
+    DEACTIVATE = 4  #: go offline until the stop's earliest departure (shifts)
+    WAYPOINT = 5  #: log only: where a moving vehicle turned because its plan changed
+    IDLE = 6  #: input of the state machine: the vehicle has nothing to do
+
+
+STOP_KIND_NAMES = {
+    StopKind.START: "start",
+    StopKind.PICKUP: "pickup",
+    StopKind.DROPOFF: "dropoff",
+    StopKind.ROAM: "rebalance",
+    StopKind.DEACTIVATE: "deactivate",
+    StopKind.WAYPOINT: "waypoint",
+    StopKind.IDLE: "idle",
+}
+
+
+class VehicleState(IntEnum):
+    """The paper's vehicle state machine (Fig. 'state machine')."""
+
+    FOR_HIRE = 1  #: idle or roaming, no passenger on board
+    TRANSITION_HOLD = 2  #: waiting at a pickup point for a rider, or offline (Deactivate)
+    FOR_SHARE = 3  #: at least one passenger on board
+
+
+class RejectReason(IntEnum):
+    """Why a request was not served (``requests.parquet`` column ``reject_reason``)."""
+
+    NONE = 0
+    NO_VEHICLE_IN_RANGE = 1  #: no active vehicle could reach the pickup within max wait
+    NO_FEASIBLE_INSERTION = 2  #: vehicles in range, but every insertion breaks a constraint
+    EXCEEDS_CAPACITY = 3  #: the group is larger than any vehicle
+    NOT_MATCHED = 4  #: batch dispatch: feasible, but lost the batch assignment
+
+
+REJECT_REASON_NAMES = {
+    RejectReason.NONE: None,
+    RejectReason.NO_VEHICLE_IN_RANGE: "no_vehicle_in_range",
+    RejectReason.NO_FEASIBLE_INSERTION: "no_feasible_insertion",
+    RejectReason.EXCEEDS_CAPACITY: "exceeds_capacity",
+    RejectReason.NOT_MATCHED: "not_matched",
+}
+
+
+@dataclass
+class Network:
+    """A directed road network in CSR form (internal node ids are 0..n-1).
+
+    Attributes
+    ----------
+    node_ids : int64 array (n,)
+        The node ids of the source file, indexed by internal id.
+    lat, lon : float64 arrays (n,)
+        Coordinates in WGS84 degrees.
+    indptr : int64 array (n+1,), indices : int32 array (m,)
+        Out-edges of node ``u`` are ``indices[indptr[u]:indptr[u+1]]``.
+    length_m : float64 array (m,)
+        Edge length in metres.
+    travel_time_s : float64 array (m,)
+        Edge travel time in seconds (what vehicles drive by).
+    """
+
+    name: str
+    node_ids: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    length_m: np.ndarray
+    travel_time_s: np.ndarray
+    source_files: tuple[str, ...] = ()
+    dropped_nodes: int = 0  #: nodes outside the largest strongly connected component
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.lat.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.indices.shape[0])
+
+    @property
+    def edge_sources(self) -> np.ndarray:
+        """Source node of every edge (int32, aligned with ``indices``)."""
+        return np.repeat(np.arange(self.n_nodes, dtype=np.int32), np.diff(self.indptr))
+
+    @property
+    def center(self) -> tuple[float, float]:
+        """(lat, lon) of the bounding-box centre, the projection origin."""
+        return (float((self.lat.min() + self.lat.max()) / 2), float((self.lon.min() + self.lon.max()) / 2))
+
+    def projected(self) -> tuple[np.ndarray, np.ndarray]:
+        """Node coordinates in metres in the local projection around :attr:`center`."""
+        lat0, lon0 = self.center
+        return project_local(self.lat, self.lon, lat0, lon0)
+
+
+@dataclass
+class Requests:
+    """Ride requests sorted by time (struct of arrays, one row per request).
+
+    Attributes
+    ----------
+    request_id : int64 (k,)
+        Id from the input (or the row number when the input has none).
+    request_time_s : float64 (k,)
+        Seconds since the scenario start.
+    origin, destination : int32 (k,)
+        Internal node ids after snapping.
+    passengers : int32 (k,)
+        Group size (>= 1).
+    cleaning : dict
+        Rows dropped while cleaning, per reason, plus ``input_rows`` and ``kept``.
+    """
+
+    request_id: np.ndarray
+    request_time_s: np.ndarray
+    origin: np.ndarray
+    destination: np.ndarray
+    passengers: np.ndarray
+    origin_snap_m: np.ndarray | None = None
+    destination_snap_m: np.ndarray | None = None
+    cleaning: dict = field(default_factory=dict)
+    source_files: tuple[str, ...] = ()
+    start_datetime: str | None = None  #: wall-clock time of t = 0, when known
+
+    def __len__(self) -> int:
+        return int(self.request_time_s.shape[0])
