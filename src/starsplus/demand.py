@@ -1,0 +1,601 @@
+"""Ride requests from trip files: raw TLC records, node-based trip tables and our own table.
+
+Every loader returns :class:`~starsplus.types.Requests` sorted stably by (time, id), with times
+in seconds since the scenario start and places snapped to internal node ids of a
+:class:`~starsplus.types.Network`.
+
+Cleaning (as in the paper). Each dropped row is counted under exactly one reason, the first
+that applies, in the order of :data:`REASONS`; rows that pass cleaning but fall outside the
+time window are counted as ``outside_time_window``. So ``input_rows`` equals the sum of the
+reason counts plus ``outside_time_window`` plus ``kept``.
+
+Time window. ``start``/``end`` select ``[start, end)``. A bound is an ISO date-time
+(``"2013-09-01T08:00:00"``), a clock time (``"08:00"``, ``"08:00:00"``, hours may exceed 23)
+relative to the reference midnight (the midnight of the day of the first record that passed
+cleaning), or a number of seconds after that midnight. Time 0 is ``start`` when given, else
+the reference midnight.
+
+Snapping. Points go to the nearest node by Euclidean distance in the network's local
+projection (:meth:`Network.projected`, metres), with :class:`scipy.spatial.cKDTree`.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import inspect
+import re
+from collections.abc import Callable
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from . import tlc
+from .errors import StarsError
+from .geo import project_local
+from .types import Network, Requests
+
+#: Cleaning reasons, in the order they are tested.
+REASONS = (
+    "bad_datetime",
+    "missing_coordinates",
+    "zero_coordinates",
+    "dropoff_before_pickup",
+    "absurd_duration",
+    "absurd_speed",
+    "zero_passengers",
+    "outside_network",
+)
+
+#: A time-window bound: ISO date-time, clock time, seconds after the reference midnight, or None.
+TimeBound = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None
+PathType = str | PathLike
+
+_DAY_NS = 86_400 * 1_000_000_000
+_CLOCK = re.compile(r"^\s*(\d+):([0-5]\d)(?::([0-5]\d(?:\.\d*)?))?\s*$")
+_DATE_IN_NAME = re.compile(r"(\d{4}-\d{2}-\d{2})")
+_TIME_UNITS = {"s": 1.0, "sec": 1.0, "seconds": 1.0, "min": 60.0, "minutes": 60.0, "h": 3600.0, "hours": 3600.0}
+
+
+class _Cleaning:
+    """Running per-reason drop counts over ``n`` input rows."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.keep = np.ones(n, dtype=bool)
+        self.counts = dict.fromkeys(REASONS, 0)
+
+    def drop(self, reason: str, bad: np.ndarray) -> None:
+        """Drop the rows still kept where ``bad`` holds, counting them under ``reason``."""
+        hit = self.keep & np.asarray(bad, dtype=bool)
+        self.counts[reason] += int(hit.sum())
+        self.keep &= ~hit
+
+    def report(self, outside_window: int, kept: int) -> dict:
+        return {"input_rows": self.n, **self.counts, "outside_time_window": outside_window, "kept": kept}
+
+
+def snap_points(net: Network, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest node of ``net`` for each point.
+
+    Parameters
+    ----------
+    net : Network
+    lat, lon : float arrays
+        WGS84 degrees; must be finite.
+
+    Returns
+    -------
+    node : int32 array
+        Internal node ids.
+    dist_m : float64 array
+        Distance to that node in metres (local equirectangular projection around ``net.center``).
+    """
+    if net.n_nodes == 0:
+        raise StarsError("the network has no nodes to snap requests onto", source=net.name)
+    x, y = net.projected()
+    tree = cKDTree(np.column_stack((x, y)))
+    lat0, lon0 = net.center
+    px, py = project_local(lat, lon, lat0, lon0)
+    dist, idx = tree.query(np.column_stack((px, py)), k=1, workers=-1)
+    return np.asarray(idx, dtype=np.int32), np.asarray(dist, dtype=np.float64)
+
+
+def _snap_pairs(net: Network, olat, olon, dlat, dlon, rows: np.ndarray):
+    """Snap origins and destinations of the selected ``rows``; others get node -1 and distance inf."""
+    n = rows.shape[0]
+    node = np.full(2 * n, -1, dtype=np.int32)
+    dist = np.full(2 * n, np.inf)
+    sel = np.flatnonzero(rows)
+    if sel.size:
+        nd, dd = snap_points(net, np.concatenate((olat[sel], dlat[sel])), np.concatenate((olon[sel], dlon[sel])))
+        node[np.concatenate((sel, sel + n))] = nd
+        dist[np.concatenate((sel, sel + n))] = dd
+    return node[:n], node[n:], dist[:n], dist[n:]
+
+
+def _bound_seconds(value: TimeBound, midnight: pd.Timestamp | None, name: str, source: str) -> float | None:
+    """A window bound as seconds after the reference midnight (``None`` stays ``None``)."""
+    if value is None:
+        return None
+    ts = None
+    if isinstance(value, bool):
+        pass
+    elif isinstance(value, (int, float, np.integer, np.floating)):
+        if not np.isnan(value):
+            return float(value)
+    elif isinstance(value, _dt.timedelta):
+        return value.total_seconds()
+    elif isinstance(value, _dt.time):
+        return value.hour * 3600.0 + value.minute * 60.0 + value.second + value.microsecond / 1e6
+    elif isinstance(value, (_dt.datetime, np.datetime64)):
+        ts = pd.Timestamp(value)
+    elif isinstance(value, str):
+        m = _CLOCK.match(value)
+        if m:
+            return int(m.group(1)) * 3600.0 + int(m.group(2)) * 60.0 + float(m.group(3) or 0.0)
+        try:
+            return float(value)
+        except ValueError:
+            pass
+        try:
+            ts = pd.Timestamp(value.strip())
+        except (ValueError, TypeError):
+            ts = None
+    if ts is None or pd.isna(ts):
+        raise StarsError(
+            f"{name}={value!r} is not a time: give an ISO date-time ('2013-09-01T08:00:00'), "
+            "a clock time ('08:00') or seconds after midnight",
+            source=source,
+        )
+    if midnight is None:
+        raise StarsError(
+            f"{name}={value!r} is a date-time, but this input has no dates; give a clock time ('08:00') "
+            "or seconds (or, for node trip tables, pass date=)",
+            source=source,
+        )
+    if ts.tzinfo is not None:
+        ts = ts.tz_localize(None)
+    return (ts - midnight).total_seconds()
+
+
+def _fmt_time(sec: float | None, midnight: pd.Timestamp | None) -> str:
+    if sec is None:
+        return "open"
+    if midnight is not None:
+        return (midnight + pd.Timedelta(seconds=float(sec))).isoformat()
+    s = int(np.floor(sec))
+    return f"{sec:g} s ({s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d})"
+
+
+def _finish(
+    *,
+    source: str,
+    source_files: tuple[str, ...],
+    cleaning: _Cleaning,
+    ids: np.ndarray,
+    t_rel: np.ndarray,
+    origin: np.ndarray,
+    destination: np.ndarray,
+    passengers: np.ndarray,
+    origin_snap_m: np.ndarray,
+    destination_snap_m: np.ndarray,
+    midnight: pd.Timestamp | None,
+    start: TimeBound,
+    end: TimeBound,
+) -> Requests:
+    """Apply the time window, shift time 0 to the window start, sort and build :class:`Requests`."""
+    keep = cleaning.keep
+    n_clean = int(keep.sum())
+    if n_clean == 0:
+        reasons = ", ".join(f"{k} {v}" for k, v in cleaning.counts.items() if v) or "none"
+        raise StarsError(
+            f"no usable requests: {cleaning.n} rows read, all dropped while cleaning ({reasons})", source=source
+        )
+    s = _bound_seconds(start, midnight, "start", source)
+    e = _bound_seconds(end, midnight, "end", source)
+    if s is not None and e is not None and e <= s:
+        raise StarsError(
+            f"empty time window: end ({_fmt_time(e, midnight)}) is not after start ({_fmt_time(s, midnight)})",
+            source=source,
+        )
+    inside = keep.copy()
+    if s is not None:
+        inside &= t_rel >= s
+    if e is not None:
+        inside &= t_rel < e
+    sel = np.flatnonzero(inside)
+    if sel.size == 0:
+        tk = t_rel[keep]
+        raise StarsError(
+            f"no requests in the time window [{_fmt_time(s, midnight)}, {_fmt_time(e, midnight)}): "
+            f"{cleaning.n} rows read, {n_clean} left after cleaning, data spans "
+            f"{_fmt_time(float(tk.min()), midnight)} to {_fmt_time(float(tk.max()), midnight)}",
+            source=source,
+        )
+    t0 = s if s is not None else 0.0
+    t = t_rel[sel] - t0
+    order = np.lexsort((ids[sel], t))
+    sel = sel[order]
+    return Requests(
+        request_id=np.asarray(ids[sel], dtype=np.int64),
+        request_time_s=np.asarray(t[order], dtype=np.float64),
+        origin=np.asarray(origin[sel], dtype=np.int32),
+        destination=np.asarray(destination[sel], dtype=np.int32),
+        passengers=np.asarray(passengers[sel], dtype=np.int32),
+        origin_snap_m=np.asarray(origin_snap_m[sel], dtype=np.float64),
+        destination_snap_m=np.asarray(destination_snap_m[sel], dtype=np.float64),
+        cleaning=cleaning.report(n_clean - int(sel.size), int(sel.size)),
+        source_files=source_files,
+        start_datetime=None if midnight is None else (midnight + pd.Timedelta(seconds=t0)).isoformat(),
+    )
+
+
+def _check_passengers(passengers: str, source: str) -> None:
+    if passengers not in ("one", "file"):
+        raise StarsError(f"passengers must be 'one' or 'file', got {passengers!r}", source=source)
+
+
+def load_tlc(
+    path: PathType,
+    net: Network,
+    *,
+    start: TimeBound = None,
+    end: TimeBound = None,
+    passengers: str = "one",
+    max_snap_m: float = 250.0,
+    max_duration_s: float = 4 * 3600,
+    max_speed_mps: float = 50.0,
+    seed: int = 0,
+) -> Requests:
+    """Load raw NYC TLC trip records (yellow 2009-2016, 2013 FOIL, green) as requests.
+
+    Parameters
+    ----------
+    path : str or path
+        CSV (optionally compressed, e.g. ``.csv.gz``) or Parquet file in any schema of
+        :mod:`starsplus.tlc`. Only the needed columns are read.
+    net : Network
+        Pickups and dropoffs are snapped onto its nodes.
+    start, end : TimeBound
+        Time window ``[start, end)`` (see the module docstring); t = 0 is ``start`` when given,
+        else midnight of the day of the earliest pickup that passed cleaning.
+    passengers : {"one", "file"}
+        ``"one"`` (as in the paper) makes every group a single rider; ``"file"`` keeps the
+        file's ``passenger_count``.
+    max_snap_m : float
+        Metres; rows whose pickup or dropoff lies farther from the nearest node are dropped.
+    max_duration_s : float
+        Seconds; longer trips (and 0 s trips) are dropped. Needs a dropoff time column.
+    max_speed_mps : float
+        Metres per second; trips whose great-circle distance / duration exceeds it are dropped.
+    seed : int
+        Unused (TLC times are to the second; nothing is randomised). Kept for a uniform signature.
+
+    Returns
+    -------
+    Requests
+        ``request_id`` is the 0-based data row number; ``cleaning`` has the per-reason counts.
+
+    Raises
+    ------
+    StarsError
+        For a missing or unreadable file, an unrecognised schema, or an empty result.
+    """
+    p = Path(path)
+    src = str(p)
+    _check_passengers(passengers, src)
+    max_snap_m = tlc.positive(max_snap_m, "max_snap_m", src)
+    max_duration_s = tlc.positive(max_duration_s, "max_duration_s", src)
+    max_speed_mps = tlc.positive(max_speed_mps, "max_speed_mps", src)
+    frame, _schema = tlc.read_tlc(p)
+    if passengers == "file" and "passenger_count" not in frame:
+        raise StarsError("passengers='file' but the file has no passenger_count column", source=src)
+    n = len(frame)
+    if n == 0:
+        raise StarsError("the file has a header but no data rows", source=src)
+    rows = tlc.tlc_rows(frame, max_duration_s=max_duration_s, max_speed_mps=max_speed_mps)
+    clean = _Cleaning(n)
+    for reason, bad in rows.checks:
+        clean.drop(reason, bad)
+    pick_ns = rows.pickup_ns
+    ends = (rows.pickup_lat, rows.pickup_lon, rows.dropoff_lat, rows.dropoff_lon)
+    origin, dest, o_snap, d_snap = _snap_pairs(net, *ends, clean.keep)
+    clean.drop("outside_network", (o_snap > max_snap_m) | (d_snap > max_snap_m))
+
+    midnight = None
+    t_rel = np.full(n, np.nan)
+    if clean.keep.any():
+        mid_ns = int(pick_ns[clean.keep].min()) // _DAY_NS * _DAY_NS
+        midnight = pd.Timestamp(mid_ns, unit="ns")
+        t_rel[clean.keep] = (pick_ns[clean.keep] - mid_ns) / 1e9
+    pax = np.ones(n, dtype=np.int32)
+    if passengers == "file":
+        pax[clean.keep] = rows.passenger_count[clean.keep].astype(np.int32)
+    return _finish(
+        source=src,
+        source_files=(src,),
+        cleaning=clean,
+        ids=np.arange(n, dtype=np.int64),
+        t_rel=t_rel,
+        origin=origin,
+        destination=dest,
+        passengers=pax,
+        origin_snap_m=o_snap,
+        destination_snap_m=d_snap,
+        midnight=midnight,
+        start=start,
+        end=end,
+    )
+
+
+def load_node_trips(
+    path: PathType,
+    nodes_path: PathType,
+    net: Network,
+    *,
+    time_unit: str = "min",
+    start: TimeBound = None,
+    end: TimeBound = None,
+    time_jitter_s: float = 0.0,
+    seed: int = 0,
+    max_snap_m: float = 250.0,
+    date: str | None = None,
+) -> Requests:
+    """Load a trip table whose places are node names of a separate nodes file.
+
+    Made for the ENGRI 1101 day ``2013-09-01_trip_data_manhattan.csv`` (columns ``id,
+    medallion, start_node, end_node, start_time, trip_time``) with ``nyc_nodes_manhattan.csv``
+    (columns ``,name,lon,lat,x,y``). Node names map to lon/lat, which are snapped onto ``net``.
+
+    Parameters
+    ----------
+    path : str or path
+        Trips: ``start_node``/``end_node`` (or ``origin_node``/``destination_node``) and
+        ``start_time`` (time after midnight in ``time_unit``); optional ``id``.
+    nodes_path : str or path
+        Nodes: ``name`` (else the first column), ``lon``, ``lat`` (WGS84 degrees).
+    net : Network
+    time_unit : {"s", "min", "h"}
+        Unit of ``start_time``.
+    start, end : TimeBound
+        Time window; ISO date-times need a known date (``date`` or a ``YYYY-MM-DD`` in the file name).
+    time_jitter_s : float
+        Seconds; adds ``numpy.random.default_rng(seed).uniform(0, time_jitter_s)`` to every row's
+        time (drawn in file row order, before the window), spreading whole-minute times.
+    seed : int
+    max_snap_m : float
+        Metres; trips with an end whose node lies farther from ``net`` are dropped (``outside_network``).
+    date : str, optional
+        Day of the trips (``"2013-09-01"``); default: the first ``YYYY-MM-DD`` in the file name.
+
+    Returns
+    -------
+    Requests
+        ``request_id`` is the ``id`` column when present, else the 0-based row number;
+        passengers are all 1. Non-numeric or negative times count as ``bad_datetime``.
+
+    Raises
+    ------
+    StarsError
+        For missing files or columns, an unknown node name (naming file, row and value), or an empty result.
+    """
+    p, q = Path(path), Path(nodes_path)
+    src = str(p)
+    unit_s = _TIME_UNITS.get(str(time_unit).strip().lower())
+    if unit_s is None:
+        raise StarsError(f"time_unit must be one of {sorted(_TIME_UNITS)}, got {time_unit!r}", source=src)
+    max_snap_m = tlc.positive(max_snap_m, "max_snap_m", src)
+    try:
+        jitter = float(time_jitter_s)
+    except (TypeError, ValueError):
+        jitter = float("nan")
+    if not jitter >= 0:
+        raise StarsError(f"time_jitter_s must be >= 0, got {time_jitter_s!r}", source=src)
+    midnight = None
+    day = date if date is not None else (m.group(1) if (m := _DATE_IN_NAME.search(p.name)) else None)
+    if day is not None:
+        try:
+            midnight = pd.Timestamp(str(day)).normalize()
+        except (ValueError, TypeError):
+            raise StarsError(f"date={day!r} is not a date (expected YYYY-MM-DD)", source=src) from None
+
+    cols = tlc.find_columns(
+        p,
+        tlc.read_header(p),
+        {
+            "origin": ("start_node", "origin_node", "pickup_node", "origin"),
+            "destination": ("end_node", "destination_node", "dropoff_node", "destination"),
+            "time": ("start_time", "request_time", "pickup_time", "time"),
+            "id": ("id", "request_id", "trip_id"),
+        },
+        optional=("id",),
+    )
+    trips = tlc.read_columns(p, list(dict.fromkeys(cols.values())))
+    nheader = tlc.read_header(q)
+    ncols = tlc.find_columns(
+        q,
+        nheader,
+        {"name": ("name", "node", "node_id", "id"), "lon": ("lon", "lng", "longitude"), "lat": ("lat", "latitude")},
+        optional=("name",),
+    )
+    ncols.setdefault("name", nheader[0])
+    nodes = tlc.read_columns(q, list(dict.fromkeys(ncols.values())))
+    n = len(trips)
+    if n == 0:
+        raise StarsError("the file has a header but no data rows", source=src)
+
+    node_idx = {
+        k: tlc.lookup(nodes[ncols["name"]], trips[cols[k]], p, cols[k], f"the nodes file {q}", keys_path=q)
+        for k in ("origin", "destination")
+    }
+
+    clean = _Cleaning(n)
+    tval = tlc.numeric(trips[cols["time"]])
+    clean.drop("bad_datetime", ~(tval >= 0))
+    nlon, nlat = tlc.numeric(nodes[ncols["lon"]]), tlc.numeric(nodes[ncols["lat"]])
+    node_ok = np.isfinite(nlon) & np.isfinite(nlat)
+    clean.drop("missing_coordinates", ~node_ok[node_idx["origin"]] | ~node_ok[node_idx["destination"]])
+    clean.drop(
+        "zero_coordinates",
+        ((nlon == 0) | (nlat == 0))[node_idx["origin"]] | ((nlon == 0) | (nlat == 0))[node_idx["destination"]],
+    )
+    snapped = np.full(len(nodes), -1, dtype=np.int32)
+    snap_m = np.full(len(nodes), np.inf)
+    if node_ok.any():
+        snapped[node_ok], snap_m[node_ok] = snap_points(net, nlat[node_ok], nlon[node_ok])
+    o_snap, d_snap = snap_m[node_idx["origin"]], snap_m[node_idx["destination"]]
+    clean.drop("outside_network", (o_snap > max_snap_m) | (d_snap > max_snap_m))
+
+    t_rel = np.where(clean.keep, tval, np.nan) * unit_s
+    if jitter > 0:
+        t_rel = t_rel + np.random.default_rng(seed).uniform(0.0, jitter, n)
+    ids = tlc.integer_column(trips[cols["id"]], p, cols["id"]) if "id" in cols else np.arange(n, dtype=np.int64)
+    return _finish(
+        source=src,
+        source_files=(src, str(q)),
+        cleaning=clean,
+        ids=ids,
+        t_rel=t_rel,
+        origin=snapped[node_idx["origin"]],
+        destination=snapped[node_idx["destination"]],
+        passengers=np.ones(n, dtype=np.int32),
+        origin_snap_m=o_snap,
+        destination_snap_m=d_snap,
+        midnight=midnight,
+        start=start,
+        end=end,
+    )
+
+
+def load_request_table(
+    path: PathType,
+    net: Network,
+    *,
+    start: TimeBound = None,
+    end: TimeBound = None,
+    passengers: str = "file",
+) -> Requests:
+    """Load our canonical request table (CSV or Parquet).
+
+    Parameters
+    ----------
+    path : str or path
+        Columns ``request_time_s`` (seconds), ``origin_node``, ``destination_node`` (the
+        network's original node ids, ``net.node_ids``), optional ``passengers`` and ``request_id``.
+    net : Network
+    start, end : TimeBound
+        Window in the table's own seconds (numbers or clock times; the table has no dates).
+    passengers : {"file", "one"}
+        Use the ``passengers`` column (1 when absent), or make every group a single rider.
+
+    Returns
+    -------
+    Requests
+        Snap distances are 0 (places are nodes already); nothing is cleaned away.
+
+    Raises
+    ------
+    StarsError
+        For a missing column, a non-numeric time, a group size below 1, or a node id not in
+        ``net`` (each naming the row).
+    """
+    p = Path(path)
+    src = str(p)
+    _check_passengers(passengers, src)
+    cols = tlc.find_columns(
+        p,
+        tlc.read_header(p),
+        {
+            "time": ("request_time_s",),
+            "origin": ("origin_node",),
+            "destination": ("destination_node",),
+            "passengers": ("passengers",),
+            "id": ("request_id",),
+        },
+        optional=("passengers", "id"),
+    )
+    frame = tlc.read_columns(p, list(cols.values()))
+    n = len(frame)
+    if n == 0:
+        raise StarsError("the file has a header but no data rows", source=src)
+    t = tlc.numeric(frame[cols["time"]])
+    if not np.isfinite(t).all():
+        r = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise tlc.row_error(p, r, cols["time"], f"{frame[cols['time']].iloc[r]!r} is not a number of seconds")
+    node_ids = pd.Series(np.asarray(net.node_ids, dtype=np.int64))
+    ends = {
+        k: tlc.lookup(
+            node_ids, pd.Series(tlc.integer_column(frame[cols[k]], p, cols[k])), p, cols[k], f"network {net.name!r}"
+        )
+        for k in ("origin", "destination")
+    }
+    pax = np.ones(n, dtype=np.int32)
+    if "passengers" in cols and passengers == "file":
+        pax_raw = tlc.integer_column(frame[cols["passengers"]], p, cols["passengers"])
+        if (pax_raw < 1).any():
+            r = int(np.flatnonzero(pax_raw < 1)[0])
+            raise tlc.row_error(p, r, cols["passengers"], f"group size {pax_raw[r]} < 1")
+        pax = pax_raw.astype(np.int32)
+    ids = tlc.integer_column(frame[cols["id"]], p, cols["id"]) if "id" in cols else np.arange(n, dtype=np.int64)
+    zeros = np.zeros(n)
+    return _finish(
+        source=src,
+        source_files=(src,),
+        cleaning=_Cleaning(n),
+        ids=ids,
+        t_rel=t,
+        origin=ends["origin"],
+        destination=ends["destination"],
+        passengers=pax,
+        origin_snap_m=zeros,
+        destination_snap_m=zeros,
+        midnight=None,
+        start=start,
+        end=end,
+    )
+
+
+_LOADERS: dict[str, Callable[..., Requests]] = {"tlc": load_tlc, "nodes": load_node_trips, "table": load_request_table}
+
+
+def load_demand(path: PathType, format: str, net: Network, **opts: Any) -> Requests:
+    """Load requests with the loader for ``format``.
+
+    Parameters
+    ----------
+    path : str or path
+    format : {"tlc", "nodes", "table"}
+        :func:`load_tlc`, :func:`load_node_trips` (needs ``nodes_path=``) or :func:`load_request_table`.
+    net : Network
+    **opts
+        Keyword options of that loader.
+
+    Raises
+    ------
+    StarsError
+        For an unknown format or an option the loader does not take.
+    """
+    fmt = str(format).strip().lower()
+    if fmt not in _LOADERS:
+        raise StarsError(f"unknown demand format {format!r}; expected one of {', '.join(_LOADERS)}", source=str(path))
+    loader = _LOADERS[fmt]
+    params = inspect.signature(loader).parameters
+    allowed = [k for k, v in params.items() if v.kind is inspect.Parameter.KEYWORD_ONLY]
+    if fmt == "nodes":
+        allowed.insert(0, "nodes_path")
+    unknown = sorted(set(opts) - set(allowed))
+    if unknown:
+        raise StarsError(
+            f"option(s) {', '.join(unknown)} do not apply to demand format {fmt!r}; allowed: {', '.join(allowed)}",
+            source=str(path),
+        )
+    if fmt == "nodes":
+        if opts.get("nodes_path") is None:
+            raise StarsError("demand format 'nodes' needs nodes_path (the node coordinates file)", source=str(path))
+        nodes_path = opts.pop("nodes_path")
+        return loader(path, nodes_path, net, **opts)
+    return loader(path, net, **opts)
