@@ -1,0 +1,132 @@
+"""Command line: ``starsplus run``, ``starsplus audit``. Thin: parse, call one function, print.
+
+Every user error is printed on one line (``error: <file or key>: <what was expected>``) and
+exits with status 2; a failed audit exits with status 1.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from .config import ScenarioConfig, load_config
+from .errors import StarsError
+from .metrics import COLUMNS
+
+
+def _config_reference() -> str:
+    lines = ["Configuration keys (TOML sections; override any with --set section.key=value):"]
+    for name, field in ScenarioConfig.model_fields.items():
+        model = getattr(field.annotation, "model_fields", None)
+        if model:
+            lines.append(f"  [{name}] " + ", ".join(model))
+    return "\n\n".join(lines)
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="STaRS+ ride-pooling fleet simulator.",
+                  pretty_exceptions_enable=False)
+console = Console(stderr=True)
+out_console = Console()
+
+
+def _metrics_table(metrics: dict, t_exe: float | None, title: str) -> Table:
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, label, digits in COLUMNS:
+        value = t_exe if key == "t_exe_s" else metrics.get(key)
+        table.add_row(label, "-" if value is None else f"{value:,.{digits}f}")
+    table.add_row("served / requests", f"{metrics['n_served']:,} / {metrics['n_requests']:,}")
+    for reason, n in metrics.get("rejected_by_reason", {}).items():
+        table.add_row(f"rejected: {reason}", f"{n:,}")
+    return table
+
+
+@app.command(epilog=_config_reference())
+def run(
+    config: Annotated[Optional[Path], typer.Argument(help="scenario TOML file; omitted: the embedded default "
+                                                          "scenario (a synthetic city)")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="run directory to write "
+                                                "(default: [output] dir of the config)")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a config key, e.g. "
+                                                      "--set fleet.size=2000 (repeatable)")] = None,
+    data_dir: Annotated[Optional[Path], typer.Option(help="real data folder, used for {data} in paths "
+                                                     "(default: $STARSPLUS_DATA or ../shared/data)")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="scenario seed (initial positions, jitter, rebalancing)")] = None,
+    progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
+    json_out: Annotated[bool, typer.Option("--json", help="print the metrics as JSON instead of a table")] = False,
+) -> None:
+    """Simulate a scenario and write its run directory (requests, stops, vehicles, metrics, run.json)."""
+    overrides = list(set_ or [])
+    if seed is not None:
+        overrides.append(f"seed={seed}")
+    if data_dir is not None:
+        overrides.append(f"data_dir={json.dumps(str(data_dir))}")
+    cfg, base = load_config(config, overrides)
+    from .run import run_scenario
+
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(),
+                   TextColumn("sim {task.fields[sim]}"), TextColumn("{task.fields[rate]} req/s"),
+                   TimeRemainingColumn(), console=console, disable=not progress, transient=False)
+    state = {"task": None, "t0": 0.0}
+
+    def on_progress(done: int, total: int, t_sim: float) -> None:
+        if state["task"] is None:
+            state["task"] = bar.add_task("simulating", total=total, sim="", rate="")
+            state["t0"] = time.perf_counter()
+        rate = done / max(time.perf_counter() - state["t0"], 1e-9)
+        h, m = divmod(int(t_sim) // 60, 60)
+        bar.update(state["task"], completed=done, sim=f"{h:02d}:{m:02d}", rate=f"{rate:,.0f}")
+
+    with bar:
+        metrics, out_dir = run_scenario(cfg, base, out, on_progress, log=console.print)
+    t_exe = json.loads((out_dir / "run.json").read_text())["timings_s"]["simulate_s"]
+    if json_out:
+        out_console.print_json(json.dumps({**metrics, "t_exe_s": t_exe}))
+    else:
+        out_console.print(_metrics_table(metrics, t_exe, f"{cfg.name} ({cfg.fleet.size} vehicles)"))
+        out_console.print(f"run directory: {out_dir}")
+
+
+@app.command()
+def audit(
+    run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
+    max_show: Annotated[int, typer.Option(help="violations to print per check")] = 5,
+) -> None:
+    """Re-check a run directory independently of the simulator; exit 1 on any violation."""
+    from .audit import audit_run
+
+    report = audit_run(run_dir)
+    for check in report.checks:
+        mark = "[green]ok[/green]" if not check.violations else f"[red]{len(check.violations)} violation(s)[/red]"
+        out_console.print(f"{check.name:<40} {mark}")
+        for v in check.violations[:max_show]:
+            out_console.print(f"    {v}")
+    if not report.ok:
+        out_console.print(f"[red]audit failed: {report.n_violations} violation(s)[/red]")
+        raise typer.Exit(1)
+    out_console.print(f"[green]audit passed[/green]: {report.summary}")
+
+
+def main() -> None:
+    """Entry point: run the app, turning user errors into one line and exit status 2."""
+    try:
+        app()
+    except StarsError as exc:
+        console.print(f"[red]error:[/red] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        console.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,226 @@
+"""Scenario configuration: a TOML file validated with pydantic.
+
+Every section and key is documented here and in the README ("Configuration reference").
+Unknown keys are errors (a typo must never be silently ignored), and every error names the
+file and the dotted key, e.g. ``manhattan.toml: fleet.size: must be > 0 (got -3)``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import StarsError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class NetworkConfig(_Section):
+    """``[network]``: the driving network and the distance oracle."""
+
+    path: str | None = Field(None, description="file or folder of the network; may start with {data}")
+    format: Literal["auto", "graphml", "wallar", "dimacs", "csv", "synthetic"] = "auto"
+    speed_mph: float = Field(17.5, gt=0, description="vehicle speed; edge time = length / speed")
+    weights: Literal["speed", "network"] = Field("speed", description="'network': use the file's own edge times")
+    day: Literal["week", "sat", "sun"] = Field("sun", description="Wallar graph: which hourly time table")
+    hour: int = Field(8, ge=0, le=23, description="Wallar graph: hour of the time table")
+    oracle: Literal["matrix", "auto"] = "matrix"
+    cache_dir: str | None = Field(None, description="oracle cache folder (default $STARSPLUS_CACHE or ~/.cache/starsplus)")
+    max_memory_gb: float | None = Field(None, gt=0, description="memory budget for the oracle (default: 80% available)")
+    # synthetic grid
+    n_avenues: int = Field(12, ge=2)
+    n_streets: int = Field(40, ge=2)
+
+    @model_validator(mode="after")
+    def _need_path(self) -> NetworkConfig:
+        if self.format != "synthetic" and not self.path:
+            raise ValueError("network.path is required unless network.format = 'synthetic'")
+        return self
+
+
+class DemandConfig(_Section):
+    """``[demand]``: where requests come from and how they are cleaned and selected."""
+
+    path: str | None = None
+    format: Literal["tlc", "nodes", "table", "synthetic"] = "tlc"
+    nodes: str | None = Field(None, description="format='nodes': the node table (name, lon, lat)")
+    time_unit: Literal["s", "min"] = Field("min", description="format='nodes': unit of start_time")
+    start: str | float | None = Field(None, description="window start: ISO datetime, 'HH:MM[:SS]' or seconds")
+    end: str | float | None = Field(None, description="window end (exclusive)")
+    passengers: Literal["one", "file"] = "one"
+    time_jitter_s: float = Field(0.0, ge=0, description="spread whole-minute times uniformly (seeded)")
+    max_snap_m: float = Field(250.0, gt=0, description="farther than this from any node: outside_network")
+    max_duration_s: float = Field(4 * 3600.0, gt=0)
+    max_speed_mps: float = Field(50.0, gt=0)
+    # synthetic demand
+    n_requests: int = Field(20000, gt=0)
+    duration_s: float = Field(4 * 3600.0, gt=0)
+
+    @model_validator(mode="after")
+    def _need_path(self) -> DemandConfig:
+        if self.format != "synthetic" and not self.path:
+            raise ValueError("demand.path is required unless demand.format = 'synthetic'")
+        if self.format == "nodes" and not self.nodes:
+            raise ValueError("demand.nodes (the node table) is required when demand.format = 'nodes'")
+        return self
+
+
+class ShiftConfig(_Section):
+    """``[[fleet.shifts]]``: take ``vehicles`` vehicles offline during [start_s, end_s)."""
+
+    vehicles: int = Field(gt=0)
+    start_s: float = Field(ge=0)
+    end_s: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _order(self) -> ShiftConfig:
+        if self.end_s <= self.start_s:
+            raise ValueError("end_s must be after start_s")
+        return self
+
+
+class FleetConfig(_Section):
+    """``[fleet]``: vehicles, their capacity and where they start."""
+
+    size: int = Field(1000, gt=0)
+    capacity: int = Field(4, gt=0, le=64)
+    seed: int | None = Field(None, description="initial positions (default: the scenario seed)")
+    shifts: list[ShiftConfig] = Field(default_factory=list)
+
+
+class ConstraintsConfig(_Section):
+    """``[constraints]``: the paper's constraint set Z (seconds, metres)."""
+
+    max_wait_s: float = Field(300.0, gt=0, description="T_wait: pickup time - request time")
+    max_total_delay_s: float = Field(600.0, gt=0, description="T_total: wait + in-vehicle delay")
+    max_extra_s: float | None = Field(None, gt=0, description="T_extra: in-vehicle delay (off by default)")
+    compute_delay_s: float = Field(5.0, ge=0, description="C_run: decision delay, counted in the wait")
+    max_walk_m: float = Field(0.0, ge=0, description="D_w: 0 means RP (no meeting points)")
+    walk_speed_mps: float = Field(1.4, gt=0, description="S_p")
+
+    @model_validator(mode="after")
+    def _wait_in_total(self) -> ConstraintsConfig:
+        if self.compute_delay_s >= self.max_wait_s:
+            raise ValueError("compute_delay_s must be smaller than max_wait_s")
+        return self
+
+
+class DispatchConfig(_Section):
+    """``[dispatch]``: which dispatcher and its cost weights."""
+
+    strategy: Literal["stars+"] = "stars+"
+    cost_drive: float = Field(1.0, ge=0, description="c1: weight of the added driving time")
+    cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
+    max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
+    pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
+
+
+class RebalanceConfig(_Section):
+    """``[rebalance]``: the rebalancer, run every ``interval_s`` (the paper's Δ)."""
+
+    strategy: Literal["none", "stars", "stars+"] = "stars+"
+    interval_s: float = Field(30.0, gt=0)
+
+
+class OutputConfig(_Section):
+    """``[output]``: where the run directory goes."""
+
+    dir: str = "runs/latest"
+
+
+class ScenarioConfig(_Section):
+    """A whole scenario (the TOML file)."""
+
+    name: str = "scenario"
+    seed: int = 0
+    data_dir: str | None = None
+    network: NetworkConfig
+    demand: DemandConfig
+    fleet: FleetConfig = Field(default_factory=FleetConfig)
+    constraints: ConstraintsConfig = Field(default_factory=ConstraintsConfig)
+    dispatch: DispatchConfig = Field(default_factory=DispatchConfig)
+    rebalance: RebalanceConfig = Field(default_factory=RebalanceConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @property
+    def fleet_seed(self) -> int:
+        return self.seed if self.fleet.seed is None else self.fleet.seed
+
+
+def _format_error(err: dict[str, Any]) -> str:
+    loc = ".".join(str(p) for p in err.get("loc", ()) if p != "__root__") or "(top level)"
+    msg = err.get("msg", "invalid").removeprefix("Value error, ")
+    if err.get("type") == "extra_forbidden":
+        msg = "unknown key (check the spelling; see `starsplus run --help` and the README)"
+    elif err.get("type") == "missing":
+        msg = "required key is missing"
+    elif "input" in err and not isinstance(err["input"], dict):
+        msg += f" (got {err['input']!r})"
+    return f"{loc}: {msg}"
+
+
+def parse_config(data: dict[str, Any], source: str = "config") -> ScenarioConfig:
+    """Validate a config mapping; errors become one-line :class:`StarsError` naming the key."""
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        errs = exc.errors()
+        more = f" (and {len(errs) - 1} more)" if len(errs) > 1 else ""
+        raise StarsError(_format_error(errs[0]) + more, source=source) from None
+
+
+def apply_override(data: dict[str, Any], assignment: str) -> None:
+    """Apply ``a.b.c=value`` to a nested mapping; the value is parsed as TOML, else taken as text."""
+    if "=" not in assignment:
+        raise StarsError(f"override {assignment!r} must look like section.key=value", source="--set")
+    key, raw = assignment.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    parts = key.strip().split(".")
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise StarsError(f"{key}: {p} is not a section", source="--set")
+    node[parts[-1]] = value
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing or malformed file is a one-line error naming it."""
+    p = Path(path)
+    if not p.is_file():
+        raise StarsError("config file not found", source=str(p))
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise StarsError(f"not valid TOML: {exc}", source=str(p)) from None
+
+
+def load_config(path: str | Path | None, overrides: list[str] | None = None) -> tuple[ScenarioConfig, Path]:
+    """Read, override and validate a scenario. Returns the config and the folder paths are relative to.
+
+    ``path=None`` loads the embedded default scenario (the synthetic city).
+    """
+    if path is None:
+        from importlib.resources import files
+
+        text = files("starsplus").joinpath("scenarios/default.toml").read_text()
+        data, base, source = tomllib.loads(text), Path.cwd(), "default scenario"
+    else:
+        data, base, source = read_toml(path), Path(path).resolve().parent, str(path)
+    for ov in overrides or []:
+        apply_override(data, ov)
+    return parse_config(data, source), base

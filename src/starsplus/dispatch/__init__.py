@@ -1,0 +1,18 @@
+"""Dispatchers behind one interface.
+
+A dispatcher has ``dispatch_window(sim, lo, hi, t_grid)``: assign (or reject) requests ``lo..hi-1``
+of the simulation ``sim``, whose decision times fall in the current rebalancing interval that
+started at ``t_grid``. Adding one means writing a module and registering it here; the simulation
+loop does not change.
+"""
+
+from __future__ import annotations
+
+from .greedy import GreedyDispatcher
+
+DISPATCHERS = {"stars+": GreedyDispatcher}
+
+
+def make_dispatcher(cfg):
+    """The dispatcher named by ``cfg.dispatch.strategy``."""
+    return DISPATCHERS[cfg.dispatch.strategy](cfg)

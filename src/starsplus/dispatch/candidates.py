@@ -1,0 +1,119 @@
+"""Candidate vehicles for a request: a uniform grid over vehicle positions and the paper's pruning.
+
+The grid is rebuilt every rebalancing interval at ``t_grid`` from the node each vehicle is
+committed to then. A vehicle that was at ``loc`` at ``t_grid`` cannot reach the pickup before
+``t_grid + |loc - o| / v_max`` (``v_max`` is the largest great-circle speed of any edge), so only
+vehicles within the great-circle radius ``(latest_pickup - t_grid) * v_max`` (+ ``D_w`` when riders
+walk) are looked at: the paper's great-circle bound, exact and safe even though vehicles move
+between rebuilds. Survivors are then checked with the oracle's lower bound
+``t_loc + tt(loc, o) <= latest_pickup`` *before* their state is brought up to date, so only the
+vehicles that can really make it are updated and evaluated.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..oracle import tt
+from ..fleet import advance, K_ROAM
+
+# stats counters (int64 array), reported in run.json
+ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE = range(8)
+N_STATS = 8
+
+
+class Grid(NamedTuple):
+    start: np.ndarray  # int64 (nx*ny + 1,) CSR over cells
+    items: np.ndarray  # int32 (V,) vehicles sorted by cell
+    geom: np.ndarray  # float64 (5,): x0, y0, cell_m, nx, ny
+
+
+def grid_geometry(node_x: np.ndarray, node_y: np.ndarray, cell_m: float) -> np.ndarray:
+    """Cell layout covering the network's bounding box (metres)."""
+    x0, y0 = float(node_x.min()), float(node_y.min())
+    nx = int((node_x.max() - x0) // cell_m) + 1
+    ny = int((node_y.max() - y0) // cell_m) + 1
+    return np.array([x0, y0, cell_m, nx, ny], dtype=np.float64)
+
+
+@njit(cache=True)
+def build_grid(node_x, node_y, loc, geom):
+    """Bucket vehicles by the cell of their ``loc`` (counting sort, O(V))."""
+    x0, y0, cell = geom[0], geom[1], geom[2]
+    nx, ny = int(geom[3]), int(geom[4])
+    nv = loc.shape[0]
+    cell_of = np.empty(nv, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for v in range(nv):
+        cx = int((node_x[loc[v]] - x0) / cell)
+        cy = int((node_y[loc[v]] - y0) / cell)
+        c = min(max(cy, 0), ny - 1) * nx + min(max(cx, 0), nx - 1)
+        cell_of[v] = c
+        start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(nv, dtype=np.int32)
+    for v in range(nv):
+        c = cell_of[v]
+        items[fill[c]] = v
+        fill[c] += 1
+    return start, items
+
+
+@njit(cache=True)
+def _consider(f, rq, time_to, next_hop_to, v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, out, cnt,
+              stats, prune):
+    if f.active[v] == 0:
+        return cnt
+    if prune:
+        dx = node_x[f.loc[v]] - ox
+        dy = node_y[f.loc[v]] - oy
+        if dx * dx + dy * dy > r2:
+            return cnt
+    stats[ST_RADIUS] += 1
+    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
+    t_start = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
+    if t_start + tt(time_to, f.loc[v], o) > latest_p:
+        return cnt  # lower bound: even driving straight there is too late
+    advance(f, rq, time_to, next_hop_to, v, t_now)
+    stats[ST_BOUND] += 1
+    out[cnt] = v
+    return cnt + 1
+
+
+@njit(cache=True)
+def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
+                    latest_p, t_grid, vmax, walk_m, out, stats, prune):
+    """Vehicles that may reach node ``o`` by ``latest_p``, brought up to ``t_now``; returns the count.
+
+    ``walk_m`` widens the radius for meeting points (a rider may walk towards the vehicle).
+    """
+    cnt = 0
+    ox = node_x[o]
+    oy = node_y[o]
+    radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
+    r2 = radius * radius
+    if not prune:
+        for v in range(f.cap.shape[0]):
+            stats[ST_GRID] += 1
+            cnt = _consider(f, rq, time_to, next_hop_to, v, o, t_now, latest_p, ox, oy, r2, node_x, node_y,
+                            out, cnt, stats, False)
+        return cnt
+    x0, y0, cell = geom[0], geom[1], geom[2]
+    nx, ny = int(geom[3]), int(geom[4])
+    cx0 = max(int((ox - radius - x0) / cell), 0)
+    cx1 = min(int((ox + radius - x0) / cell), nx - 1)
+    cy0 = max(int((oy - radius - y0) / cell), 0)
+    cy1 = min(int((oy + radius - y0) / cell), ny - 1)
+    for cy in range(cy0, cy1 + 1):
+        for cx in range(cx0, cx1 + 1):
+            c = cy * nx + cx
+            for k in range(g_start[c], g_start[c + 1]):
+                stats[ST_GRID] += 1
+                cnt = _consider(f, rq, time_to, next_hop_to, g_items[k], o, t_now, latest_p, ox, oy, r2,
+                                node_x, node_y, out, cnt, stats, True)
+    return cnt

@@ -1,0 +1,329 @@
+"""Vehicle and request state as arrays, the vehicle state machine, and the state-update kernel.
+
+Layout (struct of arrays; ``V`` vehicles, ``S`` stop slots per vehicle, ``L`` log rows):
+
+* ``Fleet``: per vehicle its capacity, the node it is committed to (``loc``) and the time it is
+  (or was) there (``t_loc``), its stop list (``s_*`` arrays, ``V x S``), occupancy, the paper's
+  state, and an append-only log of every stop it reached (``log_*``) that becomes
+  ``stops.parquet``.
+* ``RequestState``: per request the constraint windows and what happened to it.
+
+Movement model: a vehicle drives node to node along shortest paths and can change its plan only at
+a node, so ``(loc, t_loc)`` is the next node it will reach and when. The state of a vehicle is
+brought up to date lazily (only when it is a candidate, and for all vehicles every rebalancing
+interval), never for the whole fleet per request.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .oracle import tt
+from .types import StopKind, VehicleState
+
+# Integer constants for the kernels (numba reads module globals as compile-time constants).
+K_START = int(StopKind.START)
+K_PICKUP = int(StopKind.PICKUP)
+K_DROPOFF = int(StopKind.DROPOFF)
+K_ROAM = int(StopKind.ROAM)
+K_DEACTIVATE = int(StopKind.DEACTIVATE)
+K_WAYPOINT = int(StopKind.WAYPOINT)
+K_IDLE = int(StopKind.IDLE)
+K_WAIT_STOP = 7  # state-machine input only: the vehicle reached a pickup point and waits
+
+FOR_HIRE = int(VehicleState.FOR_HIRE)
+TRANSITION_HOLD = int(VehicleState.TRANSITION_HOLD)
+FOR_SHARE = int(VehicleState.FOR_SHARE)
+
+# Request status codes.
+PENDING, ASSIGNED, ONBOARD, DELIVERED, REJECTED = 0, 1, 2, 3, 4
+
+# The paper's transition table (Fig. 'transition table'); rows: state 1..3, columns: input kind.
+# -1 marks the paper's '-' (impossible). Two completions the paper implies but does not print:
+# For-share + Dropoff that empties the vehicle -> For-hire (handled in `transition`), and
+# Transition-hold + Wait Stop (a second rider at the same point) -> Transition-hold.
+_TABLE = np.full((4, 8), -1, dtype=np.int8)
+_TABLE[FOR_HIRE, [K_IDLE, K_ROAM]] = FOR_HIRE
+_TABLE[FOR_HIRE, [K_DEACTIVATE, K_WAIT_STOP]] = TRANSITION_HOLD
+_TABLE[TRANSITION_HOLD, K_IDLE] = FOR_HIRE
+_TABLE[TRANSITION_HOLD, K_PICKUP] = FOR_SHARE
+_TABLE[TRANSITION_HOLD, K_WAIT_STOP] = TRANSITION_HOLD
+_TABLE[FOR_SHARE, K_WAIT_STOP] = TRANSITION_HOLD
+_TABLE[FOR_SHARE, [K_PICKUP, K_DROPOFF]] = FOR_SHARE
+TRANSITIONS = _TABLE
+
+
+class Fleet(NamedTuple):
+    cap: np.ndarray  # int32 (V,)
+    loc: np.ndarray  # int32 (V,) node the vehicle is at or committed to reach next
+    t_loc: np.ndarray  # float64 (V,) s, when it is/was at loc
+    n_stops: np.ndarray  # int32 (V,)
+    onboard: np.ndarray  # int32 (V,) passengers on board
+    state: np.ndarray  # int8 (V,) VehicleState
+    arrived: np.ndarray  # int8 (V,) 1 while it is at its first stop, not yet departed
+    active: np.ndarray  # int8 (V,) 1 while it accepts requests
+    last_log: np.ndarray  # int64 (V,) its latest log row
+    s_node: np.ndarray  # int32 (V, S)
+    s_kind: np.ndarray  # int8 (V, S)
+    s_req: np.ndarray  # int32 (V, S) request index, -1 for none
+    s_pass: np.ndarray  # int32 (V, S) +boarding / -alighting passengers
+    s_earliest: np.ndarray  # float64 (V, S) s, earliest departure (rider arrives / shift ends)
+    s_latest: np.ndarray  # float64 (V, S) s, pickup: latest boarding; dropoff: latest arrival
+    log_veh: np.ndarray  # int32 (L,)
+    log_node: np.ndarray  # int32 (L,)
+    log_arr: np.ndarray  # float64 (L,)
+    log_dep: np.ndarray  # float64 (L,) NaN until the vehicle leaves
+    log_kind: np.ndarray  # int8 (L,)
+    log_req: np.ndarray  # int32 (L,)
+    log_pass: np.ndarray  # int32 (L,)
+    counters: np.ndarray  # int64 (4,): [log rows used, state-machine errors, -, -]
+
+
+class RequestState(NamedTuple):
+    time: np.ndarray  # float64 (R,) request time, s
+    origin: np.ndarray  # int32
+    dest: np.ndarray  # int32
+    pas: np.ndarray  # int32 group size
+    direct: np.ndarray  # float64 direct travel time origin -> destination, s
+    pickup_node: np.ndarray  # int32 (RP: origin)
+    dropoff_node: np.ndarray  # int32 (RP: destination)
+    ready: np.ndarray  # float64 when the rider can board at pickup_node (RP: request time)
+    latest_pickup: np.ndarray  # float64 latest boarding time: time + T_wait
+    latest_dropoff: np.ndarray  # float64 latest dropoff: time + direct + T_total
+    status: np.ndarray  # int8
+    reason: np.ndarray  # int8 RejectReason
+    vehicle: np.ndarray  # int32
+    board_time: np.ndarray  # float64 NaN until boarded
+    drop_time: np.ndarray  # float64 NaN until dropped off
+
+
+def new_fleet(capacity: np.ndarray, initial_node: np.ndarray, max_stops: int, log_rows: int) -> Fleet:
+    """A fleet at t = 0, every vehicle For-hire and idle at its initial node (logged as 'start')."""
+    v = int(capacity.shape[0])
+    log_rows = max(int(log_rows), v + 16)
+    f = Fleet(
+        cap=np.asarray(capacity, dtype=np.int32).copy(),
+        loc=np.asarray(initial_node, dtype=np.int32).copy(),
+        t_loc=np.zeros(v), n_stops=np.zeros(v, np.int32), onboard=np.zeros(v, np.int32),
+        state=np.full(v, FOR_HIRE, np.int8), arrived=np.zeros(v, np.int8), active=np.ones(v, np.int8),
+        last_log=np.arange(v, dtype=np.int64),
+        s_node=np.full((v, max_stops), -1, np.int32), s_kind=np.zeros((v, max_stops), np.int8),
+        s_req=np.full((v, max_stops), -1, np.int32), s_pass=np.zeros((v, max_stops), np.int32),
+        s_earliest=np.zeros((v, max_stops)), s_latest=np.zeros((v, max_stops)),
+        log_veh=np.zeros(log_rows, np.int32), log_node=np.zeros(log_rows, np.int32),
+        log_arr=np.zeros(log_rows), log_dep=np.full(log_rows, np.nan), log_kind=np.zeros(log_rows, np.int8),
+        log_req=np.full(log_rows, -1, np.int32), log_pass=np.zeros(log_rows, np.int32),
+        counters=np.zeros(4, np.int64),
+    )
+    f.log_veh[:v] = np.arange(v)
+    f.log_node[:v] = f.loc
+    f.log_kind[:v] = K_START
+    f.counters[0] = v
+    return f
+
+
+def ensure_log_space(f: Fleet, rows_needed: int) -> Fleet:
+    """Grow the log arrays (doubling) so that ``rows_needed`` more rows fit; returns the fleet."""
+    used = int(f.counters[0])
+    size = f.log_veh.shape[0]
+    if used + rows_needed <= size:
+        return f
+    new = max(2 * size, used + rows_needed + 1024)
+    grown = {}
+    for name in ("log_veh", "log_node", "log_arr", "log_dep", "log_kind", "log_req", "log_pass"):
+        old = getattr(f, name)
+        fill = np.nan if name == "log_dep" else (-1 if name == "log_req" else 0)
+        arr = np.full(new, fill, dtype=old.dtype)
+        arr[:size] = old
+        grown[name] = arr
+    return f._replace(**grown)
+
+
+def new_requests(time_s, origin, dest, passengers, direct_s, max_wait_s: float,
+                 max_total_delay_s: float) -> RequestState:
+    """Request state for RP (pickup at the origin, dropoff at the destination)."""
+    k = int(np.asarray(time_s).shape[0])
+    time_s = np.asarray(time_s, np.float64)
+    direct_s = np.asarray(direct_s, np.float64)
+    return RequestState(
+        time=np.asarray(time_s, np.float64).copy(), origin=np.asarray(origin, np.int32).copy(),
+        dest=np.asarray(dest, np.int32).copy(), pas=np.asarray(passengers, np.int32).copy(),
+        direct=np.asarray(direct_s, np.float64).copy(),
+        pickup_node=np.asarray(origin, np.int32).copy(), dropoff_node=np.asarray(dest, np.int32).copy(),
+        ready=time_s.copy(), latest_pickup=time_s + max_wait_s,
+        latest_dropoff=time_s + direct_s + max_total_delay_s, status=np.zeros(k, np.int8), reason=np.zeros(k, np.int8),
+        vehicle=np.full(k, -1, np.int32), board_time=np.full(k, np.nan), drop_time=np.full(k, np.nan),
+    )
+
+
+@njit(cache=True)
+def transition(state, stop_input, onboard_after):
+    """Next vehicle state for a stop input (paper's table); -1 if the table forbids it."""
+    nxt = TRANSITIONS[state, stop_input]
+    if nxt == FOR_SHARE and onboard_after == 0:
+        return FOR_HIRE  # the last rider left: no passenger on board is For-hire by definition
+    return nxt
+
+
+@njit(cache=True)
+def _set_state(f, v, stop_input):
+    nxt = transition(f.state[v], stop_input, f.onboard[v])
+    if nxt < 0:
+        f.counters[1] += 1  # counted, asserted zero by the tests
+    else:
+        f.state[v] = nxt
+
+
+@njit(cache=True)
+def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
+    """Append a row to the stop log and make it the vehicle's latest."""
+    k = f.counters[0]
+    f.log_veh[k] = v
+    f.log_node[k] = node
+    f.log_kind[k] = kind
+    f.log_req[k] = req
+    f.log_pass[k] = pas
+    f.log_arr[k] = t_arr
+    f.log_dep[k] = t_dep
+    f.last_log[v] = k
+    f.counters[0] = k + 1
+
+
+@njit(cache=True)
+def pop_stop(f, v):
+    n = f.n_stops[v]
+    for k in range(n - 1):
+        f.s_node[v, k] = f.s_node[v, k + 1]
+        f.s_kind[v, k] = f.s_kind[v, k + 1]
+        f.s_req[v, k] = f.s_req[v, k + 1]
+        f.s_pass[v, k] = f.s_pass[v, k + 1]
+        f.s_earliest[v, k] = f.s_earliest[v, k + 1]
+        f.s_latest[v, k] = f.s_latest[v, k + 1]
+    f.n_stops[v] = n - 1
+
+
+@njit(cache=True)
+def insert_stop(f, v, pos, node, kind, req, pas, earliest, latest):
+    n = f.n_stops[v]
+    for k in range(n, pos, -1):
+        f.s_node[v, k] = f.s_node[v, k - 1]
+        f.s_kind[v, k] = f.s_kind[v, k - 1]
+        f.s_req[v, k] = f.s_req[v, k - 1]
+        f.s_pass[v, k] = f.s_pass[v, k - 1]
+        f.s_earliest[v, k] = f.s_earliest[v, k - 1]
+        f.s_latest[v, k] = f.s_latest[v, k - 1]
+    f.s_node[v, pos] = node
+    f.s_kind[v, pos] = kind
+    f.s_req[v, pos] = req
+    f.s_pass[v, pos] = pas
+    f.s_earliest[v, pos] = earliest
+    f.s_latest[v, pos] = latest
+    f.n_stops[v] = n + 1
+
+
+@njit(cache=True)
+def advance(f, rq, time_to, next_hop_to, v, t):
+    """Bring vehicle ``v`` up to time ``t``: move it node by node, serve the stops it reaches.
+
+    Each reached stop is logged at arrival; its departure is logged when the vehicle leaves
+    (boarding time for a pickup, end of the offline window for a deactivate stop).
+    """
+    while True:
+        n = f.n_stops[v]
+        if n == 0:
+            return
+        node0 = f.s_node[v, 0]
+        if f.loc[v] != node0:
+            if f.t_loc[v] > t:
+                return  # on its way to loc
+            nh = next_hop_to[node0, f.loc[v]]
+            f.t_loc[v] += tt(time_to, f.loc[v], node0) - tt(time_to, nh, node0)
+            f.loc[v] = nh
+            continue
+        kind = f.s_kind[v, 0]
+        req = f.s_req[v, 0]
+        if f.arrived[v] == 0:
+            if f.t_loc[v] > t:
+                return  # still driving the last edge into the stop
+            f.arrived[v] = 1
+            log_row(f, v, node0, kind, req, f.s_pass[v, 0], f.t_loc[v], np.nan)
+            if kind == K_PICKUP:
+                _set_state(f, v, K_WAIT_STOP)
+            elif kind == K_DROPOFF:
+                f.onboard[v] += f.s_pass[v, 0]
+                rq.drop_time[req] = f.t_loc[v]
+                rq.status[req] = DELIVERED
+                _set_state(f, v, K_DROPOFF)
+            elif kind == K_ROAM:
+                _set_state(f, v, K_IDLE)
+            elif kind == K_DEACTIVATE:
+                _set_state(f, v, K_DEACTIVATE)
+        dep = max(f.t_loc[v], f.s_earliest[v, 0])
+        if dep > t:
+            return  # holding: waiting for a rider, or offline
+        if kind == K_PICKUP:
+            f.onboard[v] += f.s_pass[v, 0]
+            rq.board_time[req] = dep
+            rq.status[req] = ONBOARD
+            _set_state(f, v, K_PICKUP)
+        elif kind == K_DEACTIVATE:
+            f.active[v] = 1
+            _set_state(f, v, K_IDLE)
+        pop_stop(f, v)
+        f.arrived[v] = 0
+        f.t_loc[v] = dep
+        if f.n_stops[v] > 0:
+            f.log_dep[f.last_log[v]] = dep  # an idle vehicle's departure is set when it next leaves
+
+
+@njit(cache=True)
+def advance_all(f, rq, time_to, next_hop_to, t):
+    for v in range(f.cap.shape[0]):
+        advance(f, rq, time_to, next_hop_to, v, t)
+
+
+@njit(cache=True)
+def depart(f, v, t_now):
+    """The vehicle's plan changes at ``loc``: log a waypoint, or set its departure if it had not left.
+
+    Returns the time the vehicle leaves ``loc`` on its new plan.
+    """
+    last = f.last_log[v]
+    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
+    if f.log_node[last] == f.loc[v]:
+        t_dep = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
+        f.log_dep[last] = t_dep
+        f.t_loc[v] = t_dep
+        return t_dep
+    log_row(f, v, f.loc[v], K_WAYPOINT, -1, 0, f.t_loc[v], f.t_loc[v])
+    return f.t_loc[v]
+
+
+@njit(cache=True)
+def assign_roam(f, v, node, t_now):
+    """Send idle vehicle ``v`` to ``node`` (a rebalancing stop)."""
+    depart(f, v, t_now)
+    insert_stop(f, v, 0, node, K_ROAM, -1, 0, -np.inf, np.inf)
+    _set_state(f, v, K_ROAM)
+
+
+@njit(cache=True)
+def assign_deactivate(f, v, until_s, t_now):
+    """Take ``v`` offline: it stops accepting now, finishes its stops, then holds until ``until_s``."""
+    f.active[v] = 0
+    n = f.n_stops[v]
+    if n == 0:
+        node = f.loc[v]
+        depart(f, v, t_now)
+    else:
+        node = f.s_node[v, n - 1]
+    insert_stop(f, v, f.n_stops[v], node, K_DEACTIVATE, -1, 0, until_s, np.inf)
+
+
+@njit(cache=True)
+def finish(f, rq, time_to, next_hop_to):
+    """Run every vehicle to the end of its stop list (after the last request)."""
+    advance_all(f, rq, time_to, next_hop_to, np.inf)

@@ -1,0 +1,312 @@
+"""The insertion heuristic: the cheapest way to add one request to one vehicle's stop list.
+
+STaRS/STaRS+ insert a request's pickup ``P`` and dropoff ``D`` into the stop list ``S`` of a
+vehicle at positions ``i <= j`` (``P`` before original stop ``i``, ``D`` before original stop
+``j``), keeping the order of the existing stops. A candidate is feasible when, along the new
+schedule, no group exceeds the capacity, every pickup boards by its latest boarding time
+(request time + ``T_wait``), every dropoff arrives by its latest arrival (request time + direct
+time + ``T_total``) and, when ``T_extra`` is set, no in-vehicle delay exceeds it. That includes the
+riders already on board or already assigned: their constraints are re-checked with their stops
+shifted. Vehicles hold at a pickup until the rider is there (``ready``), so the schedule is
+``arrival = departure_prev + tt``, ``departure = max(arrival, ready)``.
+
+Cost (paper): ``C = c1 * delta + c2 * t_hold`` with ``delta`` the added driving time and
+``t_hold`` the added holding time over the whole stop list.
+
+Pruning of the ``(i, j)`` search, all exact (they follow from the triangle inequality and from
+times only growing along a schedule): positions before which capacity is already full are
+skipped; once ``P`` misses its deadline at position ``i`` every later ``i`` misses it too; once
+``D`` or an existing stop between ``P`` and ``D`` misses its deadline (or the load between them
+overflows) every later ``j`` does too; and the suffix after ``D`` stops being simulated as soon
+as it is back on the original timetable.
+
+:func:`best_insertion` is the numba kernel; :func:`best_insertion_reference` is its plain-Python
+twin, a brute force over all ``(i, j)`` that rebuilds and re-simulates each candidate route; the
+tests check that both agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .fleet import K_DROPOFF, K_PICKUP, K_ROAM
+from .oracle import tt
+
+INF = np.inf
+
+
+@njit(cache=True)
+def _pickup_time_of(f, v, k, i, j, dep0, newdep_chain, req, board_time, dP):
+    """New boarding time of the rider dropped at original stop ``k`` (for the T_extra check)."""
+    for q in range(k - 1, -1, -1):
+        if f.s_req[v, q] == req and f.s_kind[v, q] == K_PICKUP:
+            if q < i:
+                return dep0[q]
+            return newdep_chain[q]
+    return board_time[req]  # already on board
+
+
+@njit(cache=True)
+def best_insertion(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                   max_extra, c1, c2, board_time, direct):
+    """Cheapest feasible insertion of a request into vehicle ``v``.
+
+    Allocates its scratch space; hot loops call :func:`best_insertion_scratch` with a reused one.
+
+    Parameters
+    ----------
+    f : Fleet
+    v : int
+    time_to : float32 (n, n) oracle matrix
+    t_now : float, s
+        Decision time (request time + computation delay).
+    o, d : int
+        Pickup and dropoff nodes.
+    ready_p : float, s
+        When the rider can board at ``o``.
+    latest_p, latest_d : float, s
+        Latest boarding time at ``o``, latest arrival at ``d``.
+    direct_od : float, s
+        Direct travel time of the request (for ``max_extra``).
+    p : int
+        Group size.
+    max_extra : float, s
+        In-vehicle delay limit (``inf`` for none).
+    c1, c2 : float
+        Weights of added driving time and added hold time.
+    board_time, direct : float64 arrays
+        Per request: boarding time (NaN if not yet) and direct time, for re-checking ``max_extra``.
+
+    Returns
+    -------
+    (cost, i, j, t_board) : (float, int, int, float)
+        ``cost = inf`` and ``i = j = -1`` when no insertion is feasible.
+    """
+    return best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                                  max_extra, c1, c2, board_time, direct, np.empty((6, f.s_node.shape[1] + 1)))
+
+
+@njit(cache=True)
+def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                           max_extra, c1, c2, board_time, direct, scratch):
+    """:func:`best_insertion` with caller-provided scratch space, float64 ``(6, S + 1)``."""
+    n = f.n_stops[v]
+    if n > 0 and f.s_kind[v, 0] == K_ROAM:
+        n = 0  # a rebalancing trip is dropped when a request comes
+    if n + 2 > f.s_node.shape[1]:
+        return INF, -1, -1, INF
+    cap = f.cap[v]
+    loc = f.loc[v]
+    t0 = max(f.t_loc[v], t_now) if n == 0 else f.t_loc[v]
+    imin = 1 if (n > 0 and f.arrived[v] == 1) else 0
+    check_extra = max_extra < INF
+    if n == 0:
+        # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
+        if f.onboard[v] + p > cap:
+            return INF, -1, -1, INF
+        leg = tt(time_to, loc, o)
+        aP = t0 + leg
+        dP = max(aP, ready_p)
+        legd = tt(time_to, o, d)
+        aD = dP + legd
+        if dP > latest_p or aD > latest_d or (check_extra and aD - dP - direct_od > max_extra):
+            return INF, -1, -1, INF
+        return c1 * (leg + legd) + c2 * (dP - aP), 0, 0, dP
+
+    arr0 = scratch[0]
+    dep0 = scratch[1]
+    load0 = scratch[2]  # integer loads, exact in float64
+    cdrive0 = scratch[3]
+    chold0 = scratch[4]
+    newdep = scratch[5]
+    prev = loc
+    t = t0
+    load = f.onboard[v]
+    drive = 0.0
+    hold = 0.0
+    for k in range(n):
+        node = f.s_node[v, k]
+        leg = tt(time_to, prev, node)
+        a = t + leg
+        dd = max(a, f.s_earliest[v, k])
+        drive += leg
+        hold += dd - a
+        load += f.s_pass[v, k]
+        arr0[k] = a
+        dep0[k] = dd
+        load0[k] = load
+        cdrive0[k] = drive
+        chold0[k] = hold
+        prev = node
+        t = dd
+    drive_old = drive
+    hold_old = hold
+
+    best = INF
+    bi = -1
+    bj = -1
+    bboard = INF
+    for i in range(imin, n + 1):
+        if i == 0:
+            pn, pt, pl, pdrive, phold = loc, t0, f.onboard[v], 0.0, 0.0
+        else:
+            pn, pt, pl, pdrive, phold = f.s_node[v, i - 1], dep0[i - 1], load0[i - 1], cdrive0[i - 1], chold0[i - 1]
+        if pl + p > cap:
+            continue
+        leg = tt(time_to, pn, o)
+        aP = pt + leg
+        dP = max(aP, ready_p)
+        if dP > latest_p:
+            break  # a later pickup position only arrives later
+        # chain = P followed by original stops i..j-1, the new rider on board
+        cn = o
+        ct = dP
+        cl = pl + p
+        cdrive = pdrive + leg
+        chold = phold + (dP - aP)
+        for j in range(i, n + 1):
+            legd = tt(time_to, cn, d)
+            aD = ct + legd
+            if aD > latest_d:
+                break  # dropping off later only arrives later
+            if check_extra and aD - dP - direct_od > max_extra:
+                break
+            # suffix: original stops j..n-1 after D, the new rider gone
+            feasible = True
+            sn = d
+            st = aD
+            sdrive = 0.0
+            shold = 0.0
+            for k in range(j, n):
+                node = f.s_node[v, k]
+                lg = tt(time_to, sn, node)
+                a = st + lg
+                dd = max(a, f.s_earliest[v, k])
+                if dd <= dep0[k]:
+                    # back on the original timetable: the rest is unchanged (and was feasible)
+                    sdrive += lg + (drive_old - cdrive0[k])
+                    shold += (dd - a) + (hold_old - chold0[k])
+                    sn = -1
+                    break
+                kind = f.s_kind[v, k]
+                if kind == K_PICKUP and dd > f.s_latest[v, k]:
+                    feasible = False
+                    break
+                if kind == K_DROPOFF:
+                    if a > f.s_latest[v, k]:
+                        feasible = False
+                        break
+                    if check_extra:
+                        rq = f.s_req[v, k]
+                        pk = _pickup_time_of(f, v, k, i, j, dep0, newdep, rq, board_time, dP)
+                        if a - pk - direct[rq] > max_extra:
+                            feasible = False
+                            break
+                newdep[k] = dd
+                sdrive += lg
+                shold += dd - a
+                sn = node
+                st = dd
+            if feasible:
+                cost = c1 * (cdrive + legd + sdrive - drive_old) + c2 * (chold + shold - hold_old)
+                if cost < best:
+                    best = cost
+                    bi = i
+                    bj = j
+                    bboard = dP
+            if j == n:
+                break
+            # extend the chain by original stop j (it now happens with the new rider on board)
+            node = f.s_node[v, j]
+            lg = tt(time_to, cn, node)
+            a = ct + lg
+            dd = max(a, f.s_earliest[v, j])
+            kind = f.s_kind[v, j]
+            cl += f.s_pass[v, j]
+            if cl > cap:
+                break  # the load between P and D overflows for every later j
+            if kind == K_PICKUP and dd > f.s_latest[v, j]:
+                break
+            if kind == K_DROPOFF:
+                if a > f.s_latest[v, j]:
+                    break
+                if check_extra:
+                    rq = f.s_req[v, j]
+                    pk = _pickup_time_of(f, v, j, i, j, dep0, newdep, rq, board_time, dP)
+                    if a - pk - direct[rq] > max_extra:
+                        break
+            newdep[j] = dd
+            cdrive += lg
+            chold += dd - a
+            cn = node
+            ct = dd
+    return best, bi, bj, bboard
+
+
+# ----------------------------------------------------------------------------------------------
+# Plain-Python reference (brute force; the tests compare it with the kernel)
+
+
+def _simulate(route, start_node, t0, onboard, cap, time_to, board_time, direct, max_extra):
+    """Simulate a stop list; return (drive, hold, board_times) or None if infeasible.
+
+    ``route`` items: (node, kind, req, passengers, earliest, latest); req -1 marks the new request.
+    """
+    node, t, load = start_node, t0, onboard
+    drive = hold = 0.0
+    boarded: dict[int, float] = {}
+    for nd, kind, req, pas, earliest, latest in route:
+        leg = float(time_to[nd, node])
+        a = t + leg
+        dd = max(a, earliest)
+        load += pas
+        if load > cap:
+            return None
+        if kind == K_PICKUP:
+            if dd > latest:
+                return None
+            boarded[req] = dd
+        elif kind == K_DROPOFF:
+            if a > latest:
+                return None
+            if max_extra < math.inf:
+                pk = boarded.get(req, board_time[req] if req >= 0 else math.nan)
+                if a - pk - direct[req] > max_extra:
+                    return None
+        drive += leg
+        hold += dd - a
+        node, t = nd, dd
+    return drive, hold, boarded
+
+
+def best_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                             max_extra, c1, c2, board_time, direct):
+    """Brute-force twin of :func:`best_insertion` (same arguments, same result)."""
+    n = int(f.n_stops[v])
+    if n > 0 and f.s_kind[v, 0] == K_ROAM:
+        n = 0
+    if n + 2 > f.s_node.shape[1]:
+        return math.inf, -1, -1, math.inf
+    stops = [(int(f.s_node[v, k]), int(f.s_kind[v, k]), int(f.s_req[v, k]), int(f.s_pass[v, k]),
+              float(f.s_earliest[v, k]), float(f.s_latest[v, k])) for k in range(n)]
+    t0 = max(float(f.t_loc[v]), t_now) if n == 0 else float(f.t_loc[v])
+    imin = 1 if (n > 0 and f.arrived[v] == 1) else 0
+    start = (int(f.loc[v]), t0, int(f.onboard[v]), int(f.cap[v]), time_to, board_time)
+    direct_ext = np.append(np.asarray(direct, dtype=np.float64), direct_od)  # index -1: new request
+    old = _simulate(stops, *start, direct_ext, max_extra)
+    drive_old, hold_old = (old[0], old[1]) if old else (0.0, 0.0)
+    best = (math.inf, -1, -1, math.inf)
+    for i in range(imin, n + 1):
+        for j in range(i, n + 1):
+            route = stops[:i] + [(o, K_PICKUP, -1, p, ready_p, latest_p)] + stops[i:j] \
+                + [(d, K_DROPOFF, -1, -p, -math.inf, latest_d)] + stops[j:]
+            res = _simulate(route, *start, direct_ext, max_extra)
+            if res is None:
+                continue
+            cost = c1 * (res[0] - drive_old) + c2 * (res[1] - hold_old)
+            if cost < best[0]:
+                best = (cost, i, j, res[2][-1])
+    return best

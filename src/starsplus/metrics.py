@@ -1,0 +1,71 @@
+"""The paper's metrics (Table 'Notations'), computed from a run directory's tables alone.
+
+Definitions (all means are over *served* requests unless said otherwise):
+
+* ``service_rate_pct``: served requests / requests, in percent.
+* ``t_wait_s``: pickup (boarding) time - request time; includes the computation delay C_run.
+* ``t_extra_s``: in-vehicle delay, (dropoff time - pickup time) - direct travel time.
+* ``t_total_s``: total delay, t_wait + t_extra = dropoff time - request time - direct time.
+* ``vmt_mi``: miles driven per vehicle over the whole simulation (all vehicles, empty miles too).
+* ``occ``: mean passengers on board per occupied mile (passenger-miles / occupied vehicle-miles);
+  ``occ_all`` divides by all vehicle miles instead.
+* ``bph``: boardings per vehicle-hour, served requests / fleet size / horizon hours.
+* ``w_pick_m``, ``w_drop_m``, ``w_total_m``: mean walks to the pickup and from the dropoff (0 in RP).
+* ``d_hold_s``: mean time a vehicle spent holding at pickups for riders, per vehicle.
+* ``t_exe_s``: wall-clock time of the simulation loop; it is kept in ``run.json`` (``timings_s``),
+  not in ``metrics.json``, so that ``metrics.json`` is byte-identical across reruns.
+Each delay also has its distribution: ``<name>_p50``, ``_p90``, ``_p99``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .geo import METRES_PER_MILE
+
+
+def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
+    values = np.asarray(values, dtype=np.float64)
+    out[prefix] = float(values.mean()) if values.size else None
+    for q in (50, 90, 99):
+        out[f"{prefix}_p{q}"] = float(np.percentile(values, q)) if values.size else None
+
+
+def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.DataFrame | None,
+                    horizon_s: float, t_exe_s: float | None = None) -> dict:
+    """Metrics of one run from its ``requests``, ``vehicles`` (and ``stops``) tables."""
+    served = requests[requests["status"] == "served"]
+    n = len(requests)
+    out: dict = {"n_requests": n, "n_served": len(served), "n_rejected": n - len(served)}
+    out["service_rate_pct"] = 100.0 * len(served) / n if n else 0.0
+    _dist("t_wait_s", served["wait_s"].to_numpy(), out)
+    _dist("t_extra_s", served["extra_s"].to_numpy(), out)
+    _dist("t_total_s", served["total_delay_s"].to_numpy(), out)
+    _dist("w_pick_m", served["walk_pickup_m"].to_numpy(), out)
+    _dist("w_drop_m", served["walk_dropoff_m"].to_numpy(), out)
+    _dist("w_total_m", (served["walk_pickup_m"] + served["walk_dropoff_m"]).to_numpy(), out)
+    fleet = len(vehicles)
+    dist = float(vehicles["distance_m"].sum())
+    occ_m = float(vehicles["distance_occupied_m"].sum())
+    pax_m = float(vehicles["passenger_distance_m"].sum())
+    out["vmt_mi"] = dist / METRES_PER_MILE / fleet if fleet else 0.0
+    out["vmt_total_mi"] = dist / METRES_PER_MILE
+    out["vmt_empty_mi"] = float(vehicles["distance_empty_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
+    out["vmt_rebalance_mi"] = float(vehicles["distance_rebalance_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
+    out["occ"] = pax_m / occ_m if occ_m > 0 else 0.0
+    out["occ_all"] = pax_m / dist if dist > 0 else 0.0
+    out["d_hold_s"] = float(vehicles["hold_s"].mean()) if fleet else 0.0
+    out["horizon_h"] = horizon_s / 3600.0
+    out["bph"] = len(served) / fleet / (horizon_s / 3600.0) if fleet and horizon_s > 0 else 0.0
+    if t_exe_s is not None:
+        out["t_exe_s"] = t_exe_s
+    reasons = requests.loc[requests["status"] != "served", "reject_reason"].value_counts()
+    out["rejected_by_reason"] = {str(k): int(v) for k, v in sorted(reasons.items())}
+    return out
+
+
+COLUMNS = [("service_rate_pct", "Service rate (%)", 2), ("t_wait_s", "t_wait (s)", 1),
+           ("t_extra_s", "t_extra (s)", 1), ("t_total_s", "t_total (s)", 1), ("w_pick_m", "w_pick (m)", 1),
+           ("w_drop_m", "w_drop (m)", 1), ("vmt_mi", "VMT per vehicle (mi)", 2), ("occ", "occupancy", 2),
+           ("bph", "BPH", 2), ("t_exe_s", "t_exe (s)", 2)]

@@ -1,0 +1,137 @@
+"""One run, end to end: config -> network -> oracle -> demand -> simulate -> run directory."""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import __version__
+from .config import ScenarioConfig
+from .data import resolve_path
+from .demand import load_demand
+from .errors import StarsError
+from .network import load_network
+from .oracle import build_oracle
+from .output import file_sha256, write_run
+from .simulate import STAT_NAMES, simulate
+from .synthetic import gravity_demand, manhattan_grid
+from .types import Network, Requests
+
+
+def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
+    p = resolve_path(value, base=base, data=cfg.data_dir)
+    if not p.exists():
+        raise StarsError(f"file or folder not found: {p}", source=key)
+    return p
+
+
+def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
+    """The network and the requests of a scenario, with the input files used."""
+    files: list[Path] = []
+    nc, dc = cfg.network, cfg.demand
+    if nc.format == "synthetic":
+        net = manhattan_grid(n_avenues=nc.n_avenues, n_streets=nc.n_streets, seed=cfg.seed, speed_mph=nc.speed_mph)
+    else:
+        p = _path(nc.path, base, cfg, "network.path")
+        files.append(p)
+        net = load_network(p, nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day, hour=nc.hour)
+    if dc.format == "synthetic":
+        req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
+                             passengers=dc.passengers)
+        return net, req, files
+    p = _path(dc.path, base, cfg, "demand.path")
+    files.append(p)
+    window = {"start": dc.start, "end": dc.end}
+    snap = {"max_snap_m": dc.max_snap_m}
+    if dc.format == "tlc":
+        opts = dict(window, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
+                    max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
+    elif dc.format == "nodes":
+        nodes = _path(dc.nodes, base, cfg, "demand.nodes")
+        files.append(nodes)
+        opts = dict(window, **snap, nodes_path=nodes, time_unit=dc.time_unit, time_jitter_s=dc.time_jitter_s,
+                    seed=cfg.seed)
+    else:
+        opts = dict(window, passengers=dc.passengers)
+    req = load_demand(p, dc.format, net, **opts)
+    if dc.format == "nodes" and dc.passengers == "file":
+        raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
+    return net, req, files
+
+
+def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
+    """Length of the demand window (for BPH): the window when given, else whole hours covered."""
+    if cfg.demand.format == "synthetic":
+        return float(cfg.demand.duration_s)
+    last = float(req.request_time_s[-1]) if len(req) else 0.0
+    info = req.cleaning.get("window_s") if isinstance(req.cleaning, dict) else None
+    if info:
+        return float(info)
+    return max(3600.0, math.ceil((last + 1e-9) / 3600.0) * 3600.0)
+
+
+def _hashes(files: list[Path]) -> dict[str, str]:
+    out = {}
+    for p in files:
+        targets = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+        for q in targets:
+            out[str(q)] = file_sha256(q)
+    return out
+
+
+def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = None,
+                 progress: Callable[[int, int, float], None] | None = None,
+                 log: Callable[[str], None] | None = None) -> tuple[dict, Path]:
+    """Run a scenario and write its run directory; returns (metrics, run directory)."""
+    say = log or (lambda _msg: None)
+    t0 = time.perf_counter()
+    out = Path(out_dir) if out_dir is not None else resolve_path(cfg.output.dir, base=Path.cwd())
+    net, req, files = load_inputs(cfg, base)
+    t_load = time.perf_counter()
+    say(f"network {net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges "
+        f"({net.dropped_nodes:,} nodes outside the largest strongly connected component dropped)")
+    say(f"demand: {len(req):,} requests kept of {req.cleaning.get('input_rows', len(req)):,} rows")
+    if len(req) == 0:
+        raise StarsError("no requests to simulate", source="demand")
+    if cfg.fleet.size > net.n_nodes * 50:
+        raise StarsError(f"fleet of {cfg.fleet.size:,} vehicles is larger than the network can hold "
+                         f"({net.n_nodes:,} nodes, at most 50 vehicles per node)", source="fleet.size")
+    oracle = build_oracle(net, cache=cfg.network.cache_dir, max_memory_gb=cfg.network.max_memory_gb)
+    t_oracle = time.perf_counter()
+    say(f"oracle: full matrix, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
+                                                                  f"computed in {oracle.build_s:.1f} s"))
+    sim = simulate(cfg, net, oracle, req, progress)
+    t_sim = time.perf_counter()
+    run_info = {
+        "starsplus_version": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "config": cfg.model_dump(mode="json"),
+        "resolved": {"max_wait_s": cfg.constraints.max_wait_s, "max_total_delay_s": cfg.constraints.max_total_delay_s,
+                     "max_walk_m": cfg.constraints.max_walk_m, "walk_speed_mps": cfg.constraints.walk_speed_mps,
+                     "compute_delay_s": cfg.constraints.compute_delay_s, "seed": cfg.seed,
+                     "fleet_seed": cfg.fleet_seed, "speed_mph": cfg.network.speed_mph,
+                     "vmax_bound_mps": float(sim.params[4])},
+        "horizon_s": horizon_seconds(cfg, req),
+        "start_datetime": req.start_datetime,
+        "input_files": _hashes(files),
+        "network": {"name": net.name, "nodes": net.n_nodes, "edges": net.n_edges,
+                    "dropped_nodes": net.dropped_nodes, "oracle_key": oracle.key, "info": net.info},
+        "demand": {"requests": len(req), "cleaning": req.cleaning},
+        "dispatch_stats": {k: int(v) for k, v in zip(STAT_NAMES, sim.stats)},
+        "rebalancing_trips": sim.rebalanced,
+        "timings_s": {"load": t_load - t0, "oracle": t_oracle - t_load, **sim.timings},
+    }
+    metrics = write_run(out, sim, net, req, run_info)
+    t_end = time.perf_counter()
+    run_info["timings_s"].update({"output": t_end - t_sim, "total": t_end - t0})
+    # run.json is written again with the output time; it is the only file that carries timings
+    import json
+
+    (out / "run.json").write_text(json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n")
+    return metrics, out

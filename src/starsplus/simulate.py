@@ -1,0 +1,134 @@
+"""The simulation loop: time moves in rebalancing intervals of Δ seconds.
+
+For each interval ``[kΔ, (k+1)Δ)``: take vehicles offline whose shift starts; hand the requests
+whose decision time (request time + C_run) falls in the interval to the dispatcher; bring every
+vehicle up to ``(k+1)Δ``; run the rebalancer on what was left unserved; rebuild the candidate
+grid. After the last request every vehicle finishes its stop list. The loop itself knows no
+strategy: dispatchers and rebalancers are plug-ins (:mod:`starsplus.dispatch`,
+:mod:`starsplus.rebalance`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .config import ScenarioConfig
+from .dispatch import make_dispatcher
+from .dispatch.candidates import N_STATS, Grid, build_grid, grid_geometry
+from .dispatch.greedy import N_PARAMS, P_C1, P_C2, P_CRUN, P_MAX_EXTRA, P_VMAX, P_WALK
+from .errors import StarsError
+from .fleet import Fleet, RequestState, advance_all, assign_deactivate, ensure_log_space, finish, new_fleet, new_requests
+from .network import max_speed_mps
+from .oracle import MatrixOracle
+from .rebalance import make_rebalancer
+from .types import Network, Requests
+
+STAT_NAMES = ["requests", "grid_candidates", "within_radius", "within_bound", "insertions_evaluated",
+              "served", "rejected_no_vehicle", "rejected_infeasible"]
+
+
+@dataclass
+class Simulation:
+    """Everything the kernels need, in one place (what dispatchers and rebalancers receive)."""
+
+    fleet: Fleet
+    rq: RequestState
+    time_to: np.ndarray
+    next_hop_to: np.ndarray
+    node_x: np.ndarray
+    node_y: np.ndarray
+    grid: Grid
+    params: np.ndarray
+    stats: np.ndarray
+    cand: np.ndarray
+    initial_node: np.ndarray
+    timings: dict = field(default_factory=dict)
+    rebalanced: int = 0
+
+
+def max_speed_bound(net: Network) -> float:
+    """Largest great-circle speed of any edge (m/s): a sound bound for the pruning radius."""
+    # 0.1% headroom covers the local projection's error against the great circle over a city
+    return max_speed_mps(net) * 1.001 + 1e-9
+
+
+def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
+    """Random but seeded initial nodes (the paper: random intersections)."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF1EE7]))
+    return rng.integers(0, n_nodes, size=size).astype(np.int32)
+
+
+def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: Requests,
+             progress: Callable[[int, int, float], None] | None = None) -> Simulation:
+    """Run the scenario; returns the final state (see :mod:`starsplus.output` for the files)."""
+    t_start = time.perf_counter()
+    if cfg.fleet.size > net.n_nodes * 50:
+        raise StarsError(f"fleet of {cfg.fleet.size} vehicles for a network of {net.n_nodes} nodes "
+                         "is implausible (more than 50 per node)", source="fleet.size")
+    c = cfg.constraints
+    time_to, next_hop_to = oracle.time_to, oracle.next_hop_to
+    direct = time_to[requests.destination, requests.origin].astype(np.float64)
+    rq = new_requests(requests.request_time_s, requests.origin, requests.destination, requests.passengers,
+                      direct, c.max_wait_s, c.max_total_delay_s)
+    initial = initial_positions(net.n_nodes, cfg.fleet.size, cfg.fleet_seed)
+    n_req = len(requests)
+    fleet = new_fleet(np.full(cfg.fleet.size, cfg.fleet.capacity, np.int32), initial, cfg.dispatch.max_stops,
+                      3 * n_req + 4 * cfg.fleet.size)
+    node_x, node_y = net.projected()
+    params = np.zeros(N_PARAMS)
+    params[P_CRUN] = c.compute_delay_s
+    params[P_C1] = cfg.dispatch.cost_drive
+    params[P_C2] = cfg.dispatch.cost_hold
+    params[P_MAX_EXTRA] = math.inf if c.max_extra_s is None else c.max_extra_s
+    params[P_VMAX] = max_speed_bound(net)
+    params[P_WALK] = c.max_walk_m
+    dt = cfg.rebalance.interval_s
+    # cells of about a third of the pruning radius keep the scanned area close to the circle
+    geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
+    sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, Grid(*build_grid(node_x, node_y, initial, geom), geom),
+                     params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial)
+    dispatcher = make_dispatcher(cfg)
+    rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed)
+    decision = rq.time + c.compute_delay_s
+    t_last = float(decision[-1]) if n_req else 0.0
+    n_ticks = int(t_last // dt) + 1
+    bounds = np.searchsorted(decision, np.arange(n_ticks + 1) * dt, side="left")
+    bounds[-1] = n_req
+    shifts = sorted(cfg.fleet.shifts, key=lambda s: s.start_s)
+    shift_rng = np.random.default_rng(np.random.SeedSequence([cfg.fleet_seed, 0x5A1F7]))
+    t_setup = time.perf_counter()
+    t_dispatch = t_advance = t_rebalance = 0.0
+    for k in range(n_ticks):
+        t_lo, t_hi = k * dt, (k + 1) * dt
+        lo, hi = int(bounds[k]), int(bounds[k + 1])
+        sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + 4 * cfg.fleet.size)
+        while shifts and shifts[0].start_s < t_hi:
+            s = shifts.pop(0)
+            for v in shift_rng.permutation(cfg.fleet.size)[: s.vehicles]:
+                assign_deactivate(sim.fleet, int(v), max(s.end_s, t_lo), t_lo)
+        a = time.perf_counter()
+        dispatcher.dispatch_window(sim, lo, hi, t_lo)
+        b = time.perf_counter()
+        advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
+        c_ = time.perf_counter()
+        rebalancer.rebalance(sim, t_hi, lo, hi)
+        sim.grid = Grid(*build_grid(node_x, node_y, sim.fleet.loc, geom), geom)
+        d = time.perf_counter()
+        t_dispatch += b - a
+        t_advance += c_ - b
+        t_rebalance += d - c_
+        if progress is not None:
+            progress(hi, n_req, t_hi)
+    sim.fleet = ensure_log_space(sim.fleet, 4 * cfg.fleet.size)
+    finish(sim.fleet, rq, time_to, next_hop_to)
+    if sim.fleet.counters[1]:
+        raise StarsError(f"internal error: {int(sim.fleet.counters[1])} invalid vehicle state transitions")
+    sim.rebalanced = rebalancer.moved
+    sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
+                   "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}
+    return sim
