@@ -231,41 +231,47 @@ def advance(f, rq, time_to, next_hop_to, v, t):
     Each reached stop is logged at arrival; its departure is logged when the vehicle leaves
     (boarding time for a pickup, end of the offline window for a deactivate stop).
     """
+    n = f.n_stops[v]
+    if n == 0 or f.t_loc[v] > t:
+        return  # idle, or on its way to loc: nothing happens before t (the common case)
+    # Local aliases: each attribute access on the Fleet tuple costs an atomic incref/decref.
+    loc, t_loc, n_stops, arrived = f.loc, f.t_loc, f.n_stops, f.arrived
+    s_node, s_kind, s_req, s_pass, s_earliest = f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest
     while True:
-        n = f.n_stops[v]
+        n = n_stops[v]
         if n == 0:
             return
-        node0 = f.s_node[v, 0]
-        if f.loc[v] != node0:
-            if f.t_loc[v] > t:
+        node0 = s_node[v, 0]
+        if loc[v] != node0:
+            if t_loc[v] > t:
                 return  # on its way to loc
-            nh = next_hop_to[node0, f.loc[v]]
-            f.t_loc[v] += tt(time_to, f.loc[v], node0) - tt(time_to, nh, node0)
-            f.loc[v] = nh
+            nh = next_hop_to[node0, loc[v]]
+            t_loc[v] += tt(time_to, loc[v], node0) - tt(time_to, nh, node0)
+            loc[v] = nh
             continue
-        kind = f.s_kind[v, 0]
-        req = f.s_req[v, 0]
-        if f.arrived[v] == 0:
-            if f.t_loc[v] > t:
+        kind = s_kind[v, 0]
+        req = s_req[v, 0]
+        if arrived[v] == 0:
+            if t_loc[v] > t:
                 return  # still driving the last edge into the stop
-            f.arrived[v] = 1
-            log_row(f, v, node0, kind, req, f.s_pass[v, 0], f.t_loc[v], np.nan)
+            arrived[v] = 1
+            log_row(f, v, node0, kind, req, s_pass[v, 0], t_loc[v], np.nan)
             if kind == K_PICKUP:
                 _set_state(f, v, K_WAIT_STOP)
             elif kind == K_DROPOFF:
-                f.onboard[v] += f.s_pass[v, 0]
-                rq.drop_time[req] = f.t_loc[v]
+                f.onboard[v] += s_pass[v, 0]
+                rq.drop_time[req] = t_loc[v]
                 rq.status[req] = DELIVERED
                 _set_state(f, v, K_DROPOFF)
             elif kind == K_ROAM:
                 _set_state(f, v, K_IDLE)
             elif kind == K_DEACTIVATE:
                 _set_state(f, v, K_DEACTIVATE)
-        dep = max(f.t_loc[v], f.s_earliest[v, 0])
+        dep = max(t_loc[v], s_earliest[v, 0])
         if dep > t:
             return  # holding: waiting for a rider, or offline
         if kind == K_PICKUP:
-            f.onboard[v] += f.s_pass[v, 0]
+            f.onboard[v] += s_pass[v, 0]
             rq.board_time[req] = dep
             rq.status[req] = ONBOARD
             _set_state(f, v, K_PICKUP)
@@ -273,9 +279,9 @@ def advance(f, rq, time_to, next_hop_to, v, t):
             f.active[v] = 1
             _set_state(f, v, K_IDLE)
         pop_stop(f, v)
-        f.arrived[v] = 0
-        f.t_loc[v] = dep
-        if f.n_stops[v] > 0:
+        arrived[v] = 0
+        t_loc[v] = dep
+        if n_stops[v] > 0:
             f.log_dep[f.last_log[v]] = dep  # an idle vehicle's departure is set when it next leaves
 
 

@@ -39,13 +39,16 @@ INF = np.inf
 
 
 @njit(cache=True)
-def _pickup_time_of(f, v, k, i, j, dep0, newdep_chain, req, board_time, dP):
-    """New boarding time of the rider dropped at original stop ``k`` (for the T_extra check)."""
+def _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, req, board_time):
+    """New boarding time of the rider dropped at original stop ``k`` (for the T_extra check).
+
+    ``scratch[1]`` holds the original departures, ``scratch[5]`` the new ones of the chain.
+    """
     for q in range(k - 1, -1, -1):
-        if f.s_req[v, q] == req and f.s_kind[v, q] == K_PICKUP:
+        if s_req_all[v, q] == req and s_kind_all[v, q] == K_PICKUP:
             if q < i:
-                return dep0[q]
-            return newdep_chain[q]
+                return scratch[1, q]
+            return scratch[5, q]
     return board_time[req]  # already on board
 
 
@@ -85,27 +88,33 @@ def best_insertion(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, dire
     (cost, i, j, t_board) : (float, int, int, float)
         ``cost = inf`` and ``i = j = -1`` when no insertion is feasible.
     """
-    return best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
-                                  max_extra, c1, c2, board_time, direct, np.empty((6, f.s_node.shape[1] + 1)))
+    return insertion_core(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind, f.s_req,
+                          f.s_pass, f.s_earliest, f.s_latest, v, time_to, t_now, o, d, ready_p, latest_p, latest_d,
+                          direct_od, p, max_extra, c1, c2, board_time, direct, np.empty((6, f.s_node.shape[1] + 1)))
 
 
 @njit(cache=True)
-def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
-                           max_extra, c1, c2, board_time, direct, scratch):
-    """:func:`best_insertion` with caller-provided scratch space, float64 ``(6, S + 1)``."""
-    n = f.n_stops[v]
-    if n > 0 and f.s_kind[v, 0] == K_ROAM:
+def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node_all, s_kind_all,
+                   s_req_all, s_pass_all, s_earliest_all, s_latest_all, v, time_to, t_now, o, d, ready_p,
+                   latest_p, latest_d, direct_od, p, max_extra, c1, c2, board_time, direct, scratch):
+    """:func:`best_insertion` on the unpacked Fleet arrays, with caller-provided scratch ``(6, S + 1)``.
+
+    The hot loops call this form: in numba every attribute access on a NamedTuple costs an
+    atomic incref/decref pair, which cost more than the insertion itself when done per candidate.
+    """
+    n = n_stops[v]
+    if n > 0 and s_kind_all[v, 0] == K_ROAM:
         n = 0  # a rebalancing trip is dropped when a request comes
-    if n + 2 > f.s_node.shape[1]:
+    if n + 2 > s_node_all.shape[1]:
         return INF, -1, -1, INF
-    cap = f.cap[v]
-    loc = f.loc[v]
-    t0 = max(f.t_loc[v], t_now) if n == 0 else f.t_loc[v]
-    imin = 1 if (n > 0 and f.arrived[v] == 1) else 0
+    cap = cap_all[v]
+    loc = loc_all[v]
+    onboard = onboard_all[v]
+    t0 = max(t_loc_all[v], t_now) if n == 0 else t_loc_all[v]
     check_extra = max_extra < INF
     if n == 0:
         # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
-        if f.onboard[v] + p > cap:
+        if onboard + p > cap:
             return INF, -1, -1, INF
         leg = tt(time_to, loc, o)
         aP = t0 + leg
@@ -115,31 +124,29 @@ def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest
         if dP > latest_p or aD > latest_d or (check_extra and aD - dP - direct_od > max_extra):
             return INF, -1, -1, INF
         return c1 * (leg + legd) + c2 * (dP - aP), 0, 0, dP
+    imin = 1 if arrived_all[v] == 1 else 0
 
-    arr0 = scratch[0]
-    dep0 = scratch[1]
-    load0 = scratch[2]  # integer loads, exact in float64
-    cdrive0 = scratch[3]
-    chold0 = scratch[4]
-    newdep = scratch[5]
+    # The original timetable, in scratch rows (indexed, not sliced: a view costs refcounting):
+    # 0 arrival, 1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding;
+    # row 5 receives the new departures of the stops between P and D.
     prev = loc
     t = t0
-    load = f.onboard[v]
+    load = onboard
     drive = 0.0
     hold = 0.0
     for k in range(n):
-        node = f.s_node[v, k]
+        node = s_node_all[v, k]
         leg = tt(time_to, prev, node)
         a = t + leg
-        dd = max(a, f.s_earliest[v, k])
+        dd = max(a, s_earliest_all[v, k])
         drive += leg
         hold += dd - a
-        load += f.s_pass[v, k]
-        arr0[k] = a
-        dep0[k] = dd
-        load0[k] = load
-        cdrive0[k] = drive
-        chold0[k] = hold
+        load += s_pass_all[v, k]
+        scratch[0, k] = a
+        scratch[1, k] = dd
+        scratch[2, k] = load
+        scratch[3, k] = drive
+        scratch[4, k] = hold
         prev = node
         t = dd
     drive_old = drive
@@ -151,9 +158,10 @@ def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest
     bboard = INF
     for i in range(imin, n + 1):
         if i == 0:
-            pn, pt, pl, pdrive, phold = loc, t0, f.onboard[v], 0.0, 0.0
+            pn, pt, pl, pdrive, phold = loc, t0, onboard, 0.0, 0.0
         else:
-            pn, pt, pl, pdrive, phold = f.s_node[v, i - 1], dep0[i - 1], load0[i - 1], cdrive0[i - 1], chold0[i - 1]
+            pn, pt, pl = s_node_all[v, i - 1], scratch[1, i - 1], scratch[2, i - 1]
+            pdrive, phold = scratch[3, i - 1], scratch[4, i - 1]
         if pl + p > cap:
             continue
         leg = tt(time_to, pn, o)
@@ -181,31 +189,31 @@ def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest
             sdrive = 0.0
             shold = 0.0
             for k in range(j, n):
-                node = f.s_node[v, k]
+                node = s_node_all[v, k]
                 lg = tt(time_to, sn, node)
                 a = st + lg
-                dd = max(a, f.s_earliest[v, k])
-                if dd <= dep0[k]:
+                dd = max(a, s_earliest_all[v, k])
+                if dd <= scratch[1, k]:
                     # back on the original timetable: the rest is unchanged (and was feasible)
-                    sdrive += lg + (drive_old - cdrive0[k])
-                    shold += (dd - a) + (hold_old - chold0[k])
+                    sdrive += lg + (drive_old - scratch[3, k])
+                    shold += (dd - a) + (hold_old - scratch[4, k])
                     sn = -1
                     break
-                kind = f.s_kind[v, k]
-                if kind == K_PICKUP and dd > f.s_latest[v, k]:
+                kind = s_kind_all[v, k]
+                if kind == K_PICKUP and dd > s_latest_all[v, k]:
                     feasible = False
                     break
                 if kind == K_DROPOFF:
-                    if a > f.s_latest[v, k]:
+                    if a > s_latest_all[v, k]:
                         feasible = False
                         break
                     if check_extra:
-                        rq = f.s_req[v, k]
-                        pk = _pickup_time_of(f, v, k, i, j, dep0, newdep, rq, board_time, dP)
+                        rq = s_req_all[v, k]
+                        pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
                         if a - pk - direct[rq] > max_extra:
                             feasible = False
                             break
-                newdep[k] = dd
+                scratch[5, k] = dd
                 sdrive += lg
                 shold += dd - a
                 sn = node
@@ -220,25 +228,25 @@ def best_insertion_scratch(f, v, time_to, t_now, o, d, ready_p, latest_p, latest
             if j == n:
                 break
             # extend the chain by original stop j (it now happens with the new rider on board)
-            node = f.s_node[v, j]
+            node = s_node_all[v, j]
             lg = tt(time_to, cn, node)
             a = ct + lg
-            dd = max(a, f.s_earliest[v, j])
-            kind = f.s_kind[v, j]
-            cl += f.s_pass[v, j]
+            dd = max(a, s_earliest_all[v, j])
+            kind = s_kind_all[v, j]
+            cl += s_pass_all[v, j]
             if cl > cap:
                 break  # the load between P and D overflows for every later j
-            if kind == K_PICKUP and dd > f.s_latest[v, j]:
+            if kind == K_PICKUP and dd > s_latest_all[v, j]:
                 break
             if kind == K_DROPOFF:
-                if a > f.s_latest[v, j]:
+                if a > s_latest_all[v, j]:
                     break
                 if check_extra:
-                    rq = f.s_req[v, j]
-                    pk = _pickup_time_of(f, v, j, i, j, dep0, newdep, rq, board_time, dP)
+                    rq = s_req_all[v, j]
+                    pk = _pickup_time_of(s_req_all, s_kind_all, v, j, i, scratch, rq, board_time)
                     if a - pk - direct[rq] > max_extra:
                         break
-            newdep[j] = dd
+            scratch[5, j] = dd
             cdrive += lg
             chold += dd - a
             cn = node

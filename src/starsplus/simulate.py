@@ -29,7 +29,7 @@ from .rebalance import make_rebalancer
 from .types import Network, Requests
 
 STAT_NAMES = ["requests", "grid_candidates", "within_radius", "within_bound", "insertions_evaluated",
-              "served", "rejected_no_vehicle", "rejected_infeasible"]
+              "served", "rejected_no_vehicle", "rejected_infeasible", "state_updates"]
 
 
 @dataclass
@@ -71,6 +71,9 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
         raise StarsError(f"fleet of {cfg.fleet.size} vehicles for a network of {net.n_nodes} nodes "
                          "is implausible (more than 50 per node)", source="fleet.size")
     c = cfg.constraints
+    if c.max_walk_m > 0:
+        raise StarsError("meeting points (max_walk_m > 0, RPMP) are not implemented yet; use max_walk_m = 0 (RP)",
+                         source="constraints.max_walk_m")
     time_to, next_hop_to = oracle.time_to, oracle.next_hop_to
     direct = time_to[requests.destination, requests.origin].astype(np.float64)
     rq = new_requests(requests.request_time_s, requests.origin, requests.destination, requests.passengers,

@@ -21,8 +21,8 @@ from ..oracle import tt
 from ..fleet import advance, K_ROAM
 
 # stats counters (int64 array), reported in run.json
-ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE = range(8)
-N_STATS = 8
+ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE, ST_UPDATED = range(9)
+N_STATS = 9
 
 
 class Grid(NamedTuple):
@@ -64,25 +64,23 @@ def build_grid(node_x, node_y, loc, geom):
     return start, items
 
 
-@njit(cache=True)
-def _consider(f, rq, time_to, next_hop_to, v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, out, cnt,
-              stats, prune):
-    if f.active[v] == 0:
-        return cnt
+@njit(cache=True, inline="always")
+def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc, n_stops,
+               s_kind):
+    """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate."""
+    if active[v] == 0:
+        return 0
+    lv = loc[v]
     if prune:
-        dx = node_x[f.loc[v]] - ox
-        dy = node_y[f.loc[v]] - oy
+        dx = node_x[lv] - ox
+        dy = node_y[lv] - oy
         if dx * dx + dy * dy > r2:
-            return cnt
-    stats[ST_RADIUS] += 1
-    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
-    t_start = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
-    if t_start + tt(time_to, f.loc[v], o) > latest_p:
-        return cnt  # lower bound: even driving straight there is too late
-    advance(f, rq, time_to, next_hop_to, v, t_now)
-    stats[ST_BOUND] += 1
-    out[cnt] = v
-    return cnt + 1
+            return 0
+    idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
+    t_start = max(t_loc[v], t_now) if idle else t_loc[v]
+    if t_start + tt(time_to, lv, o) > latest_p:
+        return 1  # lower bound: even driving straight there is too late
+    return 2
 
 
 @njit(cache=True)
@@ -92,28 +90,48 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
 
     ``walk_m`` widens the radius for meeting points (a rider may walk towards the vehicle).
     """
-    cnt = 0
     ox = node_x[o]
     oy = node_y[o]
     radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
     r2 = radius * radius
-    if not prune:
-        for v in range(f.cap.shape[0]):
-            stats[ST_GRID] += 1
-            cnt = _consider(f, rq, time_to, next_hop_to, v, o, t_now, latest_p, ox, oy, r2, node_x, node_y,
-                            out, cnt, stats, False)
-        return cnt
-    x0, y0, cell = geom[0], geom[1], geom[2]
-    nx, ny = int(geom[3]), int(geom[4])
-    cx0 = max(int((ox - radius - x0) / cell), 0)
-    cx1 = min(int((ox + radius - x0) / cell), nx - 1)
-    cy0 = max(int((oy - radius - y0) / cell), 0)
-    cy1 = min(int((oy + radius - y0) / cell), ny - 1)
-    for cy in range(cy0, cy1 + 1):
-        for cx in range(cx0, cx1 + 1):
-            c = cy * nx + cx
-            for k in range(g_start[c], g_start[c + 1]):
-                stats[ST_GRID] += 1
-                cnt = _consider(f, rq, time_to, next_hop_to, g_items[k], o, t_now, latest_p, ox, oy, r2,
-                                node_x, node_y, out, cnt, stats, True)
-    return cnt
+    # The Fleet arrays are unpacked once: in numba, attribute access on a NamedTuple and passing
+    # one to a call cost atomic refcount operations, too many to pay per vehicle.
+    active, loc, t_loc, n_stops, s_kind = f.active, f.loc, f.t_loc, f.n_stops, f.s_kind
+    cnt = 0
+    if prune:
+        x0, y0, cell = geom[0], geom[1], geom[2]
+        nx, ny = int(geom[3]), int(geom[4])
+        cx0 = max(int((ox - radius - x0) / cell), 0)
+        cx1 = min(int((ox + radius - x0) / cell), nx - 1)
+        cy0 = max(int((oy - radius - y0) / cell), 0)
+        cy1 = min(int((oy + radius - y0) / cell), ny - 1)
+        for cy in range(cy0, cy1 + 1):
+            for k in range(g_start[cy * nx + cx0], g_start[cy * nx + cx1 + 1]):
+                out[cnt] = g_items[k]
+                cnt += 1
+    else:
+        for v in range(loc.shape[0]):
+            out[v] = v
+        cnt = loc.shape[0]
+    stats[ST_GRID] += cnt
+    kept = 0
+    n_radius = 0
+    for k in range(cnt):
+        v = out[k]
+        res = _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc,
+                         n_stops, s_kind)
+        if res == 0:
+            continue
+        n_radius += 1
+        if res == 1:
+            continue
+        out[kept] = v
+        kept += 1
+    stats[ST_RADIUS] += n_radius
+    stats[ST_BOUND] += kept
+    for k in range(kept):
+        v = out[k]
+        if n_stops[v] > 0 and t_loc[v] <= t_now:
+            advance(f, rq, time_to, next_hop_to, v, t_now)  # only when something happened since
+            stats[ST_UPDATED] += 1
+    return kept

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from ..fleet import ASSIGNED, K_DROPOFF, K_PICKUP, K_ROAM, REJECTED, depart, insert_stop, pop_stop
-from ..insertion import best_insertion_scratch
+from ..insertion import insertion_core
 from ..types import RejectReason
 from .candidates import ST_EVALUATED, ST_INFEASIBLE, ST_NO_RANGE, ST_REQUESTS, ST_SERVED, find_candidates
 
@@ -55,24 +55,32 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                            params[P_VMAX], params[P_WALK])
     max_cap = f.cap.max()
     scratch = np.empty((6, f.s_node.shape[1] + 1))
+    # unpacked once: attribute access on a NamedTuple inside the loops costs atomic refcounting
+    cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
+    s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
+                                                            f.s_latest)
+    board_time, direct, ready, lat_p, lat_d, pas = rq.board_time, rq.direct, rq.ready, rq.latest_pickup, \
+        rq.latest_dropoff, rq.pas
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
-        if rq.pas[r] > max_cap:
+        p = pas[r]
+        if p > max_cap:
             reject(rq, r, R_CAPACITY)
             continue
         t_now = rq.time[r] + crun
         o = rq.pickup_node[r]
         d = rq.dropoff_node[r]
+        ready_r, lp, ld, direct_r = ready[r], lat_p[r], lat_d[r], direct[r]
         cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                              rq.latest_pickup[r], t_grid, vmax, walk, cand, stats, prune)
+                              lp, t_grid, vmax, walk, cand, stats, prune)
         best = np.inf
         bv, bi, bj = -1, -1, -1
         for k in range(cnt):
             v = cand[k]
             stats[ST_EVALUATED] += 1
-            cost, i, j, _ = best_insertion_scratch(f, v, time_to, t_now, o, d, rq.ready[r], rq.latest_pickup[r],
-                                                   rq.latest_dropoff[r], rq.direct[r], rq.pas[r], max_extra, c1,
-                                                   c2, rq.board_time, rq.direct, scratch)
+            cost, i, j, _ = insertion_core(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                           s_earliest, s_latest, v, time_to, t_now, o, d, ready_r, lp, ld,
+                                           direct_r, p, max_extra, c1, c2, board_time, direct, scratch)
             if cost < best or (cost == best and bv >= 0 and v < bv):
                 best, bv, bi, bj = cost, v, i, j
         if bv >= 0:

@@ -1,0 +1,26 @@
+# One command each: `make demo` installs and runs the default scenario, `make test` installs and tests.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+.PHONY: install demo test manhattan bench
+install: $(STAMP)
+
+demo: $(STAMP)  ## the embedded default scenario (synthetic city), run directory in runs/default
+	$(VENV)/bin/starsplus run
+
+test: $(STAMP)  ## the whole test suite (real-data tests skip when ../shared/data is absent)
+	$(PY) -m pytest -q -ra
+
+manhattan: $(STAMP)  ## the real Manhattan Sunday, then its audit
+	$(VENV)/bin/starsplus run examples/manhattan_sunday.toml --out runs/manhattan-sunday
+	$(VENV)/bin/starsplus audit runs/manhattan-sunday
+
+bench: $(STAMP)  ## the end-to-end benchmark of docs/benchmarks.md
+	$(PY) benchmarks/bench_core.py
