@@ -71,7 +71,7 @@ VEHICLE_COLUMNS = ("vehicle_id", "capacity", "initial_node", "distance_m", "dist
                    "distance_rebalance_m", "passenger_distance_m", "hold_s", "served_requests")
 NODE_COLUMNS = ("node_id",)
 EDGE_COLUMNS = ("source", "target", "length_m", "travel_time_s")
-STOP_KINDS = ("start", "pickup", "dropoff", "rebalance", "waypoint", "deactivate")
+STOP_KINDS = ("start", "pickup", "dropoff", "rebalance", "waypoint", "deactivate", "idle")
 
 
 # --------------------------------------------------------------------------------------------

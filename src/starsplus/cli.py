@@ -32,7 +32,7 @@ def _config_reference() -> str:
 
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="STaRS+ ride-pooling fleet simulator.",
-                  pretty_exceptions_enable=False)
+                  pretty_exceptions_enable=False, rich_markup_mode=None)
 console = Console(stderr=True)
 out_console = Console()
 

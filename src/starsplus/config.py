@@ -174,9 +174,11 @@ def parse_config(data: dict[str, Any], source: str = "config") -> ScenarioConfig
     try:
         return ScenarioConfig.model_validate(data)
     except ValidationError as exc:
-        errs = exc.errors()
-        more = f" (and {len(errs) - 1} more)" if len(errs) > 1 else ""
-        raise StarsError(_format_error(errs[0]) + more, source=source) from None
+        # unknown keys first: a typo often also makes a required key look missing
+        errs = sorted(exc.errors(), key=lambda e: e.get("type") != "extra_forbidden")
+        msg = "; ".join(_format_error(e) for e in errs[:3])
+        more = f" (and {len(errs) - 3} more)" if len(errs) > 3 else ""
+        raise StarsError(msg + more, source=source) from None
 
 
 def apply_override(data: dict[str, Any], assignment: str) -> None:

@@ -79,7 +79,7 @@ class Fleet(NamedTuple):
     log_kind: np.ndarray  # int8 (L,)
     log_req: np.ndarray  # int32 (L,)
     log_pass: np.ndarray  # int32 (L,)
-    counters: np.ndarray  # int64 (4,): [log rows used, state-machine errors, -, -]
+    counters: np.ndarray  # int64 (4,): [log rows used, state-machine errors, log overflows, -]
 
 
 class RequestState(NamedTuple):
@@ -181,6 +181,9 @@ def _set_state(f, v, stop_input):
 def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
     """Append a row to the stop log and make it the vehicle's latest."""
     k = f.counters[0]
+    if k >= f.log_veh.shape[0]:
+        f.counters[2] += 1  # never silently write past the log; the simulation raises on this
+        return
     f.log_veh[k] = v
     f.log_node[k] = node
     f.log_kind[k] = kind
@@ -222,6 +225,14 @@ def insert_stop(f, v, pos, node, kind, req, pas, earliest, latest):
     f.s_earliest[v, pos] = earliest
     f.s_latest[v, pos] = latest
     f.n_stops[v] = n + 1
+
+
+@njit(cache=True)
+def _pending_deactivate(s_kind, v, n):
+    for k in range(n):
+        if s_kind[v, k] == K_DEACTIVATE:
+            return 1
+    return 0
 
 
 @njit(cache=True)
@@ -276,12 +287,18 @@ def advance(f, rq, time_to, next_hop_to, v, t):
             rq.status[req] = ONBOARD
             _set_state(f, v, K_PICKUP)
         elif kind == K_DEACTIVATE:
-            f.active[v] = 1
             _set_state(f, v, K_IDLE)
         pop_stop(f, v)
         arrived[v] = 0
         t_loc[v] = dep
-        if n_stops[v] > 0:
+        if kind == K_DEACTIVATE:
+            f.log_dep[f.last_log[v]] = dep  # the end of the offline window
+            if _pending_deactivate(s_kind, v, n_stops[v]) == 0:
+                f.active[v] = 1
+            if n_stops[v] == 0:
+                # back online but nothing to do: an 'idle' row carries the time it next leaves
+                log_row(f, v, node0, K_IDLE, -1, 0, dep, np.nan)
+        elif n_stops[v] > 0:
             f.log_dep[f.last_log[v]] = dep  # an idle vehicle's departure is set when it next leaves
 
 
@@ -318,9 +335,15 @@ def assign_roam(f, v, node, t_now):
 
 @njit(cache=True)
 def assign_deactivate(f, v, until_s, t_now):
-    """Take ``v`` offline: it stops accepting now, finishes its stops, then holds until ``until_s``."""
+    """Take ``v`` offline: it stops accepting now, finishes its stops, then holds until ``until_s``.
+
+    A vehicle already going offline (overlapping shifts) stays offline until the later end.
+    """
     f.active[v] = 0
     n = f.n_stops[v]
+    if n > 0 and f.s_kind[v, n - 1] == K_DEACTIVATE:
+        f.s_earliest[v, n - 1] = max(f.s_earliest[v, n - 1], until_s)
+        return
     if n == 0:
         node = f.loc[v]
         depart(f, v, t_now)

@@ -42,7 +42,7 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
         net = load_network(p, nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day, hour=nc.hour)
     if dc.format == "synthetic":
         req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
-                             passengers=dc.passengers)
+                             passengers=dc.passengers, n_zones=min(24, net.n_nodes))
         return net, req, files
     p = _path(dc.path, base, cfg, "demand.path")
     files.append(p)

@@ -104,12 +104,15 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     bounds[-1] = n_req
     shifts = sorted(cfg.fleet.shifts, key=lambda s: s.start_s)
     shift_rng = np.random.default_rng(np.random.SeedSequence([cfg.fleet_seed, 0x5A1F7]))
+    # Rows one interval can log: 3 per new request (pickup, dropoff, waypoint) plus, per vehicle,
+    # every stop already in its list, a rebalancing trip and its waypoint, and shift rows.
+    log_per_vehicle = cfg.dispatch.max_stops + 4
     t_setup = time.perf_counter()
     t_dispatch = t_advance = t_rebalance = 0.0
     for k in range(n_ticks):
         t_lo, t_hi = k * dt, (k + 1) * dt
         lo, hi = int(bounds[k]), int(bounds[k + 1])
-        sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + 4 * cfg.fleet.size)
+        sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + log_per_vehicle * cfg.fleet.size)
         while shifts and shifts[0].start_s < t_hi:
             s = shifts.pop(0)
             for v in shift_rng.permutation(cfg.fleet.size)[: s.vehicles]:
@@ -127,8 +130,10 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
         t_rebalance += d - c_
         if progress is not None:
             progress(hi, n_req, t_hi)
-    sim.fleet = ensure_log_space(sim.fleet, 4 * cfg.fleet.size)
+    sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
     finish(sim.fleet, rq, time_to, next_hop_to)
+    if sim.fleet.counters[2]:
+        raise StarsError(f"internal error: the stop log overflowed by {int(sim.fleet.counters[2])} rows")
     if sim.fleet.counters[1]:
         raise StarsError(f"internal error: {int(sim.fleet.counters[1])} invalid vehicle state transitions")
     sim.rebalanced = rebalancer.moved
