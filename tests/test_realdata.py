@@ -1,0 +1,68 @@
+"""Integration tests on the real data: the Manhattan network with real taxi trips of 2013-09-01.
+
+Skipped, with the reason, when ../shared/data (or $STARSPLUS_DATA) is absent.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from starsplus.audit import audit_run
+from starsplus.config import load_config
+from starsplus.run import run_scenario
+
+from conftest import require
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
+
+pytestmark = pytest.mark.realdata
+
+
+@pytest.fixture(scope="module")
+def evening_run(shared_data, tmp_path_factory):
+    require(shared_data, "network/manhattan_wallar/points.csv.gz")
+    require(shared_data, "trips/engri_2013-09-01_manhattan/2013-09-01_trip_data_manhattan.csv.gz")
+    cfg, base = load_config(EXAMPLE, ["demand.start=17:00", "demand.end=19:00", f"data_dir={json.dumps(str(shared_data))}"])
+    out = tmp_path_factory.mktemp("manhattan") / "run"
+    metrics, out = run_scenario(cfg, base, out)
+    return cfg, metrics, out
+
+
+def test_real_manhattan_evening_passes_the_audit(evening_run):
+    cfg, metrics, out = evening_run
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    req = pd.read_parquet(out / "requests.parquet")
+    run = json.loads((out / "run.json").read_text())
+    # 17:00-19:00 holds 6,289 + 6,135 pickups (SOURCES.md), every one accounted for
+    assert 12_000 < len(req) <= 12_424
+    assert run["demand"]["cleaning"]["kept"] == len(req)
+    assert set(req["status"]) <= {"served", "rejected"}
+    assert 50 < metrics["service_rate_pct"] <= 100
+    assert metrics["t_wait_s"] <= cfg.constraints.max_wait_s
+    assert run["network"]["nodes"] == 4091 and run["input_files"]
+
+
+def test_real_manhattan_is_deterministic(shared_data, evening_run, tmp_path):
+    cfg, _, first = evening_run
+    again, base = load_config(EXAMPLE, ["demand.start=17:00", "demand.end=19:00",
+                                        f"data_dir={json.dumps(str(shared_data))}"])
+    _, second = run_scenario(again, base, tmp_path / "again")
+    for name in ("requests.parquet", "stops.parquet", "vehicles.parquet", "metrics.json"):
+        assert (first / name).read_bytes() == (second / name).read_bytes(), name
+
+
+def test_real_manhattan_rebalancers_differ(shared_data, tmp_path):
+    rates = {}
+    for strategy in ("none", "stars+"):
+        cfg, base = load_config(EXAMPLE, ["demand.start=08:00", "demand.end=09:00", "fleet.size=150",
+                                          f"rebalance.strategy={json.dumps(strategy)}",
+                                          f"data_dir={json.dumps(str(shared_data))}"])
+        metrics, out = run_scenario(cfg, base, tmp_path / strategy)
+        assert audit_run(out).ok
+        rates[strategy] = metrics["service_rate_pct"]
+    assert rates["stars+"] >= rates["none"]
