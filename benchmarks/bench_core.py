@@ -51,8 +51,9 @@ def main() -> None:
     n = m["n_requests"]
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     print(f"requests {n:,}  served {m['service_rate_pct']:.2f}%  VMT {m['vmt_mi']:.1f} mi/vehicle")
+    walls = ", ".join(f"{r['wall_s']:.2f}" for r in runs)
     print(f"end to end: {best['wall_s']:.2f} s -> {n / best['wall_s']:,.0f} requests/s (best of {args.repeat}; "
-          f"all: {', '.join(f'{r['wall_s']:.2f}' for r in runs)})")
+          f"all: {walls})")
     print(f"simulation loop: {t['simulate_s']:.2f} s -> {n / t['simulate_s']:,.0f} requests/s")
     print(f"peak RSS {best['peak_rss_mb']:,.0f} MB")
     print("time split (s): " + ", ".join(f"{k} {v:.2f}" for k, v in sorted(t.items()) if k != "ticks"))
