@@ -11,7 +11,8 @@ Checks (each one :class:`Check`, in this order):
    ids, valid status, a reject reason exactly for rejected rows, served rows carry their vehicle,
    nodes and times and rejected rows carry none.
 2. ``time windows``: boarding after the request, wait <= T_wait, direct time = the audit's own
-   shortest time, in-vehicle time >= direct time, total delay <= T_total (and extra <= T_extra
+   shortest time between the pickup and dropoff nodes (origin and destination when rejected),
+   in-vehicle time >= direct time, total delay <= T_total (and extra <= T_extra
    when configured), and the ``wait_s``/``extra_s``/``total_delay_s`` columns agree with the times.
 3. ``walking``: walks <= D_w; RP (D_w = 0): pickup/dropoff at origin/destination with no walk;
    RPMP: each walk is the shortest distance on the undirected network; and no vehicle leaves a
@@ -415,6 +416,10 @@ class _Audit:
         self.total_col = _floats(df["total_delay_s"])
         self.reason = _strings(df["reject_reason"])
         self.served = self.status == "served"
+        # the ride's end points: pickup and dropoff nodes when served (the meeting points in RPMP),
+        # origin and destination otherwise; direct_time_s is the shortest time between them
+        self.ra = np.where(self.served & (self.p >= 0), self.p, self.o)
+        self.rb = np.where(self.served & (self.q >= 0), self.q, self.d)
 
     def _vehicles(self, df: pd.DataFrame) -> None:
         self.n_veh = len(df)
@@ -473,11 +478,11 @@ class _Audit:
         self.n_legs = int((~self.last).sum()) if k else 0
         claimed = self.s_arr[lt] - self.s_dep[lf]
         leg_limit = claimed + TIME_ABS + TIME_REL * np.abs(self.s_arr[lt]) + 1.0
-        dr = np.flatnonzero((self.o >= 0) & (self.d >= 0))
+        dr = np.flatnonzero((self.ra >= 0) & (self.rb >= 0))
         self.direct_rows = dr
         dir_limit = self.direct[dr] + TIME_ABS + TIME_REL * np.abs(self.direct[dr]) + 1.0
-        src = np.r_[self.s_node[lf], self.o[dr]]
-        dst = np.r_[self.s_node[lt], self.d[dr]]
+        src = np.r_[self.s_node[lf], self.ra[dr]]
+        dst = np.r_[self.s_node[lt], self.rb[dr]]
         need_len = np.r_[np.ones(lf.size, bool), np.zeros(dr.size, bool)]
         dist, plen = _pair_query(self.net.csr, self.net.n, src, dst, np.r_[leg_limit, dir_limit],
                                  need_len=need_len, keys=self.net.keys, length=self.net.length)
@@ -555,15 +560,16 @@ class _Audit:
                    lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): wait {_g(wait[i])} s > max_wait_s "
                              f"{_g(lim['max_wait_s'])}")
             direct = self.direct_audit
-            known = (self.o >= 0) & (self.d >= 0)  # a missing direct_time_s is an accounting violation
+            known = (self.ra >= 0) & (self.rb >= 0)  # a missing direct_time_s is an accounting violation
             bad = known & np.isfinite(self.direct) & ~_close(self.direct, direct, TIME_ABS, TIME_REL)
             c.flag(bad, lambda i: f"{self._r(i)}: direct_time_s {_g(self.direct[i])} but the shortest time "
-                                  f"{self.o_id[i]} -> {self.d_id[i]} is "
+                                  f"{self.p_id[i] if self.served[i] else self.o_id[i]} -> "
+                                  f"{self.q_id[i] if self.served[i] else self.d_id[i]} is "
                                   + (_g(direct[i]) if np.isfinite(direct[i]) else f"> {_g(self.direct[i])}") + " s")
             ride = self.dtime - self.ptime
             c.flag(s & known & (ride - direct < -TIME_ABS - TIME_REL * np.abs(self.dtime)),
                    lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): rides {_g(ride[i])} s, less than the "
-                             f"shortest time {_g(direct[i])} s from origin to destination")
+                             f"shortest time {_g(direct[i])} s from pickup to dropoff")
             total = self.dtime - self.rtime - direct
             c.flag(s & known & (total > lim["max_total_delay_s"] + 1e-3),
                    lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): total delay {_g(total[i])} s > "

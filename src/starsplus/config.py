@@ -123,6 +123,8 @@ class DispatchConfig(_Section):
     cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
     max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
     pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
+    meeting_points: Literal["two-stage", "exhaustive"] = Field(
+        "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
 
 
 class RebalanceConfig(_Section):

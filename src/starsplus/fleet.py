@@ -98,6 +98,8 @@ class RequestState(NamedTuple):
     vehicle: np.ndarray  # int32
     board_time: np.ndarray  # float64 NaN until boarded
     drop_time: np.ndarray  # float64 NaN until dropped off
+    walk_pickup_m: np.ndarray  # float64 walk origin -> pickup point (0 in RP)
+    walk_dropoff_m: np.ndarray  # float64 walk dropoff point -> destination
 
 
 def new_fleet(capacity: np.ndarray, initial_node: np.ndarray, max_stops: int, log_rows: int) -> Fleet:
@@ -144,7 +146,7 @@ def ensure_log_space(f: Fleet, rows_needed: int) -> Fleet:
 
 def new_requests(time_s, origin, dest, passengers, direct_s, max_wait_s: float,
                  max_total_delay_s: float) -> RequestState:
-    """Request state for RP (pickup at the origin, dropoff at the destination)."""
+    """Request state; pickup/dropoff points and the ready time are set when a request is assigned."""
     k = int(np.asarray(time_s).shape[0])
     time_s = np.asarray(time_s, np.float64)
     direct_s = np.asarray(direct_s, np.float64)
@@ -156,6 +158,7 @@ def new_requests(time_s, origin, dest, passengers, direct_s, max_wait_s: float,
         ready=time_s.copy(), latest_pickup=time_s + max_wait_s,
         latest_dropoff=time_s + direct_s + max_total_delay_s, status=np.zeros(k, np.int8), reason=np.zeros(k, np.int8),
         vehicle=np.full(k, -1, np.int32), board_time=np.full(k, np.nan), drop_time=np.full(k, np.nan),
+        walk_pickup_m=np.zeros(k), walk_dropoff_m=np.zeros(k),
     )
 
 

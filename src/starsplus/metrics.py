@@ -11,7 +11,9 @@ Definitions (all means are over *served* requests unless said otherwise):
   ``occ_all`` divides by all vehicle miles instead.
 * ``bph``: boardings per vehicle-hour, served requests / fleet size / horizon hours.
 * ``w_pick_m``, ``w_drop_m``, ``w_total_m``: mean walks to the pickup and from the dropoff (0 in RP).
-* ``d_hold_s``: mean time a vehicle spent holding at pickups for riders, per vehicle.
+* ``d_hold_s``: mean time a vehicle spent holding at pickups for riders, per vehicle;
+  ``d_hold_mi`` is that time as miles at the vehicle speed (the paper's "measured as distance"),
+  and ``vmt_plus_d_hold_mi`` the paper's "VMT + d_hold".
 * ``t_exe_s``: wall-clock time of the simulation loop; it is kept in ``run.json`` (``timings_s``),
   not in ``metrics.json``, so that ``metrics.json`` is byte-identical across reruns.
 Each delay also has its distribution: ``<name>_p50``, ``_p90``, ``_p99``.
@@ -33,7 +35,7 @@ def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
 
 
 def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.DataFrame | None,
-                    horizon_s: float, t_exe_s: float | None = None) -> dict:
+                    horizon_s: float, t_exe_s: float | None = None, speed_mps: float = 7.8232) -> dict:
     """Metrics of one run from its ``requests``, ``vehicles`` (and ``stops``) tables."""
     served = requests[requests["status"] == "served"]
     n = len(requests)
@@ -56,6 +58,9 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     out["occ"] = pax_m / occ_m if occ_m > 0 else 0.0
     out["occ_all"] = pax_m / dist if dist > 0 else 0.0
     out["d_hold_s"] = float(vehicles["hold_s"].mean()) if fleet else 0.0
+    # the paper's d_hold is the hold "measured as distance": hold time at the vehicle speed
+    out["d_hold_mi"] = out["d_hold_s"] * speed_mps / METRES_PER_MILE
+    out["vmt_plus_d_hold_mi"] = out["vmt_mi"] + out["d_hold_mi"]
     out["horizon_h"] = horizon_s / 3600.0
     out["bph"] = len(served) / fleet / (horizon_s / 3600.0) if fleet and horizon_s > 0 else 0.0
     if t_exe_s is not None:
@@ -67,5 +72,6 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
 
 COLUMNS = [("service_rate_pct", "Service rate (%)", 2), ("t_wait_s", "t_wait (s)", 1),
            ("t_extra_s", "t_extra (s)", 1), ("t_total_s", "t_total (s)", 1), ("w_pick_m", "w_pick (m)", 1),
-           ("w_drop_m", "w_drop (m)", 1), ("vmt_mi", "VMT per vehicle (mi)", 2), ("occ", "occupancy", 2),
+           ("w_drop_m", "w_drop (m)", 1), ("w_total_m", "w_total (m)", 1), ("vmt_mi", "VMT per vehicle (mi)", 2),
+           ("vmt_plus_d_hold_mi", "VMT + d_hold (mi)", 2), ("occ", "occupancy", 2),
            ("bph", "BPH", 2), ("t_exe_s", "t_exe (s)", 2)]

@@ -77,8 +77,8 @@ def request_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataF
         "dropoff_node": pd.array(np.where(served, ids[rq.dropoff_node], -1), dtype="Int64"),
         "pickup_time": np.where(served, rq.board_time, np.nan),
         "dropoff_time": np.where(served, rq.drop_time, np.nan),
-        "walk_pickup_m": np.where(served, 0.0, np.nan),
-        "walk_dropoff_m": np.where(served, 0.0, np.nan),
+        "walk_pickup_m": np.where(served, rq.walk_pickup_m, np.nan),
+        "walk_dropoff_m": np.where(served, rq.walk_dropoff_m, np.nan),
         "direct_time_s": rq.direct,
     })
     for col in ("vehicle_id", "pickup_node", "dropoff_node"):
@@ -96,6 +96,8 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFram
     veh = f.log_veh[:n][order]
     req = f.log_req[:n][order]
     kinds = np.array([STOP_KIND_NAMES[k] for k in sorted(STOP_KIND_NAMES)], dtype=object)
+    kind_codes = f.log_kind[:n][order]
+    arr, dep = f.log_arr[:n][order], f.log_dep[:n][order]
     first = np.r_[True, veh[1:] != veh[:-1]]
     seq = np.arange(n) - np.maximum.accumulate(np.where(first, np.arange(n), 0))
     rid = pd.array(np.where(req >= 0, requests.request_id[np.maximum(req, 0)], 0), dtype="Int64")
@@ -104,9 +106,11 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFram
         "vehicle_id": veh.astype(np.int32),
         "seq": seq.astype(np.int32),
         "node": net.node_ids[f.log_node[:n][order]],
-        "arrival_time": f.log_arr[:n][order],
-        "departure_time": f.log_dep[:n][order],
-        "kind": kinds[f.log_kind[:n][order]],
+        "arrival_time": arr,
+        "departure_time": dep,
+        "kind": kinds[kind_codes],
+        # Transition-hold at a pickup point: the vehicle waits for its walking rider
+        "hold_s": np.where(kind_codes == K_PICKUP, dep - arr, 0.0),
         "request_id": rid,
         "passengers": f.log_pass[:n][order].astype(np.int32),
     }), order
@@ -150,7 +154,8 @@ def write_run(out_dir: str | Path, sim: Simulation, net: Network, requests: Requ
     _write(pd.DataFrame({"node_id": net.node_ids, "lat": net.lat, "lon": net.lon}), out / "nodes.parquet")
     _write(pd.DataFrame({"source": net.node_ids[net.edge_sources], "target": net.node_ids[net.indices],
                          "length_m": net.length_m, "travel_time_s": net.travel_time_s}), out / "edges.parquet")
-    metrics = compute_metrics(req_df, veh_df, stops_df, run_info["horizon_s"])
+    metrics = compute_metrics(req_df, veh_df, stops_df, run_info["horizon_s"],
+                              speed_mps=run_info["resolved"]["speed_mph"] * 1609.344 / 3600.0)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     (out / "run.json").write_text(json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n")
     return metrics

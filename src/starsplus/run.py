@@ -21,6 +21,7 @@ from .output import file_sha256, write_run
 from .simulate import STAT_NAMES, simulate
 from .synthetic import gravity_demand, manhattan_grid
 from .types import Network, Requests
+from .walking import meeting_points
 
 
 def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
@@ -105,7 +106,11 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     t_oracle = time.perf_counter()
     say(f"oracle: full matrix, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
                                                                   f"computed in {oracle.build_s:.1f} s"))
-    sim = simulate(cfg, net, oracle, req, progress)
+    mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir)
+    if cfg.constraints.max_walk_m > 0:
+        say(f"meeting points: within {cfg.constraints.max_walk_m:g} m, {mp.mean_size:.1f} per node on average "
+            + ("(from cache)" if mp.cache_hit else f"(computed in {mp.build_s:.2f} s)"))
+    sim = simulate(cfg, net, oracle, req, progress, mp)
     t_sim = time.perf_counter()
     run_info = {
         "starsplus_version": __version__,
@@ -125,6 +130,8 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
         "demand": {"requests": len(req), "cleaning": req.cleaning},
         "dispatch_stats": {k: int(v) for k, v in zip(STAT_NAMES, sim.stats)},
         "rebalancing_trips": sim.rebalanced,
+        "meeting_points": {"max_walk_m": cfg.constraints.max_walk_m, "mean_per_node": mp.mean_size,
+                           "search": cfg.dispatch.meeting_points},
         "timings_s": {"load": t_load - t0, "oracle": t_oracle - t_load, **sim.timings},
     }
     metrics = write_run(out, sim, net, req, run_info)

@@ -20,13 +20,15 @@ import numpy as np
 from .config import ScenarioConfig
 from .dispatch import make_dispatcher
 from .dispatch.candidates import N_STATS, Grid, build_grid, grid_geometry
-from .dispatch.greedy import N_PARAMS, P_C1, P_C2, P_CRUN, P_MAX_EXTRA, P_VMAX, P_WALK
+from .dispatch.greedy import (N_PARAMS, P_C1, P_C2, P_CRUN, P_MAX_EXTRA, P_MAX_TOTAL, P_VMAX, P_WALK,
+                              P_WALK_SPEED)
 from .errors import StarsError
 from .fleet import Fleet, RequestState, advance_all, assign_deactivate, ensure_log_space, finish, new_fleet, new_requests
 from .network import max_speed_mps
 from .oracle import MatrixOracle
 from .rebalance import make_rebalancer
 from .types import Network, Requests
+from .walking import MeetingPoints, meeting_points
 
 STAT_NAMES = ["requests", "grid_candidates", "within_radius", "within_bound", "insertions_evaluated",
               "served", "rejected_no_vehicle", "rejected_infeasible", "state_updates"]
@@ -47,6 +49,7 @@ class Simulation:
     stats: np.ndarray
     cand: np.ndarray
     initial_node: np.ndarray
+    meeting_points: MeetingPoints
     timings: dict = field(default_factory=dict)
     rebalanced: int = 0
 
@@ -64,16 +67,19 @@ def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
 
 
 def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: Requests,
-             progress: Callable[[int, int, float], None] | None = None) -> Simulation:
-    """Run the scenario; returns the final state (see :mod:`starsplus.output` for the files)."""
+             progress: Callable[[int, int, float], None] | None = None,
+             mp: MeetingPoints | None = None) -> Simulation:
+    """Run the scenario; returns the final state (see :mod:`starsplus.output` for the files).
+
+    ``mp``: the meeting-point sets for ``constraints.max_walk_m`` (computed when not given).
+    """
     t_start = time.perf_counter()
+    if mp is None:
+        mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir)
     if cfg.fleet.size > net.n_nodes * 50:
         raise StarsError(f"fleet of {cfg.fleet.size} vehicles for a network of {net.n_nodes} nodes "
                          "is implausible (more than 50 per node)", source="fleet.size")
     c = cfg.constraints
-    if c.max_walk_m > 0:
-        raise StarsError("meeting points (max_walk_m > 0, RPMP) are not implemented yet; use max_walk_m = 0 (RP)",
-                         source="constraints.max_walk_m")
     time_to, next_hop_to = oracle.time_to, oracle.next_hop_to
     direct = time_to[requests.destination, requests.origin].astype(np.float64)
     rq = new_requests(requests.request_time_s, requests.origin, requests.destination, requests.passengers,
@@ -90,11 +96,13 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     params[P_MAX_EXTRA] = math.inf if c.max_extra_s is None else c.max_extra_s
     params[P_VMAX] = max_speed_bound(net)
     params[P_WALK] = c.max_walk_m
+    params[P_WALK_SPEED] = c.walk_speed_mps
+    params[P_MAX_TOTAL] = c.max_total_delay_s
     dt = cfg.rebalance.interval_s
     # cells of about a third of the pruning radius keep the scanned area close to the circle
     geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
     sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, Grid(*build_grid(node_x, node_y, initial, geom), geom),
-                     params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial)
+                     params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial, mp)
     dispatcher = make_dispatcher(cfg)
     rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed)
     decision = rq.time + c.compute_delay_s

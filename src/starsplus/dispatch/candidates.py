@@ -66,7 +66,7 @@ def build_grid(node_x, node_y, loc, geom):
 
 @njit(cache=True, inline="always")
 def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc, n_stops,
-               s_kind):
+               s_kind, mp_indptr, mp_nodes):
     """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate."""
     if active[v] == 0:
         return 0
@@ -78,17 +78,20 @@ def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to
             return 0
     idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
     t_start = max(t_loc[v], t_now) if idle else t_loc[v]
-    if t_start + tt(time_to, lv, o) > latest_p:
-        return 1  # lower bound: even driving straight there is too late
-    return 2
+    for k in range(mp_indptr[o], mp_indptr[o + 1]):
+        if t_start + tt(time_to, lv, mp_nodes[k]) <= latest_p:
+            return 2
+    return 1  # lower bound: even driving straight to any pickup point is too late
 
 
 @njit(cache=True)
 def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                    latest_p, t_grid, vmax, walk_m, out, stats, prune):
-    """Vehicles that may reach node ``o`` by ``latest_p``, brought up to ``t_now``; returns the count.
+                    latest_p, t_grid, vmax, walk_m, out, stats, prune, mp_indptr, mp_nodes):
+    """Vehicles that may reach a pickup point of ``o`` by ``latest_p``, brought up to ``t_now``.
 
-    ``walk_m`` widens the radius for meeting points (a rider may walk towards the vehicle).
+    ``walk_m`` (D_w) widens the radius for meeting points (the rider walks towards the vehicle);
+    the oracle bound takes the nearest point of ``M_o`` (``mp_indptr``/``mp_nodes``). Returns the
+    number of candidates written to ``out``.
     """
     ox = node_x[o]
     oy = node_y[o]
@@ -119,7 +122,7 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
     for k in range(cnt):
         v = out[k]
         res = _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc,
-                         n_stops, s_kind)
+                         n_stops, s_kind, mp_indptr, mp_nodes)
         if res == 0:
             continue
         n_radius += 1

@@ -13,13 +13,14 @@ import numpy as np
 from numba import njit
 
 from ..fleet import ASSIGNED, K_DROPOFF, K_PICKUP, K_ROAM, REJECTED, depart, insert_stop, pop_stop
-from ..insertion import insertion_core
+from ..meeting import mp_insertion
+from ..oracle import tt
 from ..types import RejectReason
 from .candidates import ST_EVALUATED, ST_INFEASIBLE, ST_NO_RANGE, ST_REQUESTS, ST_SERVED, find_candidates
 
 # params (float64 array) layout shared by the dispatchers
-P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK = range(6)
-N_PARAMS = 6
+P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL = range(8)
+N_PARAMS = 8
 
 R_NO_RANGE = int(RejectReason.NO_VEHICLE_IN_RANGE)
 R_INFEASIBLE = int(RejectReason.NO_FEASIBLE_INSERTION)
@@ -49,18 +50,19 @@ def reject(rq, r, reason):
 
 @njit(cache=True)
 def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, lo, hi, t_grid,
-                  params, stats, prune, cand):
-    """Dispatch requests ``lo..hi-1`` one by one (the STaRS+ greedy strategy)."""
+                  params, stats, prune, cand, mp_indptr, mp_nodes, mp_dist, exhaustive):
+    """Dispatch requests ``lo..hi-1`` one by one (the STaRS+ greedy strategy), with meeting points."""
     crun, c1, c2, max_extra, vmax, walk = (params[P_CRUN], params[P_C1], params[P_C2], params[P_MAX_EXTRA],
                                            params[P_VMAX], params[P_WALK])
+    walk_speed = params[P_WALK_SPEED]
     max_cap = f.cap.max()
     scratch = np.empty((6, f.s_node.shape[1] + 1))
     # unpacked once: attribute access on a NamedTuple inside the loops costs atomic refcounting
     cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
     s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
                                                             f.s_latest)
-    board_time, direct, ready, lat_p, lat_d, pas = rq.board_time, rq.direct, rq.ready, rq.latest_pickup, \
-        rq.latest_dropoff, rq.pas
+    board_time, direct, lat_p, pas = rq.board_time, rq.direct, rq.latest_pickup, rq.pas
+    t_total = params[P_MAX_TOTAL]
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
@@ -68,22 +70,32 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             reject(rq, r, R_CAPACITY)
             continue
         t_now = rq.time[r] + crun
-        o = rq.pickup_node[r]
-        d = rq.dropoff_node[r]
-        ready_r, lp, ld, direct_r = ready[r], lat_p[r], lat_d[r], direct[r]
+        o = rq.origin[r]
+        d = rq.dest[r]
+        lp, base_d = lat_p[r], rq.time[r] + t_total
         cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                              lp, t_grid, vmax, walk, cand, stats, prune)
+                              lp, t_grid, vmax, walk, cand, stats, prune, mp_indptr, mp_nodes)
         best = np.inf
-        bv, bi, bj = -1, -1, -1
+        bv, bi, bj, bmp, bmd, bwp, bwd = -1, -1, -1, -1, -1, 0.0, 0.0
         for k in range(cnt):
             v = cand[k]
             stats[ST_EVALUATED] += 1
-            cost, i, j, _ = insertion_core(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                           s_earliest, s_latest, v, time_to, t_now, o, d, ready_r, lp, ld,
-                                           direct_r, p, max_extra, c1, c2, board_time, direct, scratch)
+            idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
+            t_start = max(t_loc[v], t_now) if idle else t_loc[v]
+            cost, i, j, m_p, m_d, wp, wd = mp_insertion(
+                cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                v, time_to, t_now, o, d, mp_indptr, mp_nodes, mp_dist, walk_speed, lp, base_d, p, max_extra,
+                c1, c2, board_time, direct, scratch, exhaustive, t_start)
             if cost < best or (cost == best and bv >= 0 and v < bv):
-                best, bv, bi, bj = cost, v, i, j
+                best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
         if bv >= 0:
+            rq.pickup_node[r] = bmp
+            rq.dropoff_node[r] = bmd
+            rq.walk_pickup_m[r] = bwp
+            rq.walk_dropoff_m[r] = bwd
+            rq.ready[r] = t_now + bwp / walk_speed
+            rq.direct[r] = tt(time_to, bmp, bmd)  # the rider's own shortest ride
+            rq.latest_dropoff[r] = base_d + rq.direct[r]
             apply_insertion(f, rq, bv, bi, bj, r, t_now)
             stats[ST_SERVED] += 1
         elif cnt == 0:
@@ -101,11 +113,13 @@ class GreedyDispatcher:
 
     def __init__(self, cfg) -> None:
         self.prune = bool(cfg.dispatch.pruning)
+        self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
 
     def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
-        g = sim.grid
+        g, mp = sim.grid, sim.meeting_points
         greedy_window(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
-                      sim.node_y, lo, hi, t_grid, sim.params, sim.stats, self.prune, sim.cand)
+                      sim.node_y, lo, hi, t_grid, sim.params, sim.stats, self.prune, sim.cand, mp.indptr, mp.nodes,
+                      mp.dist_m, self.exhaustive)
 
 
 __all__ = ["GreedyDispatcher", "apply_insertion", "greedy_window", "K_PICKUP"]

@@ -1,0 +1,195 @@
+"""The walking network and the meeting-point sets M_v (paper, 'ride-pooling model').
+
+The walking network is the driving network made undirected, edge length in metres (a pedestrian
+may walk a one-way street both ways). For every node ``v`` its meeting-point set ``M_v`` is every
+node within ``D_w`` metres of walking, with that distance; ``v`` itself is always first (0 m),
+so ``D_w = 0`` gives ``M_v = {v}`` and ride-pooling without meeting points (RP) is the same code
+path as RPMP.
+
+The sets are computed with one bounded Dijkstra per node in a compiled kernel (binary heap; a
+search stops as soon as the next node is farther than ``D_w``), stored compactly as CSR
+(``indptr``, ``nodes``, ``dist_m``; each row sorted by distance, then node id) and cached on disk
+under a hash of the network and ``D_w``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .oracle import cache_dir
+from .types import Network
+
+_FORMAT = "mp-v1"
+
+
+@dataclass
+class MeetingPoints:
+    """Meeting-point sets in CSR form: ``M_v = nodes[indptr[v]:indptr[v+1]]`` (metres in ``dist_m``)."""
+
+    indptr: np.ndarray  # int64 (n+1,)
+    nodes: np.ndarray  # int32
+    dist_m: np.ndarray  # float64, walking distance from v
+    max_walk_m: float
+    build_s: float = 0.0
+    cache_hit: bool = False
+
+    @property
+    def mean_size(self) -> float:
+        return float(np.diff(self.indptr).mean())
+
+    def of(self, v: int) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, metres) of ``M_v``."""
+        lo, hi = self.indptr[v], self.indptr[v + 1]
+        return self.nodes[lo:hi], self.dist_m[lo:hi]
+
+
+def walking_graph(net: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undirected CSR (indptr, indices, length_m) of the driving network; parallel edges keep the shortest."""
+    n = net.n_nodes
+    src = np.concatenate([net.edge_sources, net.indices]).astype(np.int64)
+    dst = np.concatenate([net.indices, net.edge_sources]).astype(np.int64)
+    length = np.concatenate([net.length_m, net.length_m])
+    order = np.lexsort((length, dst, src))
+    src, dst, length = src[order], dst[order], length[order]
+    keep = np.r_[True, (src[1:] != src[:-1]) | (dst[1:] != dst[:-1])]
+    src, dst, length = src[keep], dst[keep], length[keep]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(indptr, src + 1, 1)
+    return np.cumsum(indptr), dst.astype(np.int32), length.astype(np.float64)
+
+
+@njit(cache=True)
+def _heap_push(hk, hv, size, key, val):
+    i = size
+    hk[i] = key
+    hv[i] = val
+    while i > 0:
+        parent = (i - 1) // 2
+        if hk[parent] <= hk[i]:
+            break
+        hk[parent], hk[i] = hk[i], hk[parent]
+        hv[parent], hv[i] = hv[i], hv[parent]
+        i = parent
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(hk, hv, size):
+    key, val = hk[0], hv[0]
+    size -= 1
+    hk[0] = hk[size]
+    hv[0] = hv[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        c = left
+        if left + 1 < size and hk[left + 1] < hk[left]:
+            c = left + 1
+        if hk[i] <= hk[c]:
+            break
+        hk[c], hk[i] = hk[i], hk[c]
+        hv[c], hv[i] = hv[i], hv[c]
+        i = c
+    return key, val, size
+
+
+@njit(cache=True)
+def bounded_dijkstra_all(indptr, indices, length, max_m):
+    """For every node, the nodes within ``max_m`` (walking) and their distances, as CSR."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    touched = np.empty(n, dtype=np.int64)
+    m = indices.shape[0]
+    hk = np.empty(m + 1)
+    hv = np.empty(m + 1, dtype=np.int64)
+    out_ptr = np.zeros(n + 1, dtype=np.int64)
+    cap = 16 * n + 16
+    out_nodes = np.empty(cap, dtype=np.int32)
+    out_dist = np.empty(cap)
+    total = 0
+    for s in range(n):
+        nt = 0
+        size = _heap_push(hk, hv, 0, 0.0, s)
+        dist[s] = 0.0
+        touched[nt] = s
+        nt += 1
+        start = total
+        while size > 0:
+            d, u, size = _heap_pop(hk, hv, size)
+            if d > dist[u]:
+                continue  # stale heap entry
+            if total >= cap:
+                cap *= 2
+                grown_n = np.empty(cap, dtype=np.int32)
+                grown_d = np.empty(cap)
+                grown_n[:total] = out_nodes[:total]
+                grown_d[:total] = out_dist[:total]
+                out_nodes, out_dist = grown_n, grown_d
+            out_nodes[total] = u
+            out_dist[total] = d
+            total += 1
+            for e in range(indptr[u], indptr[u + 1]):
+                w = indices[e]
+                nd = d + length[e]
+                if nd <= max_m and nd < dist[w]:
+                    if dist[w] == np.inf:
+                        touched[nt] = w
+                        nt += 1
+                    dist[w] = nd
+                    size = _heap_push(hk, hv, size, nd, w)
+        # the source first (popped first at 0 m), then by (distance, node id): a deterministic order
+        seg_d = out_dist[start + 1:total].copy()
+        seg_n = out_nodes[start + 1:total].copy()
+        by_node = np.argsort(seg_n, kind="mergesort")
+        order = by_node[np.argsort(seg_d[by_node], kind="mergesort")]
+        out_dist[start + 1:total] = seg_d[order]
+        out_nodes[start + 1:total] = seg_n[order]
+        out_ptr[s + 1] = total
+        for k in range(nt):
+            dist[touched[k]] = np.inf
+    return out_ptr, out_nodes[:total].copy(), out_dist[:total].copy()
+
+
+def _key(net: Network, max_walk_m: float) -> str:
+    h = hashlib.sha256(_FORMAT.encode())
+    for a in (net.indptr, net.indices, net.length_m):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(np.float64(max_walk_m).tobytes())
+    return h.hexdigest()[:32]
+
+
+def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike | None = None,
+                   use_cache: bool = True) -> MeetingPoints:
+    """The meeting-point sets of ``net`` for walks up to ``max_walk_m`` metres (cached on disk)."""
+    t0 = time.perf_counter()
+    n = net.n_nodes
+    if max_walk_m <= 0:
+        return MeetingPoints(np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n),
+                             0.0, time.perf_counter() - t0, False)
+    path = cache_dir(cache) / "meeting_points" / f"{_key(net, max_walk_m)}.npz"
+    if use_cache and path.exists():
+        try:
+            with np.load(path) as z:
+                return MeetingPoints(z["indptr"], z["nodes"], z["dist_m"], max_walk_m, time.perf_counter() - t0, True)
+        except (OSError, ValueError, KeyError):
+            pass  # damaged: recomputed below
+    indptr, indices, length = walking_graph(net)
+    ptr, nodes, dist = bounded_dijkstra_all(indptr, indices, length, float(max_walk_m))
+    mp = MeetingPoints(ptr, nodes, dist, max_walk_m, time.perf_counter() - t0, False)
+    if use_cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, indptr=ptr, nodes=nodes, dist_m=dist)
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return mp
