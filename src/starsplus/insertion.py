@@ -102,36 +102,36 @@ def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_al
     The hot loops call this form: in numba every attribute access on a NamedTuple costs an
     atomic incref/decref pair, which cost more than the insertion itself when done per candidate.
     """
+    n, t0, drive_old, hold_old = timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all,
+                                           s_pass_all, s_earliest_all, v, time_to, t_now, scratch)
+    pairs = np.empty((1, 5))
+    pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, ready_p, latest_d, direct_od
+    cost, i, j, t_board, _ = insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all,
+                                          s_req_all, s_pass_all, s_earliest_all, s_latest_all, v, time_to, n, t0,
+                                          drive_old, hold_old, pairs, 1, latest_p, p, max_extra, c1, c2,
+                                          board_time, direct, scratch)
+    return cost, i, j, t_board
+
+
+@njit(cache=True)
+def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, s_pass_all, s_earliest_all, v,
+              time_to, t_now, scratch):
+    """The vehicle's current timetable, once for many insertions (meeting points try dozens).
+
+    Returns ``(n, t0, drive, hold)``: the stops that count (a rebalancing trip does not; ``-1``
+    when the stop list is full), when the vehicle can leave ``loc``, and the plan's total driving
+    and holding. Fills scratch rows (indexed, never sliced: a view costs refcounting): 0 arrival,
+    1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding.
+    """
     n = n_stops[v]
     if n > 0 and s_kind_all[v, 0] == K_ROAM:
         n = 0  # a rebalancing trip is dropped when a request comes
     if n + 2 > s_node_all.shape[1]:
-        return INF, -1, -1, INF
-    cap = cap_all[v]
-    loc = loc_all[v]
-    onboard = onboard_all[v]
+        return -1, 0.0, 0.0, 0.0
     t0 = max(t_loc_all[v], t_now) if n == 0 else t_loc_all[v]
-    check_extra = max_extra < INF
-    if n == 0:
-        # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
-        if onboard + p > cap:
-            return INF, -1, -1, INF
-        leg = tt(time_to, loc, o)
-        aP = t0 + leg
-        dP = max(aP, ready_p)
-        legd = tt(time_to, o, d)
-        aD = dP + legd
-        if dP > latest_p or aD > latest_d or (check_extra and aD - dP - direct_od > max_extra):
-            return INF, -1, -1, INF
-        return c1 * (leg + legd) + c2 * (dP - aP), 0, 0, dP
-    imin = 1 if arrived_all[v] == 1 else 0
-
-    # The original timetable, in scratch rows (indexed, not sliced: a view costs refcounting):
-    # 0 arrival, 1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding;
-    # row 5 receives the new departures of the stops between P and D.
-    prev = loc
+    prev = loc_all[v]
     t = t0
-    load = onboard
+    load = onboard_all[v]
     drive = 0.0
     hold = 0.0
     for k in range(n):
@@ -149,109 +149,151 @@ def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_al
         scratch[4, k] = hold
         prev = node
         t = dd
-    drive_old = drive
-    hold_old = hold
+    return n, t0, drive, hold
 
+
+@njit(cache=True)
+def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all, s_req_all, s_pass_all,
+                 s_earliest_all, s_latest_all, v, time_to, n, t0, drive_old, hold_old, pairs, npairs, latest_p, p,
+                 max_extra, c1, c2, board_time, direct, scratch):
+    """Best positions, over several (pickup, dropoff) pairs, in the timetable left by :func:`timetable`.
+
+    ``pairs[q]`` = (pickup node, dropoff node, ready time at the pickup, latest dropoff, direct
+    time between them) for ``q < npairs``; meeting points evaluate dozens of pairs per vehicle, and
+    doing them in one call matters: numba increfs every array argument at each call, and that
+    cost more than the insertion itself. Row 5 of ``scratch`` receives the new departures of the
+    stops between P and D. Returns ``(cost, i, j, t_board, q)``, ties to the lowest ``q``.
+    """
     best = INF
     bi = -1
     bj = -1
     bboard = INF
-    for i in range(imin, n + 1):
-        if i == 0:
-            pn, pt, pl, pdrive, phold = loc, t0, onboard, 0.0, 0.0
-        else:
-            pn, pt, pl = s_node_all[v, i - 1], scratch[1, i - 1], scratch[2, i - 1]
-            pdrive, phold = scratch[3, i - 1], scratch[4, i - 1]
-        if pl + p > cap:
+    bq = -1
+    if n < 0:
+        return best, bi, bj, bboard, bq
+    cap = cap_all[v]
+    loc = loc_all[v]
+    onboard = onboard_all[v]
+    check_extra = max_extra < INF
+    imin = 1 if (n > 0 and arrived_all[v] == 1) else 0
+    for q in range(npairs):
+        o = np.int64(pairs[q, 0])
+        d = np.int64(pairs[q, 1])
+        ready_p = pairs[q, 2]
+        latest_d = pairs[q, 3]
+        direct_od = pairs[q, 4]
+        if n == 0:
+            # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
+            if onboard + p > cap:
+                continue
+            leg = tt(time_to, loc, o)
+            aP = t0 + leg
+            dP = max(aP, ready_p)
+            legd = tt(time_to, o, d)
+            aD = dP + legd
+            if dP > latest_p or aD > latest_d or (check_extra and aD - dP - direct_od > max_extra):
+                continue
+            cost = c1 * (leg + legd) + c2 * (dP - aP)
+            if cost < best:
+                best, bi, bj, bboard, bq = cost, 0, 0, dP, q
             continue
-        leg = tt(time_to, pn, o)
-        aP = pt + leg
-        dP = max(aP, ready_p)
-        if dP > latest_p:
-            break  # a later pickup position only arrives later
-        # chain = P followed by original stops i..j-1, the new rider on board
-        cn = o
-        ct = dP
-        cl = pl + p
-        cdrive = pdrive + leg
-        chold = phold + (dP - aP)
-        for j in range(i, n + 1):
-            legd = tt(time_to, cn, d)
-            aD = ct + legd
-            if aD > latest_d:
-                break  # dropping off later only arrives later
-            if check_extra and aD - dP - direct_od > max_extra:
-                break
-            # suffix: original stops j..n-1 after D, the new rider gone
-            feasible = True
-            sn = d
-            st = aD
-            sdrive = 0.0
-            shold = 0.0
-            for k in range(j, n):
-                node = s_node_all[v, k]
-                lg = tt(time_to, sn, node)
-                a = st + lg
-                dd = max(a, s_earliest_all[v, k])
-                if dd <= scratch[1, k]:
-                    # back on the original timetable: the rest is unchanged (and was feasible)
-                    sdrive += lg + (drive_old - scratch[3, k])
-                    shold += (dd - a) + (hold_old - scratch[4, k])
-                    sn = -1
+        for i in range(imin, n + 1):
+            if i == 0:
+                pn, pt, pl, pdrive, phold = loc, t0, onboard, 0.0, 0.0
+            else:
+                pn, pt, pl = s_node_all[v, i - 1], scratch[1, i - 1], scratch[2, i - 1]
+                pdrive, phold = scratch[3, i - 1], scratch[4, i - 1]
+            if pl + p > cap:
+                continue
+            leg = tt(time_to, pn, o)
+            aP = pt + leg
+            dP = max(aP, ready_p)
+            if dP > latest_p:
+                break  # a later pickup position only arrives later
+            # chain = P followed by original stops i..j-1, the new rider on board
+            cn = o
+            ct = dP
+            cl = pl + p
+            cdrive = pdrive + leg
+            chold = phold + (dP - aP)
+            for j in range(i, n + 1):
+                legd = tt(time_to, cn, d)
+                aD = ct + legd
+                if aD > latest_d:
+                    break  # dropping off later only arrives later
+                if check_extra and aD - dP - direct_od > max_extra:
                     break
-                kind = s_kind_all[v, k]
-                if kind == K_PICKUP and dd > s_latest_all[v, k]:
-                    feasible = False
-                    break
-                if kind == K_DROPOFF:
-                    if a > s_latest_all[v, k]:
+                # suffix: original stops j..n-1 after D, the new rider gone
+                feasible = True
+                sn = d
+                st = aD
+                sdrive = 0.0
+                shold = 0.0
+                for k in range(j, n):
+                    node = s_node_all[v, k]
+                    lg = tt(time_to, sn, node)
+                    a = st + lg
+                    dd = max(a, s_earliest_all[v, k])
+                    if dd <= scratch[1, k]:
+                        # back on the original timetable: the rest is unchanged (and was feasible)
+                        sdrive += lg + (drive_old - scratch[3, k])
+                        shold += (dd - a) + (hold_old - scratch[4, k])
+                        sn = -1
+                        break
+                    kind = s_kind_all[v, k]
+                    if kind == K_PICKUP and dd > s_latest_all[v, k]:
                         feasible = False
                         break
-                    if check_extra:
-                        rq = s_req_all[v, k]
-                        pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
-                        if a - pk - direct[rq] > max_extra:
+                    if kind == K_DROPOFF:
+                        if a > s_latest_all[v, k]:
                             feasible = False
                             break
-                scratch[5, k] = dd
-                sdrive += lg
-                shold += dd - a
-                sn = node
-                st = dd
-            if feasible:
-                cost = c1 * (cdrive + legd + sdrive - drive_old) + c2 * (chold + shold - hold_old)
-                if cost < best:
-                    best = cost
-                    bi = i
-                    bj = j
-                    bboard = dP
-            if j == n:
-                break
-            # extend the chain by original stop j (it now happens with the new rider on board)
-            node = s_node_all[v, j]
-            lg = tt(time_to, cn, node)
-            a = ct + lg
-            dd = max(a, s_earliest_all[v, j])
-            kind = s_kind_all[v, j]
-            cl += s_pass_all[v, j]
-            if cl > cap:
-                break  # the load between P and D overflows for every later j
-            if kind == K_PICKUP and dd > s_latest_all[v, j]:
-                break
-            if kind == K_DROPOFF:
-                if a > s_latest_all[v, j]:
+                        if check_extra:
+                            rq = s_req_all[v, k]
+                            pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
+                            if a - pk - direct[rq] > max_extra:
+                                feasible = False
+                                break
+                    scratch[5, k] = dd
+                    sdrive += lg
+                    shold += dd - a
+                    sn = node
+                    st = dd
+                if feasible:
+                    cost = c1 * (cdrive + legd + sdrive - drive_old) + c2 * (chold + shold - hold_old)
+                    if cost < best:
+                        best = cost
+                        bi = i
+                        bj = j
+                        bboard = dP
+                        bq = q
+                if j == n:
                     break
-                if check_extra:
-                    rq = s_req_all[v, j]
-                    pk = _pickup_time_of(s_req_all, s_kind_all, v, j, i, scratch, rq, board_time)
-                    if a - pk - direct[rq] > max_extra:
+                # extend the chain by original stop j (it now happens with the new rider on board)
+                node = s_node_all[v, j]
+                lg = tt(time_to, cn, node)
+                a = ct + lg
+                dd = max(a, s_earliest_all[v, j])
+                kind = s_kind_all[v, j]
+                cl += s_pass_all[v, j]
+                if cl > cap:
+                    break  # the load between P and D overflows for every later j
+                if kind == K_PICKUP and dd > s_latest_all[v, j]:
+                    break
+                if kind == K_DROPOFF:
+                    if a > s_latest_all[v, j]:
                         break
-            scratch[5, j] = dd
-            cdrive += lg
-            chold += dd - a
-            cn = node
-            ct = dd
-    return best, bi, bj, bboard
+                    if check_extra:
+                        rq = s_req_all[v, j]
+                        pk = _pickup_time_of(s_req_all, s_kind_all, v, j, i, scratch, rq, board_time)
+                        if a - pk - direct[rq] > max_extra:
+                            break
+                scratch[5, j] = dd
+                cdrive += lg
+                chold += dd - a
+                cn = node
+                ct = dd
+    return best, bi, bj, bboard, bq
 
 
 # ----------------------------------------------------------------------------------------------

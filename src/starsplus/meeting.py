@@ -24,32 +24,44 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .insertion import insertion_core
+from .insertion import insert_pairs, timetable
 from .oracle import tt
+
+
+# layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
+A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(8)
+N_ARGS = 8
 
 
 @njit(cache=True)
 def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                 v, time_to, t_now, o, d, mp_indptr, mp_nodes, mp_dist, walk_speed, latest_p, dropoff_base,
-                 p, max_extra, c1, c2, board_time, direct, scratch, exhaustive, t_start_lb):
+                 v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch, exhaustive, args,
+                 pairs):
     """Best (meeting points, insertion) of a request into vehicle ``v``.
 
-    ``dropoff_base`` is request time + T_total: the dropoff at ``m_d`` is due by
-    ``dropoff_base + tt(m_p, m_d)``.
-
-    ``t_start_lb`` is when the vehicle can leave ``loc`` at the earliest; pickup points it cannot
-    reach by ``latest_p`` even driving straight there are skipped without evaluation.
+    ``args`` (float64, see ``A_*``): decision time; latest boarding; ``dropoff_base`` = request
+    time + T_total (the dropoff at ``m_d`` is due by ``dropoff_base + tt(m_p, m_d)``); walking
+    speed (m/s); T_extra; c1, c2; and ``t_start_lb``, when the vehicle can leave ``loc`` at the
+    earliest (pickup points it cannot reach in time even driving straight there are skipped).
+    ``pairs`` is scratch space, ``(max |M_o| * |M_d|, 7)`` for exhaustive, ``(max |M|, 7)`` else.
 
     Returns
     -------
     (cost, i, j, m_p, m_d, walk_p_m, walk_d_m); ``cost = inf`` when infeasible.
     """
-    best = np.inf
-    bi = bj = bmp = bmd = -1
-    bwp = bwd = 0.0
+    t_now, latest_p, dropoff_base = args[A_T_NOW], args[A_LATEST_P], args[A_DROPOFF_BASE]
+    walk_speed, max_extra, c1, c2, t_start_lb = (args[A_WALK_SPEED], args[A_MAX_EXTRA], args[A_C1], args[A_C2],
+                                                 args[A_T_START_LB])
     p0, p1 = mp_indptr[o], mp_indptr[o + 1]
     d0, d1 = mp_indptr[d], mp_indptr[d + 1]
     lv = loc[v]
+    n, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass, s_earliest, v,
+                                           time_to, t_now, scratch)
+    if n < 0:
+        return np.inf, -1, -1, -1, -1, 0.0, 0.0
+    # stage 1 (or every pair): the pickup points the vehicle can reach in time, in set order
+    k = 0
+    kd_end = d1 if exhaustive else d0 + 1  # two-stage: the destination itself (first in M_d)
     for kp in range(p0, p1):
         m_p = mp_nodes[kp]
         if t_start_lb + tt(time_to, lv, m_p) > latest_p:
@@ -57,29 +69,33 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
         ready = t_now + mp_dist[kp] / walk_speed
         if ready > latest_p:
             break  # rows are sorted by distance: every later point is farther still
-        kd_end = d1 if exhaustive else d0 + 1  # two-stage: the destination itself first
         for kd in range(d0, kd_end):
             ride = tt(time_to, m_p, mp_nodes[kd])
-            cost, i, j, _ = insertion_core(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
-                                           s_pass, s_earliest, s_latest, v, time_to, t_now, m_p, mp_nodes[kd],
-                                           ready, latest_p, dropoff_base + ride, ride, p, max_extra, c1, c2,
-                                           board_time, direct, scratch)
-            if cost < best:
-                best, bi, bj, bmp, bmd, bwp, bwd = cost, i, j, m_p, mp_nodes[kd], mp_dist[kp], mp_dist[kd]
-    if exhaustive or best == np.inf or d1 - d0 <= 1:
-        return best, bi, bj, bmp, bmd, bwp, bwd
-    # stage 2: the pickup point fixed, the best dropoff point
-    ready = t_now + bwp / walk_speed
-    m_p = bmp
-    for kd in range(d0 + 1, d1):
-        ride = tt(time_to, m_p, mp_nodes[kd])
-        cost, i, j, _ = insertion_core(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                       s_earliest, s_latest, v, time_to, t_now, m_p, mp_nodes[kd], ready,
-                                       latest_p, dropoff_base + ride, ride, p, max_extra, c1, c2, board_time,
-                                       direct, scratch)
-        if cost < best:
-            best, bi, bj, bmd, bwd = cost, i, j, mp_nodes[kd], mp_dist[kd]
-    return best, bi, bj, bmp, bmd, bwp, bwd
+            pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd], ready
+            pairs[k, 3], pairs[k, 4], pairs[k, 5], pairs[k, 6] = dropoff_base + ride, ride, kp, kd
+            k += 1
+    cost, i, j, _, q = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                                    v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p, max_extra, c1,
+                                    c2, board_time, direct, scratch)
+    if q < 0:
+        return np.inf, -1, -1, -1, -1, 0.0, 0.0
+    kp, kd = np.int64(pairs[q, 5]), np.int64(pairs[q, 6])
+    if not exhaustive and d1 - d0 > 1:
+        # stage 2: the best pickup point fixed, the best dropoff point
+        m_p = mp_nodes[kp]
+        ready = pairs[q, 2]
+        k = 0
+        for kd2 in range(d0 + 1, d1):
+            ride = tt(time_to, m_p, mp_nodes[kd2])
+            pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd2], ready
+            pairs[k, 3], pairs[k, 4], pairs[k, 5], pairs[k, 6] = dropoff_base + ride, ride, kp, kd2
+            k += 1
+        cost2, i2, j2, _, q2 = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
+                                            s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p,
+                                            max_extra, c1, c2, board_time, direct, scratch)
+        if cost2 < cost:
+            cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])
+    return cost, i, j, mp_nodes[kp], mp_nodes[kd], mp_dist[kp], mp_dist[kd]
 
 
 def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p, dropoff_base, p,

@@ -13,7 +13,9 @@ import numpy as np
 from numba import njit
 
 from ..fleet import ASSIGNED, K_DROPOFF, K_PICKUP, K_ROAM, REJECTED, depart, insert_stop, pop_stop
-from ..meeting import mp_insertion
+from ..meeting import (A_C1, A_C2, A_DROPOFF_BASE, A_LATEST_P, A_MAX_EXTRA, A_T_NOW, A_T_START_LB, A_WALK_SPEED,
+                       N_ARGS, mp_insertion)
+from ..insertion import insert_pairs, timetable
 from ..oracle import tt
 from ..types import RejectReason
 from .candidates import ST_EVALUATED, ST_INFEASIBLE, ST_NO_RANGE, ST_REQUESTS, ST_SERVED, find_candidates
@@ -63,6 +65,13 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                                             f.s_latest)
     board_time, direct, lat_p, pas = rq.board_time, rq.direct, rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
+    args = np.empty(N_ARGS)
+    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
+    pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
+    args[A_WALK_SPEED] = walk_speed
+    args[A_MAX_EXTRA] = max_extra
+    args[A_C1] = c1
+    args[A_C2] = c2
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
@@ -77,15 +86,32 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                               lp, t_grid, vmax, walk, cand, stats, prune, mp_indptr, mp_nodes)
         best = np.inf
         bv, bi, bj, bmp, bmd, bwp, bwd = -1, -1, -1, -1, -1, 0.0, 0.0
+        args[A_T_NOW] = t_now
+        args[A_LATEST_P] = lp
+        args[A_DROPOFF_BASE] = base_d
+        singleton = mp_indptr[o + 1] - mp_indptr[o] == 1 and mp_indptr[d + 1] - mp_indptr[d] == 1
+        if singleton:
+            ride = tt(time_to, o, d)
+            pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, t_now, base_d + ride, ride
         for k in range(cnt):
             v = cand[k]
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
-            t_start = max(t_loc[v], t_now) if idle else t_loc[v]
-            cost, i, j, m_p, m_d, wp, wd = mp_insertion(
-                cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                v, time_to, t_now, o, d, mp_indptr, mp_nodes, mp_dist, walk_speed, lp, base_d, p, max_extra,
-                c1, c2, board_time, direct, scratch, exhaustive, t_start)
+            args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]
+            if singleton:
+                # RP (D_w = 0): the only pair is (o, d); skip the meeting-point loop and its call,
+                # whose array arguments numba would incref and decref for every candidate
+                nn, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass,
+                                                        s_earliest, v, time_to, t_now, scratch)
+                cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                                s_earliest, s_latest, v, time_to, nn, t0, drive_old, hold_old,
+                                                pairs, 1, lp, p, max_extra, c1, c2, board_time, direct, scratch)
+                m_p, m_d, wp, wd = o, d, 0.0, 0.0
+            else:
+                cost, i, j, m_p, m_d, wp, wd = mp_insertion(
+                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
+                    s_latest, v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch,
+                    exhaustive, args, pairs)
             if cost < best or (cost == best and bv >= 0 and v < bv):
                 best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
         if bv >= 0:
