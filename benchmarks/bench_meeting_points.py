@@ -7,6 +7,7 @@ each, warm caches), printed as a Markdown table. ``--window 17:00 19:00`` limits
 on vs off) on that window.
 
 Usage: python benchmarks/bench_meeting_points.py [--walks 0 200 400 600] [--window START END] [--extra]
+       [--set key=value ...]
 """
 
 from __future__ import annotations
@@ -51,10 +52,11 @@ def main() -> None:
     ap.add_argument("--walks", type=float, nargs="*", default=[0, 200, 400, 600])
     ap.add_argument("--window", nargs=2, default=None)
     ap.add_argument("--extra", action="store_true")
+    ap.add_argument("--set", dest="sets", action="append", default=[], help="more config overrides")
     a = ap.parse_args()
-    base = [f"demand.start={a.window[0]}", f"demand.end={a.window[1]}"] if a.window else []
+    base = ([f"demand.start={a.window[0]}", f"demand.end={a.window[1]}"] if a.window else []) + a.sets
     with tempfile.TemporaryDirectory() as tmp:
-        run(Path(tmp) / "warm", base + ["constraints.max_walk_m=400", "demand.end=01:00"])  # compile, caches
+        run(Path(tmp) / "warm", ["constraints.max_walk_m=400", "demand.end=00:30"])  # compile, fill caches
         print(HEADER)
         for w in a.walks:
             m = run(Path(tmp) / f"w{w:g}", base + [f"constraints.max_walk_m={w:g}"])
