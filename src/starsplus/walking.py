@@ -57,7 +57,7 @@ def walking_graph(net: Network) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     length = np.concatenate([net.length_m, net.length_m])
     order = np.lexsort((length, dst, src))
     src, dst, length = src[order], dst[order], length[order]
-    keep = np.r_[True, (src[1:] != src[:-1]) | (dst[1:] != dst[:-1])]
+    keep = np.r_[True, (src[1:] != src[:-1]) | (dst[1:] != dst[:-1])][: src.size]  # (empty when no edges)
     src, dst, length = src[keep], dst[keep], length[keep]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.add.at(indptr, src + 1, 1)
