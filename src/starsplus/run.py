@@ -18,7 +18,7 @@ from .errors import StarsError
 from .network import load_network
 from .oracle import build_oracle
 from .output import file_sha256, write_run
-from .simulate import STAT_NAMES, simulate
+from .simulate import STAT_NAMES, check_fleet_fits, simulate
 from .synthetic import gravity_demand, manhattan_grid
 from .types import Network, Requests
 from .walking import meeting_points
@@ -99,9 +99,7 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     say(f"demand: {len(req):,} requests kept of {req.cleaning.get('input_rows', len(req)):,} rows")
     if len(req) == 0:
         raise StarsError("no requests to simulate", source="demand")
-    if cfg.fleet.size > net.n_nodes * 50:
-        raise StarsError(f"fleet of {cfg.fleet.size:,} vehicles is larger than the network can hold "
-                         f"({net.n_nodes:,} nodes, at most 50 vehicles per node)", source="fleet.size")
+    check_fleet_fits(cfg, net)  # before the oracle is built
     oracle = build_oracle(net, cache=cfg.network.cache_dir, max_memory_gb=cfg.network.max_memory_gb)
     t_oracle = time.perf_counter()
     say(f"oracle: full matrix, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else

@@ -60,6 +60,17 @@ def max_speed_bound(net: Network) -> float:
     return max_speed_mps(net) * 1.001 + 1e-9
 
 
+MAX_VEHICLES_PER_NODE = 50
+
+
+def check_fleet_fits(cfg: ScenarioConfig, net: Network) -> None:
+    """A fleet larger than the network can hold (over 50 vehicles per node) is a config error."""
+    if cfg.fleet.size > net.n_nodes * MAX_VEHICLES_PER_NODE:
+        raise StarsError(f"fleet of {cfg.fleet.size:,} vehicles is larger than the network can hold "
+                         f"({net.n_nodes:,} nodes, at most {MAX_VEHICLES_PER_NODE} vehicles per node)",
+                         source="fleet.size")
+
+
 def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
     """Random but seeded initial nodes (the paper: random intersections)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF1EE7]))
@@ -76,9 +87,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     t_start = time.perf_counter()
     if mp is None:
         mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir)
-    if cfg.fleet.size > net.n_nodes * 50:
-        raise StarsError(f"fleet of {cfg.fleet.size} vehicles for a network of {net.n_nodes} nodes "
-                         "is implausible (more than 50 per node)", source="fleet.size")
+    check_fleet_fits(cfg, net)
     c = cfg.constraints
     time_to, next_hop_to = oracle.time_to, oracle.next_hop_to
     direct = time_to[requests.destination, requests.origin].astype(np.float64)
