@@ -10,11 +10,17 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    Progress,
+    TaskProgressColumn,
+    TextColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 from .config import ScenarioConfig, load_config
@@ -52,15 +58,15 @@ def _metrics_table(metrics: dict, t_exe: float | None, title: str) -> Table:
 
 @app.command(epilog=_config_reference())
 def run(
-    config: Annotated[Optional[Path], typer.Argument(help="scenario TOML file; omitted: the embedded default "
+    config: Annotated[Path | None, typer.Argument(help="scenario TOML file; omitted: the embedded default "
                                                           "scenario (a synthetic city)")] = None,
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="run directory to write "
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="run directory to write "
                                                 "(default: [output] dir of the config)")] = None,
-    set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a config key, e.g. "
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key, e.g. "
                                                       "--set fleet.size=2000 (repeatable)")] = None,
-    data_dir: Annotated[Optional[Path], typer.Option(help="real data folder, used for {data} in paths "
+    data_dir: Annotated[Path | None, typer.Option(help="real data folder, used for {data} in paths "
                                                      "(default: $STARSPLUS_DATA or ../shared/data)")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="scenario seed (initial positions, jitter, rebalancing)")] = None,
+    seed: Annotated[int | None, typer.Option(help="scenario seed (initial positions, jitter, rebalancing)")] = None,
     progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
     json_out: Annotated[bool, typer.Option("--json", help="print the metrics as JSON instead of a table")] = False,
 ) -> None:
@@ -88,11 +94,18 @@ def run(
 
     with bar:
         metrics, out_dir = run_scenario(cfg, base, out, on_progress, log=console.print)
-    t_exe = json.loads((out_dir / "run.json").read_text())["timings_s"]["simulate_s"]
+    timings = json.loads((out_dir / "run.json").read_text())["timings_s"]
+    t_exe = timings["simulate_s"]
+    extra = {"t_exe_s": t_exe}
+    if "t_iteration_mean_s" in timings:
+        extra["t_iteration_s"] = timings["t_iteration_mean_s"]
     if json_out:
-        out_console.print_json(json.dumps({**metrics, "t_exe_s": t_exe}))
+        out_console.print_json(json.dumps({**metrics, **extra}))
     else:
-        out_console.print(_metrics_table(metrics, t_exe, f"{cfg.name} ({cfg.fleet.size} vehicles)"))
+        table = _metrics_table(metrics, t_exe, f"{cfg.name} ({cfg.fleet.size} vehicles, {cfg.dispatch.strategy})")
+        if "t_iteration_s" in extra:
+            table.add_row("t_iteration (s, mean per batch)", f"{extra['t_iteration_s']:.3f}")
+        out_console.print(table)
         out_console.print(f"run directory: {out_dir}")
 
 

@@ -118,11 +118,14 @@ class ConstraintsConfig(_Section):
 class DispatchConfig(_Section):
     """``[dispatch]``: which dispatcher and its cost weights."""
 
-    strategy: Literal["stars+"] = "stars+"
+    strategy: Literal["stars+", "ustars+", "wstars+"] = Field(
+        "stars+", description="greedy STaRS+, or batch USTaRS+ (most matches) / WSTaRS+ (least cost) per interval")
     cost_drive: float = Field(1.0, ge=0, description="c1: weight of the added driving time")
     cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
     max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
     pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
+    batch_cost: Literal["vmt", "insertion"] = Field(
+        "vmt", description="WSTaRS+ cost: added driving time (the paper's VMT), or c1*delta + c2*t_hold")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
 

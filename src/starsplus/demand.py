@@ -17,11 +17,15 @@ the reference midnight.
 
 Snapping. Points go to the nearest node by Euclidean distance in the network's local
 projection (:meth:`Network.projected`, metres), with :class:`scipy.spatial.cKDTree`.
+
+Modules: the loaders are here; the drop reasons and their counts are in
+:mod:`starsplus.cleaning`, the snapping in :mod:`starsplus.snapping`, the time-window bounds
+and the final windowing step in :mod:`starsplus.timewindow`. :data:`REASONS`,
+:data:`TimeBound` and :func:`snap_points` are importable from here.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import inspect
 import re
 from collections.abc import Callable
@@ -31,207 +35,30 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
 
 from . import tlc
+from .cleaning import REASONS, _Cleaning
 from .errors import StarsError
-from .geo import project_local
+from .snapping import _snap_pairs, snap_points
+from .timewindow import TimeBound, _finish
 from .types import Network, Requests
 
-#: Cleaning reasons, in the order they are tested.
-REASONS = (
-    "bad_datetime",
-    "missing_coordinates",
-    "zero_coordinates",
-    "dropoff_before_pickup",
-    "absurd_duration",
-    "absurd_speed",
-    "zero_passengers",
-    "outside_network",
-)
+__all__ = [
+    "REASONS",
+    "PathType",
+    "TimeBound",
+    "load_demand",
+    "load_node_trips",
+    "load_request_table",
+    "load_tlc",
+    "snap_points",
+]
 
-#: A time-window bound: ISO date-time, clock time, seconds after the reference midnight, or None.
-TimeBound = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None
 PathType = str | PathLike
 
 _DAY_NS = 86_400 * 1_000_000_000
-_CLOCK = re.compile(r"^\s*(\d+):([0-5]\d)(?::([0-5]\d(?:\.\d*)?))?\s*$")
 _DATE_IN_NAME = re.compile(r"(\d{4}-\d{2}-\d{2})")
 _TIME_UNITS = {"s": 1.0, "sec": 1.0, "seconds": 1.0, "min": 60.0, "minutes": 60.0, "h": 3600.0, "hours": 3600.0}
-
-
-class _Cleaning:
-    """Running per-reason drop counts over ``n`` input rows."""
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-        self.keep = np.ones(n, dtype=bool)
-        self.counts = dict.fromkeys(REASONS, 0)
-
-    def drop(self, reason: str, bad: np.ndarray) -> None:
-        """Drop the rows still kept where ``bad`` holds, counting them under ``reason``."""
-        hit = self.keep & np.asarray(bad, dtype=bool)
-        self.counts[reason] += int(hit.sum())
-        self.keep &= ~hit
-
-    def report(self, outside_window: int, kept: int) -> dict:
-        return {"input_rows": self.n, **self.counts, "outside_time_window": outside_window, "kept": kept}
-
-
-def snap_points(net: Network, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest node of ``net`` for each point.
-
-    Parameters
-    ----------
-    net : Network
-    lat, lon : float arrays
-        WGS84 degrees; must be finite.
-
-    Returns
-    -------
-    node : int32 array
-        Internal node ids.
-    dist_m : float64 array
-        Distance to that node in metres (local equirectangular projection around ``net.center``).
-    """
-    if net.n_nodes == 0:
-        raise StarsError("the network has no nodes to snap requests onto", source=net.name)
-    x, y = net.projected()
-    tree = cKDTree(np.column_stack((x, y)))
-    lat0, lon0 = net.center
-    px, py = project_local(lat, lon, lat0, lon0)
-    dist, idx = tree.query(np.column_stack((px, py)), k=1, workers=-1)
-    return np.asarray(idx, dtype=np.int32), np.asarray(dist, dtype=np.float64)
-
-
-def _snap_pairs(net: Network, olat, olon, dlat, dlon, rows: np.ndarray):
-    """Snap origins and destinations of the selected ``rows``; others get node -1 and distance inf."""
-    n = rows.shape[0]
-    node = np.full(2 * n, -1, dtype=np.int32)
-    dist = np.full(2 * n, np.inf)
-    sel = np.flatnonzero(rows)
-    if sel.size:
-        nd, dd = snap_points(net, np.concatenate((olat[sel], dlat[sel])), np.concatenate((olon[sel], dlon[sel])))
-        node[np.concatenate((sel, sel + n))] = nd
-        dist[np.concatenate((sel, sel + n))] = dd
-    return node[:n], node[n:], dist[:n], dist[n:]
-
-
-def _bound_seconds(value: TimeBound, midnight: pd.Timestamp | None, name: str, source: str) -> float | None:
-    """A window bound as seconds after the reference midnight (``None`` stays ``None``)."""
-    if value is None:
-        return None
-    ts = None
-    if isinstance(value, bool):
-        pass
-    elif isinstance(value, (int, float, np.integer, np.floating)):
-        if not np.isnan(value):
-            return float(value)
-    elif isinstance(value, _dt.timedelta):
-        return value.total_seconds()
-    elif isinstance(value, _dt.time):
-        return value.hour * 3600.0 + value.minute * 60.0 + value.second + value.microsecond / 1e6
-    elif isinstance(value, (_dt.datetime, np.datetime64)):
-        ts = pd.Timestamp(value)
-    elif isinstance(value, str):
-        m = _CLOCK.match(value)
-        if m:
-            return int(m.group(1)) * 3600.0 + int(m.group(2)) * 60.0 + float(m.group(3) or 0.0)
-        try:
-            return float(value)
-        except ValueError:
-            pass
-        try:
-            ts = pd.Timestamp(value.strip())
-        except (ValueError, TypeError):
-            ts = None
-    if ts is None or pd.isna(ts):
-        raise StarsError(
-            f"{name}={value!r} is not a time: give an ISO date-time ('2013-09-01T08:00:00'), "
-            "a clock time ('08:00') or seconds after midnight",
-            source=source,
-        )
-    if midnight is None:
-        raise StarsError(
-            f"{name}={value!r} is a date-time, but this input has no dates; give a clock time ('08:00') "
-            "or seconds (or, for node trip tables, pass date=)",
-            source=source,
-        )
-    if ts.tzinfo is not None:
-        ts = ts.tz_localize(None)
-    return (ts - midnight).total_seconds()
-
-
-def _fmt_time(sec: float | None, midnight: pd.Timestamp | None) -> str:
-    if sec is None:
-        return "open"
-    if midnight is not None:
-        return (midnight + pd.Timedelta(seconds=float(sec))).isoformat()
-    s = int(np.floor(sec))
-    return f"{sec:g} s ({s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d})"
-
-
-def _finish(
-    *,
-    source: str,
-    source_files: tuple[str, ...],
-    cleaning: _Cleaning,
-    ids: np.ndarray,
-    t_rel: np.ndarray,
-    origin: np.ndarray,
-    destination: np.ndarray,
-    passengers: np.ndarray,
-    origin_snap_m: np.ndarray,
-    destination_snap_m: np.ndarray,
-    midnight: pd.Timestamp | None,
-    start: TimeBound,
-    end: TimeBound,
-) -> Requests:
-    """Apply the time window, shift time 0 to the window start, sort and build :class:`Requests`."""
-    keep = cleaning.keep
-    n_clean = int(keep.sum())
-    if n_clean == 0:
-        reasons = ", ".join(f"{k} {v}" for k, v in cleaning.counts.items() if v) or "none"
-        raise StarsError(
-            f"no usable requests: {cleaning.n} rows read, all dropped while cleaning ({reasons})", source=source
-        )
-    s = _bound_seconds(start, midnight, "start", source)
-    e = _bound_seconds(end, midnight, "end", source)
-    if s is not None and e is not None and e <= s:
-        raise StarsError(
-            f"empty time window: end ({_fmt_time(e, midnight)}) is not after start ({_fmt_time(s, midnight)})",
-            source=source,
-        )
-    inside = keep.copy()
-    if s is not None:
-        inside &= t_rel >= s
-    if e is not None:
-        inside &= t_rel < e
-    sel = np.flatnonzero(inside)
-    if sel.size == 0:
-        tk = t_rel[keep]
-        raise StarsError(
-            f"no requests in the time window [{_fmt_time(s, midnight)}, {_fmt_time(e, midnight)}): "
-            f"{cleaning.n} rows read, {n_clean} left after cleaning, data spans "
-            f"{_fmt_time(float(tk.min()), midnight)} to {_fmt_time(float(tk.max()), midnight)}",
-            source=source,
-        )
-    t0 = s if s is not None else 0.0
-    t = t_rel[sel] - t0
-    order = np.lexsort((ids[sel], t))
-    sel = sel[order]
-    return Requests(
-        request_id=np.asarray(ids[sel], dtype=np.int64),
-        request_time_s=np.asarray(t[order], dtype=np.float64),
-        origin=np.asarray(origin[sel], dtype=np.int32),
-        destination=np.asarray(destination[sel], dtype=np.int32),
-        passengers=np.asarray(passengers[sel], dtype=np.int32),
-        origin_snap_m=np.asarray(origin_snap_m[sel], dtype=np.float64),
-        destination_snap_m=np.asarray(destination_snap_m[sel], dtype=np.float64),
-        cleaning=cleaning.report(n_clean - int(sel.size), int(sel.size)),
-        source_files=source_files,
-        start_datetime=None if midnight is None else (midnight + pd.Timedelta(seconds=t0)).isoformat(),
-    )
 
 
 def _check_passengers(passengers: str, source: str) -> None:

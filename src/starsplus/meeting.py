@@ -27,7 +27,6 @@ from numba import njit
 from .insertion import insert_pairs, timetable
 from .oracle import tt
 
-
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
 A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(8)
 N_ARGS = 8

@@ -119,7 +119,7 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFram
 def vehicle_table(sim: Simulation, net: Network, order: np.ndarray) -> pd.DataFrame:
     f = sim.fleet
     n = int(f.counters[0])
-    sel = lambda a: a[:n][order]  # noqa: E731
+    sel = lambda a: a[:n][order]
     legs = leg_lengths(sim.next_hop_to, net.indptr, net.indices, net.length_m, sel(f.log_veh), sel(f.log_node),
                        sel(f.log_kind), sel(f.log_pass), sel(f.log_arr), sel(f.log_dep), f.cap.shape[0])
     served = np.bincount(sim.rq.vehicle[sim.rq.status == DELIVERED], minlength=f.cap.shape[0])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 

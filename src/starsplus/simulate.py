@@ -12,18 +12,36 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from .config import ScenarioConfig
 from .dispatch import make_dispatcher
 from .dispatch.candidates import N_STATS, Grid, build_grid, grid_geometry
-from .dispatch.greedy import (N_PARAMS, P_C1, P_C2, P_CRUN, P_MAX_EXTRA, P_MAX_TOTAL, P_VMAX, P_WALK,
-                              P_WALK_SPEED)
+from .dispatch.greedy import (
+    N_PARAMS,
+    P_C1,
+    P_C2,
+    P_CRUN,
+    P_MAX_EXTRA,
+    P_MAX_TOTAL,
+    P_VMAX,
+    P_WALK,
+    P_WALK_SPEED,
+)
 from .errors import StarsError
-from .fleet import Fleet, RequestState, advance_all, assign_deactivate, ensure_log_space, finish, new_fleet, new_requests
+from .fleet import (
+    Fleet,
+    RequestState,
+    advance_all,
+    assign_deactivate,
+    ensure_log_space,
+    finish,
+    new_fleet,
+    new_requests,
+)
 from .network import max_speed_mps
 from .oracle import MatrixOracle
 from .rebalance import make_rebalancer
@@ -156,4 +174,8 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     sim.rebalanced = rebalancer.moved
     sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
                    "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}
+    batches = getattr(dispatcher, "iterations", None)
+    if batches:  # batch dispatchers: the paper's t_iteration, computation time per batch
+        sim.timings.update({"batches": len(batches), "t_iteration_mean_s": float(np.mean(batches)),
+                            "t_iteration_max_s": float(np.max(batches))})
     return sim

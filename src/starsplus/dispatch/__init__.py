@@ -8,9 +8,14 @@ loop does not change.
 
 from __future__ import annotations
 
+from .batch import BatchDispatcher
 from .greedy import GreedyDispatcher
 
-DISPATCHERS = {"stars+": GreedyDispatcher}
+DISPATCHERS = {
+    "stars+": GreedyDispatcher,
+    "ustars+": lambda cfg: BatchDispatcher(cfg, weighted=False),
+    "wstars+": lambda cfg: BatchDispatcher(cfg, weighted=True),
+}
 
 
 def make_dispatcher(cfg):

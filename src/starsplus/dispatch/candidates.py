@@ -17,8 +17,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from ..fleet import K_ROAM, advance
 from ..oracle import tt
-from ..fleet import advance, K_ROAM
 
 # stats counters (int64 array), reported in run.json
 ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE, ST_UPDATED = range(9)

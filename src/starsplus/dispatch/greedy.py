@@ -12,13 +12,39 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..fleet import ASSIGNED, K_DROPOFF, K_PICKUP, K_ROAM, REJECTED, depart, insert_stop, pop_stop
-from ..meeting import (A_C1, A_C2, A_DROPOFF_BASE, A_LATEST_P, A_MAX_EXTRA, A_T_NOW, A_T_START_LB, A_WALK_SPEED,
-                       N_ARGS, mp_insertion)
+from ..fleet import (
+    ASSIGNED,
+    K_DROPOFF,
+    K_PICKUP,
+    K_ROAM,
+    REJECTED,
+    depart,
+    insert_stop,
+    pop_stop,
+)
 from ..insertion import insert_pairs, timetable
+from ..meeting import (
+    A_C1,
+    A_C2,
+    A_DROPOFF_BASE,
+    A_LATEST_P,
+    A_MAX_EXTRA,
+    A_T_NOW,
+    A_T_START_LB,
+    A_WALK_SPEED,
+    N_ARGS,
+    mp_insertion,
+)
 from ..oracle import tt
 from ..types import RejectReason
-from .candidates import ST_EVALUATED, ST_INFEASIBLE, ST_NO_RANGE, ST_REQUESTS, ST_SERVED, find_candidates
+from .candidates import (
+    ST_EVALUATED,
+    ST_INFEASIBLE,
+    ST_NO_RANGE,
+    ST_REQUESTS,
+    ST_SERVED,
+    find_candidates,
+)
 
 # params (float64 array) layout shared by the dispatchers
 P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL = range(8)
@@ -148,4 +174,4 @@ class GreedyDispatcher:
                       mp.dist_m, self.exhaustive)
 
 
-__all__ = ["GreedyDispatcher", "apply_insertion", "greedy_window", "K_PICKUP"]
+__all__ = ["K_PICKUP", "GreedyDispatcher", "apply_insertion", "greedy_window"]

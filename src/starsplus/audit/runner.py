@@ -1,0 +1,54 @@
+"""The audit's entry point: read a run directory, run the checks, return the report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..errors import StarsError
+from .checks import _Audit
+from .paths import _build_graph
+from .read import (
+    EDGE_COLUMNS,
+    NODE_COLUMNS,
+    REQUEST_COLUMNS,
+    STOP_COLUMNS,
+    VEHICLE_COLUMNS,
+    _number,
+    _read_json,
+    _read_table,
+)
+from .report import AuditReport
+
+
+def audit_run(run_dir: str | Path) -> AuditReport:
+    """Audit a run directory; see the package docstring (:mod:`starsplus.audit`) for the checks.
+
+    Raises
+    ------
+    StarsError
+        When a file is missing or unreadable, or lacks a column or key the audit needs.
+    """
+    t0 = time.perf_counter()
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise StarsError("run directory not found", source=str(run_dir))
+    req_df = _read_table(run_dir, "requests.parquet", REQUEST_COLUMNS)
+    stops_df = _read_table(run_dir, "stops.parquet", STOP_COLUMNS)
+    veh_df = _read_table(run_dir, "vehicles.parquet", VEHICLE_COLUMNS)
+    nodes_df = _read_table(run_dir, "nodes.parquet", NODE_COLUMNS)
+    edges_df = _read_table(run_dir, "edges.parquet", EDGE_COLUMNS)
+    metrics = _read_json(run_dir, "metrics.json")
+    run_info = _read_json(run_dir, "run.json")
+    run_path, met_path = run_dir / "run.json", run_dir / "metrics.json"
+    limits = {k: _number(run_info, f"resolved.{k}", run_path)
+              for k in ("max_wait_s", "max_total_delay_s", "max_walk_m", "walk_speed_mps")}
+    max_extra = (run_info.get("config", {}).get("constraints", {}) or {}).get("max_extra_s")
+    n_demand = _number(run_info, "demand.requests", run_path)
+
+    index, net = _build_graph(nodes_df, edges_df, run_dir)
+    a = _Audit(req_df, stops_df, veh_df, index, net, limits, max_extra, n_demand, metrics, met_path)
+    checks = a.run()
+    summary = (f"{len(req_df):,} requests, {len(veh_df):,} vehicles, {len(stops_df):,} stops checked "
+               f"({a.n_legs:,} legs, network of {net.n:,} nodes)")
+    return AuditReport(run_dir, checks, summary, time.perf_counter() - t0)

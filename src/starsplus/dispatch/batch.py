@@ -1,0 +1,197 @@
+"""Batch dispatchers USTaRS+ and WSTaRS+ (paper, 'Batch Assignment').
+
+Requests are grouped into the rebalancing intervals of Δ seconds (paper: 30 s) by decision time
+(request time + C_run), and decided together at the end of their interval. Candidate
+(request, vehicle) pairs come from the same candidate search and insertion / meeting-point
+evaluation as the greedy dispatcher, each on the vehicle as it is at the decision time; then
+requests and vehicles are matched one-to-one (at most one new request per vehicle per batch:
+the paper's linear-assignment framing), so every chosen insertion stays valid.
+
+* ``ustars+``: the most matches (maximum bipartite matching, scipy's Hopcroft-Karp).
+* ``wstars+``: the least total cost (scipy's ``linear_sum_assignment``); an infeasible pair
+  costs more than any feasible one, so it also matches as many requests as it can. The cost is
+  pluggable (``dispatch.batch_cost``): ``vmt`` (default, the paper: added driving time, a proxy
+  of vehicle miles) or ``insertion`` (c1·δ + c2·t_hold).
+
+A request left without a vehicle is rejected (``not_matched`` when it had candidates).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+
+from ..fleet import K_ROAM, REJECTED
+from ..meeting import (
+    A_C1,
+    A_C2,
+    A_DROPOFF_BASE,
+    A_LATEST_P,
+    A_MAX_EXTRA,
+    A_T_NOW,
+    A_T_START_LB,
+    A_WALK_SPEED,
+    N_ARGS,
+    mp_insertion,
+)
+from ..oracle import tt
+from ..types import RejectReason
+from .candidates import (
+    ST_EVALUATED,
+    ST_INFEASIBLE,
+    ST_NO_RANGE,
+    ST_REQUESTS,
+    ST_SERVED,
+    find_candidates,
+)
+from .greedy import (
+    P_C1,
+    P_C2,
+    P_MAX_EXTRA,
+    P_MAX_TOTAL,
+    P_VMAX,
+    P_WALK,
+    P_WALK_SPEED,
+    R_CAPACITY,
+    R_INFEASIBLE,
+    R_NO_RANGE,
+    apply_insertion,
+    reject,
+)
+
+R_NOT_MATCHED = int(RejectReason.NOT_MATCHED)
+
+
+@njit(cache=True)
+def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, lo, hi, t_dec, t_grid,
+                params, stats, prune, cand, mp_indptr, mp_nodes, mp_dist, exhaustive, out_f, out_i):
+    """Every feasible (request, vehicle) pair of requests ``lo..hi-1`` decided at ``t_dec``.
+
+    Writes per pair ``out_i[k] = (request, vehicle, i, j, m_p, m_d)`` and ``out_f[k] = (cost,
+    walk_p, walk_d)``; returns the number of pairs, and marks requests without any (rejected).
+    """
+    c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
+    vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
+    scratch = np.empty((6, f.s_node.shape[1] + 1))
+    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
+    pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
+    args = np.empty(N_ARGS)
+    args[A_WALK_SPEED] = params[P_WALK_SPEED]
+    args[A_MAX_EXTRA] = max_extra
+    args[A_C1] = c1
+    args[A_C2] = c2
+    cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
+    s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
+                                                            f.s_latest)
+    max_cap = cap.max()
+    k = 0
+    for r in range(lo, hi):
+        stats[ST_REQUESTS] += 1
+        p = rq.pas[r]
+        if p > max_cap:
+            reject(rq, r, R_CAPACITY)
+            continue
+        o, d = rq.origin[r], rq.dest[r]
+        lp = rq.latest_pickup[r]
+        args[A_T_NOW] = t_dec
+        args[A_LATEST_P] = lp
+        args[A_DROPOFF_BASE] = rq.time[r] + t_total
+        cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_dec, lp,
+                              t_grid, vmax, walk, cand, stats, prune, mp_indptr, mp_nodes)
+        found = 0
+        for c in range(cnt):
+            v = cand[c]
+            stats[ST_EVALUATED] += 1
+            idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
+            args[A_T_START_LB] = max(t_loc[v], t_dec) if idle else t_loc[v]
+            cost, i, j, m_p, m_d, wp, wd = mp_insertion(
+                cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, rq.board_time, rq.direct, scratch, exhaustive,
+                args, pairs)
+            if cost < np.inf:
+                out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5] = r, v, i, j, m_p, m_d
+                out_f[k, 0], out_f[k, 1], out_f[k, 2] = cost, wp, wd
+                k += 1
+                found += 1
+        if cnt == 0:
+            reject(rq, r, R_NO_RANGE)
+            stats[ST_NO_RANGE] += 1
+        elif found == 0:
+            reject(rq, r, R_INFEASIBLE)
+            stats[ST_INFEASIBLE] += 1
+    return k
+
+
+@njit(cache=True)
+def apply_matches(f, rq, time_to, out_i, out_f, chosen, t_dec, params, stats):
+    """Insert the chosen pairs (at most one per vehicle)."""
+    walk_speed, t_total = params[P_WALK_SPEED], params[P_MAX_TOTAL]
+    for k in chosen:
+        r, v, i, j, m_p, m_d = out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5]
+        rq.pickup_node[r] = m_p
+        rq.dropoff_node[r] = m_d
+        rq.walk_pickup_m[r] = out_f[k, 1]
+        rq.walk_dropoff_m[r] = out_f[k, 2]
+        rq.ready[r] = t_dec + out_f[k, 1] / walk_speed
+        rq.direct[r] = tt(time_to, m_p, m_d)
+        rq.latest_dropoff[r] = rq.time[r] + t_total + rq.direct[r]
+        apply_insertion(f, rq, v, i, j, r, t_dec)
+        stats[ST_SERVED] += 1
+
+
+def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool) -> np.ndarray:
+    """Indices of the pairs chosen one-to-one (requests x vehicles), deterministic."""
+    if req.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    ur, r_idx = np.unique(req, return_inverse=True)
+    uv, v_idx = np.unique(veh, return_inverse=True)
+    pair_of = np.full((ur.size, uv.size), -1, dtype=np.int64)
+    pair_of[r_idx, v_idx] = np.arange(req.size)
+    if weighted:
+        big = float(cost.max()) * 2 + 1e6  # above any feasible total: more matches always win
+        mat = np.full((ur.size, uv.size), big)
+        mat[r_idx, v_idx] = cost
+        rows, cols = linear_sum_assignment(mat)
+        picked = pair_of[rows, cols]
+        return np.sort(picked[(picked >= 0) & (mat[rows, cols] < big)])
+    graph = csr_matrix((np.ones(req.size), (r_idx, v_idx)), shape=(ur.size, uv.size))
+    col_of_row = maximum_bipartite_matching(graph, perm_type="column")
+    rows = np.flatnonzero(col_of_row >= 0)
+    return np.sort(pair_of[rows, col_of_row[rows]])
+
+
+class BatchDispatcher:
+    """USTaRS+ (``weighted=False``) and WSTaRS+ (``weighted=True``)."""
+
+    def __init__(self, cfg, weighted: bool) -> None:
+        self.prune = bool(cfg.dispatch.pruning)
+        self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
+        self.weighted = weighted
+        self.vmt_cost = cfg.dispatch.batch_cost == "vmt"
+        self.dt = cfg.rebalance.interval_s
+        self.iterations: list[float] = []
+
+    def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
+        t0 = time.perf_counter()
+        n_v = sim.fleet.cap.shape[0]
+        out_i = np.empty(((hi - lo) * n_v, 6), dtype=np.int64)
+        out_f = np.empty(((hi - lo) * n_v, 3))
+        params = sim.params.copy()
+        if self.weighted and self.vmt_cost:
+            params[P_C1], params[P_C2] = 1.0, 0.0  # added driving time only: the VMT the match adds
+        t_dec = t_grid + self.dt  # the whole batch is decided at the end of its interval
+        g, mp = sim.grid, sim.meeting_points
+        k = batch_pairs(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
+                        sim.node_y, lo, hi, t_dec, t_grid, params, sim.stats, self.prune, sim.cand, mp.indptr,
+                        mp.nodes, mp.dist_m, self.exhaustive, out_f, out_i)
+        chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted)
+        apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
+        unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
+        sim.rq.status[unmatched] = REJECTED
+        sim.rq.reason[unmatched] = R_NOT_MATCHED
+        self.iterations.append(time.perf_counter() - t0)
