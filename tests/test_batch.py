@@ -1,0 +1,80 @@
+"""Batch dispatchers: the one-to-one matching is optimal, and batch runs are valid."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from starsplus.audit import audit_run
+from starsplus.config import load_config
+from starsplus.dispatch.batch import match
+from starsplus.run import run_scenario
+
+
+def _brute(req, veh, cost):
+    """Best one-to-one choice by enumeration: most matches, then least total cost."""
+    best = (0, 0.0, ())
+    idx = range(len(req))
+    for k in range(len(req), 0, -1):
+        for combo in itertools.combinations(idx, k):
+            if len({req[c] for c in combo}) < k or len({veh[c] for c in combo}) < k:
+                continue
+            total = sum(cost[c] for c in combo)
+            if k > best[0] or (k == best[0] and total < best[1] - 1e-9):
+                best = (k, total, combo)
+        if best[0] == k:
+            break
+    return best
+
+
+@st.composite
+def instances(draw):
+    n_r = draw(st.integers(1, 4))
+    n_v = draw(st.integers(1, 4))
+    cells = [(r, v) for r in range(n_r) for v in range(n_v)]
+    chosen = draw(st.lists(st.sampled_from(cells), min_size=1, max_size=len(cells), unique=True))
+    cost = draw(st.lists(st.integers(0, 50), min_size=len(chosen), max_size=len(chosen)))
+    req = np.array([c[0] for c in chosen])
+    veh = np.array([c[1] + 100 for c in chosen])
+    return req, veh, np.array(cost, dtype=float)
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances())
+def test_matching_is_optimal(inst):
+    req, veh, cost = inst
+    n_best, total_best, _ = _brute(list(req), list(veh), list(cost))
+    for weighted in (False, True):
+        picked = match(req, veh, cost, weighted)
+        assert len(set(req[picked])) == len(picked) == len(set(veh[picked]))  # one-to-one
+        assert len(picked) == n_best  # both maximise the number of matches
+        if weighted:
+            assert cost[picked].sum() == pytest.approx(total_best)
+
+
+def test_empty_batch():
+    assert match(np.zeros(0, int), np.zeros(0, int), np.zeros(0), True).size == 0
+
+
+@pytest.mark.parametrize("strategy", ["ustars+", "wstars+"])
+@pytest.mark.parametrize("walk", [0, 300])
+def test_batch_runs_are_valid(tmp_path, strategy, walk):
+    cfg, base = load_config(None, ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600",
+                                   f'dispatch.strategy="{strategy}"', f"constraints.max_walk_m={walk}"])
+    metrics, out = run_scenario(cfg, base, tmp_path / "run")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    req = pd.read_parquet(out / "requests.parquet")
+    served = req[req["status"] == "served"]
+    batch = np.floor((served["request_time"] + cfg.constraints.compute_delay_s) / cfg.rebalance.interval_s)
+    per_vehicle_batch = served.groupby([served["vehicle_id"], batch]).size()
+    assert per_vehicle_batch.max() == 1  # at most one new request per vehicle per batch
+    # decided at the end of the batch: no boarding before then
+    assert (served["pickup_time"] >= (batch + 1) * cfg.rebalance.interval_s - 1e-9).all()
+    assert metrics["n_served"] > 0
+    assert set(req["reject_reason"].dropna()) <= {"no_vehicle_in_range", "no_feasible_insertion", "not_matched"}
