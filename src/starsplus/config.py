@@ -62,6 +62,8 @@ class DemandConfig(_Section):
     max_snap_m: float = Field(250.0, gt=0, description="farther than this from any node: outside_network")
     max_duration_s: float = Field(4 * 3600.0, gt=0)
     max_speed_mps: float = Field(50.0, gt=0)
+    scale: float = Field(1.0, gt=0, le=16, description="resample the trips to this many times as many (seeded)")
+    scale_jitter_s: float = Field(300.0, ge=0, description="time jitter of the resampled copies, +/- seconds")
     # synthetic demand
     n_requests: int = Field(20000, gt=0)
     duration_s: float = Field(4 * 3600.0, gt=0)

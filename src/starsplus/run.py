@@ -18,6 +18,7 @@ from .errors import StarsError
 from .network import load_network
 from .oracle import build_oracle
 from .output import file_sha256, write_run
+from .scaling import scale_demand
 from .simulate import STAT_NAMES, check_fleet_fits, simulate
 from .synthetic import gravity_demand, manhattan_grid
 from .types import Network, Requests
@@ -62,6 +63,7 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     req = load_demand(p, dc.format, net, **opts)
     if dc.format == "nodes" and dc.passengers == "file":
         raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
+    req = scale_demand(req, dc.scale, seed=cfg.seed, jitter_s=dc.scale_jitter_s)
     return net, req, files
 
 
