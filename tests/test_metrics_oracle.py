@@ -10,7 +10,14 @@ from scipy.sparse.csgraph import dijkstra
 
 from starsplus.errors import StarsError
 from starsplus.metrics import compute_metrics
-from starsplus.oracle import build_oracle, check_fits, compute_matrices, matrix_bytes, path_length, shortest_path
+from starsplus.oracle import (
+    build_oracle,
+    check_fits,
+    compute_matrices,
+    matrix_bytes,
+    path_length,
+    shortest_path,
+)
 from starsplus.synthetic import manhattan_grid
 
 

@@ -129,6 +129,24 @@ def audit(
     out_console.print(f"[green]audit passed[/green]: {report.summary}")
 
 
+@app.command()
+def experiment(
+    name: Annotated[str, typer.Argument(help="a built-in experiment (rebalancing, strategies, fleet, walk) "
+                                             "or a grid TOML file")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="experiment folder (cells and the table)")] = Path(
+        "runs/experiments"),
+    jobs: Annotated[int, typer.Option(help="cells run in parallel on this machine")] = 2,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key in every cell")] = None,
+) -> None:
+    """Run (or resume) a grid of runs and write its Markdown table beside the paper's values."""
+    from .experiments import run_experiment
+
+    path = run_experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs, extra=set_ or [],
+                          say=console.print)
+    out_console.print(path.read_text())
+    out_console.print(f"table: {path}")
+
+
 def main() -> None:
     """Entry point: run the app, turning user errors into one line and exit status 2."""
     try:

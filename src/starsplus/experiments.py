@@ -1,0 +1,161 @@
+"""Experiments: a grid of runs from one TOML file, run in parallel, resumable, tabulated.
+
+A grid file names a base scenario and the axes to vary (dotted config keys, lists of values)::
+
+    name = "rebalancing"
+    base = "../../../examples/manhattan_sunday.toml"   # relative to this file, or {data}/...
+    columns = ["service_rate_pct", "vmt_mi"]
+    paper = "rebalancing"                               # which paper table to put beside ours
+    [axes]
+    "constraints.max_walk_m" = [0, 400]
+    "rebalance.strategy" = ["none", "stars", "stars+"]
+
+Every cell (the Cartesian product of the axes) is one ``starsplus run`` whose run directory is
+kept under ``OUT/cells/<cell>``, so it can be audited; a cell whose ``metrics.json`` exists is
+skipped, so an interrupted experiment resumes. Cells run in parallel on the local cores
+(processes). The result is ``OUT/<name>.md``: one row per cell, the chosen metrics, and the
+paper's values beside ours where the paper has that cell (``../shared/paper/tables.json``).
+Built-in grids live in ``starsplus/experiments/`` (see :func:`builtin_grids`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import shutil
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+from .config import load_config, read_toml
+from .data import data_dir, resolve_path
+from .errors import StarsError
+
+
+@dataclass
+class Cell:
+    key: str  #: folder name, e.g. "max_walk_m=400__strategy=stars+"
+    overrides: list[str]
+    values: dict[str, Any]
+
+
+def builtin_grids() -> dict[str, Path]:
+    """The grids shipped with the package, by name."""
+    folder = files("starsplus").joinpath("grids")
+    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".toml")}
+
+
+def load_grid(name_or_path: str) -> tuple[dict, Path]:
+    """A grid by built-in name or TOML path; returns (grid, its folder)."""
+    grids = builtin_grids()
+    path = grids.get(name_or_path) or Path(name_or_path)
+    if not path.is_file():
+        raise StarsError(f"no such experiment; built-in ones: {', '.join(sorted(grids))}, or a grid TOML path",
+                         source=name_or_path)
+    grid = read_toml(path)
+    for key in ("name", "base", "axes"):
+        if key not in grid:
+            raise StarsError(f"missing key {key!r}", source=str(path))
+    if not isinstance(grid["axes"], dict) or not all(isinstance(v, list) and v for v in grid["axes"].values()):
+        raise StarsError("[axes] must map config keys to non-empty lists of values", source=str(path))
+    return grid, path.parent
+
+
+def cells_of(grid: dict) -> list[Cell]:
+    keys = list(grid["axes"])
+    out = []
+    for combo in itertools.product(*(grid["axes"][k] for k in keys)):
+        values = dict(zip(keys, combo))
+        name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
+        overrides = [f"{k}={json.dumps(v)}" for k, v in values.items()]
+        out.append(Cell(name.replace("/", "_"), overrides, values))
+    return out
+
+
+def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
+    """One cell: run it, then audit it (a cell that fails its audit fails the experiment)."""
+    from .audit import audit_run
+    from .run import run_scenario
+
+    cfg, folder = load_config(base, overrides)
+    metrics, out = run_scenario(cfg, folder, Path(out_dir) / "partial")
+    report = audit_run(out)
+    if not report.ok:
+        raise StarsError(f"audit failed with {report.n_violations} violation(s)", source=str(out))
+    os.replace(out, Path(out_dir + ".done"))  # only complete, audited cells count as done
+    return metrics
+
+
+def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
+                   say: Callable[[str], None] = print) -> Path:
+    """Run (or resume) an experiment; returns the Markdown table's path."""
+    grid, folder = load_grid(name_or_path)
+    base = str(resolve_path(grid["base"], base=folder))
+    out = Path(out)
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    cells = cells_of(grid)
+    todo = [c for c in cells if not (out / "cells" / c.key / "metrics.json").exists()]
+    for c in todo:  # leftovers of an interrupted cell
+        for stale in (out / "cells" / c.key, out / "cells" / f"{c.key}.done"):
+            if stale.exists():
+                shutil.rmtree(stale)
+    say(f"experiment {grid['name']}: {len(cells)} cells, {len(cells) - len(todo)} already done")
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures = {pool.submit(_run_cell, base, c.overrides + list(extra or []), str(out / "cells" / c.key)): c
+                   for c in todo}
+        for fut in as_completed(futures):
+            fut.result()  # a failed cell stops the experiment with its error
+            cell = out / "cells" / futures[fut].key
+            cell.rmdir()
+            os.replace(out / "cells" / f"{futures[fut].key}.done", cell)
+            say(f"  done: {futures[fut].key}")
+    table = tabulate(grid, cells, out)
+    path = out / f"{grid['name']}.md"
+    path.write_text(table)
+    return path
+
+
+def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
+    """The paper's value for a cell, when the grid maps onto one of its tables."""
+    service = "RPMP" if float(values.get("constraints.max_walk_m", 0)) > 0 else "RP"
+    if grid.get("paper") == "rebalancing":
+        names = {"none": "None", "stars": "STaRS", "stars+": "STaRS+"}
+        row = paper.get("rebalancing_manhattan", {}).get(service, {}).get(names.get(values.get("rebalance.strategy")))
+        cols = paper.get("rebalancing_manhattan", {}).get("columns", [])
+    elif grid.get("paper") == "strategies":
+        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+"}
+        row = paper.get("strategies_manhattan", {}).get(service, {}).get(names.get(values.get("dispatch.strategy")))
+        cols = paper.get("strategies_manhattan", {}).get("columns", [])
+    else:
+        return None
+    if row is None or column not in cols:
+        return None
+    return row[cols.index(column)]
+
+
+def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
+    d = data_dir()
+    tables = d.parent / "paper" / "tables.json" if d else None  # the paper's tables sit beside the data
+    paper = json.loads(tables.read_text()) if tables and tables.exists() else {}
+    columns = grid.get("columns", ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"])
+    keys = list(grid["axes"])
+    head = [k.split(".")[-1] for k in keys]
+    for c in columns:
+        head += [c] + ([f"{c} (paper)"] if grid.get("paper") else [])
+    lines = [f"# {grid['name']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for cell in cells:
+        m = json.loads((out / "cells" / cell.key / "metrics.json").read_text())
+        row = [str(cell.values[k]) for k in keys]
+        for c in columns:
+            v = m.get(c)
+            row.append("-" if v is None else f"{v:,.2f}")
+            if grid.get("paper"):
+                pv = _paper_value(grid, cell.values, c, paper)
+                row.append("-" if pv is None else f"{pv:,.2f}")
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,53 @@
+"""Experiments: a grid runs in parallel, every cell audited and kept, resumes, tabulates."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from starsplus.errors import StarsError
+from starsplus.experiments import builtin_grids, cells_of, load_grid, run_experiment
+
+SCENARIO = """
+name = "tiny"
+seed = 3
+[network]
+format = "synthetic"
+n_avenues = 6
+n_streets = 10
+[demand]
+format = "synthetic"
+n_requests = 600
+duration_s = 1800
+[fleet]
+size = 15
+"""
+
+
+def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "grid.toml").write_text('name = "g"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct", "vmt_mi"]\n'
+                                        '[axes]\n"rebalance.strategy" = ["none", "stars+"]\n'
+                                        '"constraints.max_walk_m" = [0, 200]\n')
+    said: list[str] = []
+    table = run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
+    text = table.read_text()
+    assert text.count("\n| ") == 5  # header + 4 cells
+    cells = sorted(p.name for p in (tmp_path / "out" / "cells").iterdir())
+    assert len(cells) == 4 and all((tmp_path / "out" / "cells" / c / "requests.parquet").exists() for c in cells)
+    said.clear()
+    run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
+    assert "4 already done" in said[0]  # resumed: nothing ran again
+
+
+def test_builtin_grids_and_errors(tmp_path: Path):
+    grids = builtin_grids()
+    assert {"rebalancing", "strategies", "fleet", "walk"} <= set(grids)
+    grid, _ = load_grid("rebalancing")
+    assert len(cells_of(grid)) == 6
+    with pytest.raises(StarsError, match="built-in"):
+        load_grid("no-such-experiment")
+    (tmp_path / "bad.toml").write_text('name = "x"\nbase = "y.toml"\n')
+    with pytest.raises(StarsError, match="axes"):
+        load_grid(str(tmp_path / "bad.toml"))
