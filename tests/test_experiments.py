@@ -43,7 +43,7 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
 
 def test_builtin_grids_and_errors(tmp_path: Path):
     grids = builtin_grids()
-    assert {"rebalancing", "strategies", "fleet", "walk"} <= set(grids)
+    assert {"rebalancing", "strategies", "fleet", "walk", "capacity", "constraints"} <= set(grids)
     grid, _ = load_grid("rebalancing")
     assert len(cells_of(grid)) == 6
     with pytest.raises(StarsError, match="built-in"):
