@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import require
 from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
+from test_insertion import schedule, stop_list  # the independent re-simulation, shared
 
 from starsplus.audit import audit_run
 from starsplus.config import load_config
@@ -63,8 +65,6 @@ from starsplus.run import run_scenario
 from starsplus.types import Network
 from starsplus.walking import meeting_points, walking_graph
 
-from conftest import require
-
 INF = math.inf
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
 
@@ -98,31 +98,10 @@ def walk_distances(net: Network) -> np.ndarray:
     return dijkstra(csgraph_from_dense(w, null_value=np.inf), directed=False)
 
 
-def stop_list(f, v=0):
-    return [(int(f.s_node[v, k]), int(f.s_kind[v, k]), int(f.s_req[v, k]), int(f.s_pass[v, k]),
-             float(f.s_earliest[v, k]), float(f.s_latest[v, k])) for k in range(int(f.n_stops[v]))]
-
-
 def counted_stops(f, v=0):
     """The stops an insertion works on (a rebalancing trip is dropped for a request)."""
     stops = stop_list(f, v)
     return [] if stops and stops[0][1] == K_ROAM else stops
-
-
-def schedule(start_node, t0, stops, time_to):
-    """Independent re-simulation: per stop (arrival, departure); plus total drive and hold."""
-    node, t = start_node, t0
-    out = []
-    drive = hold = 0.0
-    for nd, _kind, _req, _pas, earliest, _latest in stops:
-        leg = float(time_to[nd, node])
-        a = t + leg
-        dep = max(a, earliest)
-        out.append((a, dep))
-        drive += leg
-        hold += dep - a
-        node, t = nd, dep
-    return out, drive, hold
 
 
 def violations(f, v, stops, times, rq, max_extra, onboard_reqs):

@@ -33,6 +33,23 @@ N_ARGS = 8
 
 
 @njit(cache=True)
+def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, c2):
+    """Scratch space for :func:`mp_insertion`, made once per batch of requests.
+
+    Returns ``(scratch, pairs, args)`` with the request-independent entries of ``args`` filled.
+    """
+    scratch = np.empty((6, max_stops + 1))
+    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
+    pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
+    args = np.empty(N_ARGS)
+    args[A_WALK_SPEED] = walk_speed
+    args[A_MAX_EXTRA] = max_extra
+    args[A_C1] = c1
+    args[A_C2] = c2
+    return scratch, pairs, args
+
+
+@njit(cache=True)
 def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
                  v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch, exhaustive, args,
                  pairs):

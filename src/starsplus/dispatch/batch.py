@@ -28,16 +28,12 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from ..fleet import K_ROAM, REJECTED
 from ..meeting import (
-    A_C1,
-    A_C2,
     A_DROPOFF_BASE,
     A_LATEST_P,
-    A_MAX_EXTRA,
     A_T_NOW,
     A_T_START_LB,
-    A_WALK_SPEED,
-    N_ARGS,
     mp_insertion,
+    search_buffers,
 )
 from ..oracle import tt
 from ..types import RejectReason
@@ -77,14 +73,8 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
     """
     c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
     vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
-    scratch = np.empty((6, f.s_node.shape[1] + 1))
-    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
-    pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
-    args = np.empty(N_ARGS)
-    args[A_WALK_SPEED] = params[P_WALK_SPEED]
-    args[A_MAX_EXTRA] = max_extra
-    args[A_C1] = c1
-    args[A_C2] = c2
+    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, params[P_WALK_SPEED],
+                                          max_extra, c1, c2)
     cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
     s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
                                                             f.s_latest)

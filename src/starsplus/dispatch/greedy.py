@@ -24,16 +24,12 @@ from ..fleet import (
 )
 from ..insertion import insert_pairs, timetable
 from ..meeting import (
-    A_C1,
-    A_C2,
     A_DROPOFF_BASE,
     A_LATEST_P,
-    A_MAX_EXTRA,
     A_T_NOW,
     A_T_START_LB,
-    A_WALK_SPEED,
-    N_ARGS,
     mp_insertion,
+    search_buffers,
 )
 from ..oracle import tt
 from ..types import RejectReason
@@ -84,20 +80,13 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                            params[P_VMAX], params[P_WALK])
     walk_speed = params[P_WALK_SPEED]
     max_cap = f.cap.max()
-    scratch = np.empty((6, f.s_node.shape[1] + 1))
+    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1, c2)
     # unpacked once: attribute access on a NamedTuple inside the loops costs atomic refcounting
     cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
     s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
                                                             f.s_latest)
     board_time, direct, lat_p, pas = rq.board_time, rq.direct, rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
-    args = np.empty(N_ARGS)
-    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
-    pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
-    args[A_WALK_SPEED] = walk_speed
-    args[A_MAX_EXTRA] = max_extra
-    args[A_C1] = c1
-    args[A_C2] = c2
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
