@@ -34,6 +34,7 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
     table = run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
     text = table.read_text()
     assert text.count("\n| ") == 5  # header + 4 cells
+    assert (tmp_path / "out" / "g_vmt_mi.png").exists()  # one figure per column
     cells = sorted(p.name for p in (tmp_path / "out" / "cells").iterdir())
     assert len(cells) == 4 and all((tmp_path / "out" / "cells" / c / "requests.parquet").exists() for c in cells)
     said.clear()
@@ -51,3 +52,16 @@ def test_builtin_grids_and_errors(tmp_path: Path):
     (tmp_path / "bad.toml").write_text('name = "x"\nbase = "y.toml"\n')
     with pytest.raises(StarsError, match="axes"):
         load_grid(str(tmp_path / "bad.toml"))
+
+
+def test_grid_on_a_dask_local_cluster(tmp_path: Path):
+    distributed = pytest.importorskip("distributed")
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "grid.toml").write_text('name = "d"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\n'
+                                        '[axes]\n"fleet.size" = [10, 20]\n')
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as lc:
+        table = run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", cluster=lc.scheduler_address,
+                               say=lambda _m: None)
+    assert table.read_text().count("\n| ") == 3
+    assert (tmp_path / "out" / "d_service_rate_pct.png").stat().st_size > 1000  # the figure (numeric axis)
+    assert "Demand (first cell): 600 requests" in table.read_text()

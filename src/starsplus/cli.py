@@ -137,12 +137,14 @@ def experiment(
         "runs/experiments"),
     jobs: Annotated[int, typer.Option(help="cells run in parallel on this machine")] = 2,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key in every cell")] = None,
+    cluster: Annotated[str | None, typer.Option(help="Dask scheduler address (e.g. tcp://host:8786): run the "
+                                                     "cells there instead of on local processes")] = None,
 ) -> None:
-    """Run (or resume) a grid of runs and write its Markdown table beside the paper's values."""
+    """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
     from .experiments import run_experiment
 
     path = run_experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs, extra=set_ or [],
-                          say=console.print)
+                          say=console.print, cluster=cluster)
     out_console.print(path.read_text())
     out_console.print(f"table: {path}")
 

@@ -15,7 +15,9 @@ kept under ``OUT/cells/<cell>``, so it can be audited; a cell whose ``metrics.js
 skipped, so an interrupted experiment resumes. Cells run in parallel on the local cores
 (processes). The result is ``OUT/<name>.md``: one row per cell, the chosen metrics, and the
 paper's values beside ours where the paper has that cell (``../shared/paper/tables.json``).
-Built-in grids live in ``starsplus/experiments/`` (see :func:`builtin_grids`).
+Cells run on a Dask cluster instead with ``cluster=ADDRESS`` (``--cluster``). Each metric
+column also becomes a PNG figure (:mod:`starsplus.figures`). Built-in grids live in
+``starsplus/grids/`` (see :func:`builtin_grids`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ from typing import Any
 from .config import load_config, read_toml
 from .data import data_dir, resolve_path
 from .errors import StarsError
+from .figures import plot_experiment
+
+DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
 
 
 @dataclass
@@ -91,8 +96,13 @@ def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
 
 
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
-                   say: Callable[[str], None] = print) -> Path:
-    """Run (or resume) an experiment; returns the Markdown table's path."""
+                   say: Callable[[str], None] = print, cluster: str | None = None) -> Path:
+    """Run (or resume) an experiment; returns the Markdown table's path.
+
+    Cells run in ``jobs`` local processes, or on the Dask cluster at ``cluster`` (a scheduler
+    address, e.g. ``tcp://10.0.0.5:8786``) when given: every worker must see the same files
+    (data, cache folder and the output folder).
+    """
     grid, folder = load_grid(name_or_path)
     base = str(resolve_path(grid["base"], base=folder))
     out = Path(out)
@@ -104,18 +114,34 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
             if stale.exists():
                 shutil.rmtree(stale)
     say(f"experiment {grid['name']}: {len(cells)} cells, {len(cells) - len(todo)} already done")
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {pool.submit(_run_cell, base, c.overrides + list(extra or []), str(out / "cells" / c.key)): c
-                   for c in todo}
-        for fut in as_completed(futures):
-            fut.result()  # a failed cell stops the experiment with its error
-            cell = out / "cells" / futures[fut].key
-            cell.rmdir()
-            os.replace(out / "cells" / f"{futures[fut].key}.done", cell)
-            say(f"  done: {futures[fut].key}")
+    def finished(c: Cell) -> None:
+        cell = out / "cells" / c.key
+        cell.rmdir()
+        os.replace(out / "cells" / f"{c.key}.done", cell)
+        say(f"  done: {c.key}")
+
+    jobs_args = [(base, c.overrides + list(extra or []), str(out / "cells" / c.key)) for c in todo]
+    if cluster and todo:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+
+        with Client(cluster) as client:
+            futures = {client.submit(_run_cell, *a, pure=False): c for a, c in zip(jobs_args, todo)}
+            for fut in dask_completed(list(futures)):
+                fut.result()  # a failed cell stops the experiment with its error
+                finished(futures[fut])
+    elif todo:
+        with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+            futures = {pool.submit(_run_cell, *a): c for a, c in zip(jobs_args, todo)}
+            for fut in as_completed(futures):
+                fut.result()
+                finished(futures[fut])
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     path.write_text(table)
+    rows = [(c.values, json.loads((out / "cells" / c.key / "metrics.json").read_text())) for c in cells]
+    for png in plot_experiment(grid["name"], grid["axes"], rows, grid.get("columns", DEFAULT_COLUMNS), out):
+        say(f"  figure: {png}")
     return path
 
 
@@ -141,7 +167,7 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
     d = data_dir()
     tables = d.parent / "paper" / "tables.json" if d else None  # the paper's tables sit beside the data
     paper = json.loads(tables.read_text()) if tables and tables.exists() else {}
-    columns = grid.get("columns", ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"])
+    columns = grid.get("columns", DEFAULT_COLUMNS)
     keys = list(grid["axes"])
     head = [k.split(".")[-1] for k in keys]
     for c in columns:
@@ -157,5 +183,13 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
                 pv = _paper_value(grid, cell.values, c, paper)
                 row.append("-" if pv is None else f"{pv:,.2f}")
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
+    run0 = json.loads((out / "cells" / cells[0].key / "run.json").read_text())
+    cleaning = run0["demand"]["cleaning"]
+    scale = cleaning.get("scale_factor", 1.0)
+    source = run0["config"]["demand"].get("path") or "synthetic demand"
+    demand = f"{run0['demand']['requests']:,} requests from {Path(source).name}"
+    if scale != 1.0:
+        demand += f", scaled x{scale} from {cleaning.get('scaled_from', 0):,} by resampling"
+    lines += ["", f"Demand (first cell): {demand}.",
+              f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
     return "\n".join(lines) + "\n"
