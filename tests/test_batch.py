@@ -78,3 +78,26 @@ def test_batch_runs_are_valid(tmp_path, strategy, walk):
     assert (served["pickup_time"] >= (batch + 1) * cfg.rebalance.interval_s - 1e-9).all()
     assert metrics["n_served"] > 0
     assert set(req["reject_reason"].dropna()) <= {"no_vehicle_in_range", "no_feasible_insertion", "not_matched"}
+
+
+@pytest.mark.parametrize("walk", [0, 300])
+def test_carry_over_retries_unmatched_requests(tmp_path, walk):
+    """Carried requests are retried in later batches: valid, and all accounted for.
+
+    (Carrying over does not always serve more: an old request's tight window can take a vehicle
+    that two fresh ones would have shared; the real-day effect is in docs/benchmarks.md.)
+    """
+    over = ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="wstars+"',
+            f"constraints.max_walk_m={walk}"]
+    cfg, base = load_config(None, [*over, "dispatch.batch_carry_over=true"])
+    m_carry, out = run_scenario(cfg, base, tmp_path / "carry")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    req = pd.read_parquet(out / "requests.parquet")
+    assert len(req) == m_carry["n_requests"] and set(req["status"]) <= {"served", "rejected"}
+    served = req[req["status"] == "served"]
+    own_batch_end = (np.floor((served["request_time"] + cfg.constraints.compute_delay_s) / cfg.rebalance.interval_s)
+                     + 1) * cfg.rebalance.interval_s
+    # some requests were matched only in a later batch, and none boarded after its pickup window
+    assert (served["pickup_time"] > own_batch_end + cfg.rebalance.interval_s).any()
+    assert (served["pickup_time"] <= served["request_time"] + cfg.constraints.max_wait_s + 1e-6).all()

@@ -128,6 +128,8 @@ class DispatchConfig(_Section):
     pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
     batch_cost: Literal["vmt", "insertion"] = Field(
         "vmt", description="WSTaRS+ cost: added driving time (the paper's VMT), or c1*delta + c2*t_hold")
+    batch_carry_over: bool = Field(
+        False, description="batch: carry unmatched requests to the next batch while their pickup window allows")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .fleet import REJECTED, assign_roam
+from .fleet import PENDING, REJECTED, assign_roam
 from .oracle import tt
 
 
@@ -98,13 +98,14 @@ class RandomRebalancer(NoRebalancer):
 
 
 class UnservedRebalancer(NoRebalancer):
-    """STaRS+: origins of the requests rejected in the last interval."""
+    """STaRS+: origins of the requests of the last interval rejected (or carried to the next batch)."""
 
     name = "stars+"
 
     def rebalance(self, sim, t_now: float, lo: int, hi: int) -> None:
         rq = sim.rq
-        sel = np.flatnonzero(rq.status[lo:hi] == REJECTED) + lo
+        st = rq.status[lo:hi]
+        sel = np.flatnonzero((st == REJECTED) | (st == PENDING)) + lo
         if sel.size:
             self.moved += int(send_nearest(sim.fleet, sim.time_to, rq.origin[sel].astype(np.int32), t_now))
 

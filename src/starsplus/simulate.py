@@ -165,6 +165,9 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
         t_rebalance += d - c_
         if progress is not None:
             progress(hi, n_req, t_hi)
+    close = getattr(dispatcher, "close", None)
+    if close is not None:  # dispatchers that hold requests back (batch carry-over) settle them
+        close(sim)
     sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
     finish(sim.fleet, rq, time_to, next_hop_to)
     if sim.fleet.counters[2]:

@@ -13,7 +13,10 @@ the paper's linear-assignment framing), so every chosen insertion stays valid.
   pluggable (``dispatch.batch_cost``): ``vmt`` (default, the paper: added driving time, a proxy
   of vehicle miles) or ``insertion`` (c1·δ + c2·t_hold).
 
-A request left without a vehicle is rejected (``not_matched`` when it had candidates).
+A request left without a vehicle is rejected (``not_matched`` when it had candidates), or, with
+``dispatch.batch_carry_over``, carried to the next batch while its pickup window still allows
+(``latest_pickup`` after the next decision time); it is retried there with the new batch, on the
+vehicles as they are then, and rejected with the reason of its last try once the window closes.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
-from ..fleet import K_ROAM, REJECTED
+from ..fleet import K_ROAM, PENDING, REJECTED
 from ..meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,
@@ -64,9 +67,9 @@ R_NOT_MATCHED = int(RejectReason.NOT_MATCHED)
 
 
 @njit(cache=True)
-def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, lo, hi, t_dec, t_grid,
+def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, reqs, t_dec, t_grid,
                 params, stats, prune, cand, mp_indptr, mp_nodes, mp_dist, exhaustive, out_f, out_i):
-    """Every feasible (request, vehicle) pair of requests ``lo..hi-1`` decided at ``t_dec``.
+    """Every feasible (request, vehicle) pair of the requests ``reqs`` decided at ``t_dec``.
 
     Writes per pair ``out_i[k] = (request, vehicle, i, j, m_p, m_d)`` and ``out_f[k] = (cost,
     walk_p, walk_d)``; returns the number of pairs, and marks requests without any (rejected).
@@ -80,7 +83,7 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
                                                             f.s_latest)
     max_cap = cap.max()
     k = 0
-    for r in range(lo, hi):
+    for r in reqs:
         stats[ST_REQUESTS] += 1
         p = rq.pas[r]
         if p > max_cap:
@@ -164,24 +167,41 @@ class BatchDispatcher:
         self.weighted = weighted
         self.vmt_cost = cfg.dispatch.batch_cost == "vmt"
         self.dt = cfg.rebalance.interval_s
+        self.carry_over = bool(cfg.dispatch.batch_carry_over)
+        self.carried = np.zeros(0, dtype=np.int64)  # requests waiting for the next batch
         self.iterations: list[float] = []
 
     def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
         t0 = time.perf_counter()
+        reqs = np.concatenate([self.carried, np.arange(lo, hi, dtype=np.int64)])
         n_v = sim.fleet.cap.shape[0]
-        out_i = np.empty(((hi - lo) * n_v, 6), dtype=np.int64)
-        out_f = np.empty(((hi - lo) * n_v, 3))
+        out_i = np.empty((reqs.size * n_v, 6), dtype=np.int64)
+        out_f = np.empty((reqs.size * n_v, 3))
         params = sim.params.copy()
         if self.weighted and self.vmt_cost:
             params[P_C1], params[P_C2] = 1.0, 0.0  # added driving time only: the VMT the match adds
         t_dec = t_grid + self.dt  # the whole batch is decided at the end of its interval
         g, mp = sim.grid, sim.meeting_points
         k = batch_pairs(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
-                        sim.node_y, lo, hi, t_dec, t_grid, params, sim.stats, self.prune, sim.cand, mp.indptr,
+                        sim.node_y, reqs, t_dec, t_grid, params, sim.stats, self.prune, sim.cand, mp.indptr,
                         mp.nodes, mp.dist_m, self.exhaustive, out_f, out_i)
         chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted)
         apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
         sim.rq.status[unmatched] = REJECTED
         sim.rq.reason[unmatched] = R_NOT_MATCHED
+        if self.carry_over:
+            self._carry(sim.rq, reqs, t_dec + self.dt)
         self.iterations.append(time.perf_counter() - t0)
+
+    def _carry(self, rq, reqs: np.ndarray, t_next: float) -> None:
+        """Keep this batch's rejected requests that can still be picked up after ``t_next``."""
+        left = reqs[rq.status[reqs] == REJECTED]
+        keep = left[rq.latest_pickup[left] > t_next]
+        rq.status[keep] = PENDING  # their reason stays: it is the one reported if they never find a vehicle
+        self.carried = keep
+
+    def close(self, sim) -> None:
+        """End of the day: requests still carried are rejected with the reason of their last try."""
+        sim.rq.status[self.carried] = REJECTED
+        self.carried = self.carried[:0]
