@@ -131,7 +131,7 @@ def audit(
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="a built-in experiment (rebalancing, strategies, fleet, walk) "
+    name: Annotated[str, typer.Argument(help="a built-in experiment (rebalancing, strategies, fleet, walk, capacity, constraints) "
                                              "or a grid TOML file")],
     out: Annotated[Path, typer.Option("--out", "-o", help="experiment folder (cells and the table)")] = Path(
         "runs/experiments"),

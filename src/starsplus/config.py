@@ -120,8 +120,9 @@ class ConstraintsConfig(_Section):
 class DispatchConfig(_Section):
     """``[dispatch]``: which dispatcher and its cost weights."""
 
-    strategy: Literal["stars+", "ustars+", "wstars+"] = Field(
-        "stars+", description="greedy STaRS+, or batch USTaRS+ (most matches) / WSTaRS+ (least cost) per interval")
+    strategy: Literal["stars+", "ustars+", "wstars+", "ilp"] = Field(
+        "stars+", description="greedy STaRS+, batch USTaRS+ (most matches) / WSTaRS+ (least cost) per interval, "
+                              "or the ILP baseline (RV/RTV graphs + assignment ILP, see [ilp])")
     cost_drive: float = Field(1.0, ge=0, description="c1: weight of the added driving time")
     cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
     max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
@@ -134,10 +135,30 @@ class DispatchConfig(_Section):
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
 
 
+class IlpConfig(_Section):
+    """``[ilp]``: the ILP baseline (``dispatch.strategy = "ilp"``), paper section 'ILP-based optimization'."""
+
+    rv_vehicles: int = Field(30, gt=0, description="RV graph: best vehicles kept per request (paper: 30)")
+    max_trip_size: int = Field(4, ge=1, le=4, description="largest trip in the RTV graph (also <= capacity)")
+    travel: Literal["exhaustive", "insertion"] = Field(
+        "exhaustive", description="travel(v, T): reorder every stop, or keep the existing stops' order")
+    exhaustive_max_stops: int = Field(
+        10, ge=2, description="exhaustive: above this many stops a route keeps its existing order (insertion)")
+    search_budget: int = Field(20000, gt=0, description="travel(): most layer expansions per call")
+    max_calls_per_vehicle: int = Field(
+        2000, gt=0, description="RTV exploration budget per vehicle, in travel() calls (paper: 3 s of time)")
+    max_trips_per_vehicle: int = Field(1000, gt=0, description="RTV: most trips kept per vehicle")
+    time_limit_s: float = Field(20.0, gt=0, description="assignment ILP time limit (paper: 20 s)")
+    mip_rel_gap: float = Field(1e-4, ge=0, description="HiGHS relative MIP gap")
+    ignore_penalty_s: float = Field(1e5, gt=0, description="c_ko: cost of leaving a request unassigned")
+
+
 class RebalanceConfig(_Section):
     """``[rebalance]``: the rebalancer, run every ``interval_s`` (the paper's Δ)."""
 
-    strategy: Literal["none", "stars", "stars+"] = "stars+"
+    strategy: Literal["none", "stars", "stars+", "lp"] = Field(
+        "stars+", description="none; STaRS (random nodes); STaRS+ (nearest idle vehicle per unserved origin); "
+                              "lp (the ILP baseline's rebalancing LP: idle vehicles to unserved origins, least time)")
     interval_s: float = Field(30.0, gt=0)
 
 
@@ -159,7 +180,14 @@ class ScenarioConfig(_Section):
     constraints: ConstraintsConfig = Field(default_factory=ConstraintsConfig)
     dispatch: DispatchConfig = Field(default_factory=DispatchConfig)
     rebalance: RebalanceConfig = Field(default_factory=RebalanceConfig)
+    ilp: IlpConfig = Field(default_factory=IlpConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @model_validator(mode="after")
+    def _ilp_supported(self) -> ScenarioConfig:
+        if self.dispatch.strategy == "ilp" and self.constraints.max_extra_s is not None:
+            raise ValueError("constraints.max_extra_s is not supported by the ilp dispatcher (leave it unset)")
+        return self
 
     @property
     def fleet_seed(self) -> int:

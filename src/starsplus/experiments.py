@@ -139,10 +139,13 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     path.write_text(table)
-    rows = [(c.values, json.loads((out / "cells" / c.key / "metrics.json").read_text())) for c in cells]
+    rows = [(c.values, cell_values(out / "cells" / c.key)) for c in cells]
     for png in plot_experiment(grid["name"], grid["axes"], rows, grid.get("columns", DEFAULT_COLUMNS), out):
         say(f"  figure: {png}")
     return path
+
+
+PAPER_NAMES = {"vmt_plus_d_hold_mi": "vmt_plus_d_hold"}  # our column -> the paper table's
 
 
 def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
@@ -158,9 +161,22 @@ def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
         cols = paper.get("strategies_manhattan", {}).get("columns", [])
     else:
         return None
+    column = PAPER_NAMES.get(column, column)
     if row is None or column not in cols:
         return None
     return row[cols.index(column)]
+
+
+TIMING_COLUMNS = {"t_exe_s": "simulate_s", "t_iteration_s": "t_iteration_mean_s"}
+
+
+def cell_values(cell: Path) -> dict:
+    """A cell's metrics, plus its timings (``t_exe_s``: the simulation loop; ``t_iteration_s``: mean
+    batch time), which live in ``run.json`` because they are not deterministic."""
+    m = json.loads((cell / "metrics.json").read_text())
+    timings = json.loads((cell / "run.json").read_text()).get("timings_s", {})
+    m.update({col: timings[key] for col, key in TIMING_COLUMNS.items() if key in timings})
+    return m
 
 
 def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
@@ -174,7 +190,7 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
         head += [c] + ([f"{c} (paper)"] if grid.get("paper") else [])
     lines = [f"# {grid['name']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for cell in cells:
-        m = json.loads((out / "cells" / cell.key / "metrics.json").read_text())
+        m = cell_values(out / "cells" / cell.key)
         row = [str(cell.values[k]) for k in keys]
         for c in columns:
             v = m.get(c)

@@ -149,6 +149,8 @@ def write_run(out_dir: str | Path, sim: Simulation, net: Network, requests: Requ
     stops_df, order = stop_table(sim, net, requests)
     veh_df = vehicle_table(sim, net, order)
     _write(req_df, out / "requests.parquet")
+    if sim.batch_log:  # per-batch ILP records; they carry timings, so (like run.json) they vary run to run
+        _write(pd.DataFrame(sim.batch_log), out / "batches.parquet")
     _write(stops_df, out / "stops.parquet")
     _write(veh_df, out / "vehicles.parquet")
     _write(pd.DataFrame({"node_id": net.node_ids, "lat": net.lat, "lon": net.lon}), out / "nodes.parquet")

@@ -5,6 +5,9 @@ Run every ``interval_s`` (the paper's Δ), after the interval's requests were di
 * ``none``: idle vehicles stay where they are.
 * ``stars``: STaRS; the rebalancing set P is every intersection: each idle vehicle drives to a
   random node (seeded).
+* ``lp``: the ILP baseline's rebalancing LP (paper, 'Rebalancing' of the ILP section): idle
+  vehicles go to the origins of the requests left unserved, at most one each, as many as can be
+  matched, least total travel time (HiGHS; see :func:`starsplus.ilp.assign.rebalance_lp`).
 * ``stars+``: STaRS+; P is the origins of the requests rejected in the last interval. Each point
   of P, in request order, gets the nearest idle vehicle (by travel time) not already sent, so one
   unserved request attracts one vehicle rather than the whole idle fleet.
@@ -72,6 +75,17 @@ def send_random(f, targets, t_now):
     return moved
 
 
+@njit(cache=True)
+def send_pairs(f, vehicles, nodes, t_now):
+    """Vehicle ``vehicles[k]`` goes to ``nodes[k]``; returns how many moved."""
+    moved = 0
+    for k in range(vehicles.shape[0]):
+        if f.loc[vehicles[k]] != nodes[k]:
+            assign_roam(f, vehicles[k], nodes[k], t_now)
+            moved += 1
+    return moved
+
+
 class NoRebalancer:
     name = "none"
 
@@ -110,7 +124,26 @@ class UnservedRebalancer(NoRebalancer):
             self.moved += int(send_nearest(sim.fleet, sim.time_to, rq.origin[sel].astype(np.int32), t_now))
 
 
-REBALANCERS = {"none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer}
+class LpRebalancer(UnservedRebalancer):
+    """The ILP baseline's rebalancing LP: idle vehicles to the unserved origins, least total time."""
+
+    name = "lp"
+
+    def rebalance(self, sim, t_now: float, lo: int, hi: int) -> None:
+        from .ilp.assign import rebalance_lp  # HiGHS is imported on use
+
+        rq = sim.rq
+        st = rq.status[lo:hi]
+        sel = np.flatnonzero((st == REJECTED) | (st == PENDING)) + lo
+        idle = idle_vehicles(sim.fleet)
+        if sel.size == 0 or idle.size == 0:
+            return
+        vi, ri = rebalance_lp(sim.fleet.loc[idle], rq.origin[sel], sim.time_to)
+        self.moved += int(send_pairs(sim.fleet, idle[vi].astype(np.int32), rq.origin[sel][ri].astype(np.int32),
+                                     t_now))
+
+
+REBALANCERS = {"none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer, "lp": LpRebalancer}
 
 
 def make_rebalancer(cfg, n_nodes: int, seed: int):

@@ -70,6 +70,7 @@ class Simulation:
     meeting_points: MeetingPoints
     timings: dict = field(default_factory=dict)
     rebalanced: int = 0
+    batch_log: list = field(default_factory=list)  # per-batch records of dispatchers that keep them (ILP)
 
 
 def max_speed_bound(net: Network) -> float:
@@ -177,6 +178,13 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     sim.rebalanced = rebalancer.moved
     sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
                    "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}
+    sim.batch_log = list(getattr(dispatcher, "batches", []))
+    if sim.batch_log:  # the ILP: mean time of each step per batch, and how the solver did
+        log = sim.batch_log
+        steps = [k for k in log[0] if k.endswith("_s") and k != "t_decision_s"]
+        sim.timings["ilp_step_mean_s"] = {k: float(np.mean([b[k] for b in log])) for k in steps}
+        sim.timings["ilp_mip_gap_mean"] = float(np.mean([b["mip_gap"] for b in log]))
+        sim.timings["ilp_not_optimal_batches"] = sum(b["ilp_status"] != "optimal" for b in log)
     batches = getattr(dispatcher, "iterations", None)
     if batches:  # batch dispatchers: the paper's t_iteration, computation time per batch
         sim.timings.update({"batches": len(batches), "t_iteration_mean_s": float(np.mean(batches)),

@@ -15,7 +15,14 @@ DISPATCHERS = {
     "stars+": GreedyDispatcher,
     "ustars+": lambda cfg: BatchDispatcher(cfg, weighted=False),
     "wstars+": lambda cfg: BatchDispatcher(cfg, weighted=True),
+    "ilp": lambda cfg: _ilp(cfg),
 }
+
+
+def _ilp(cfg):
+    from ..ilp.dispatcher import IlpDispatcher  # imported on use: it pulls in HiGHS
+
+    return IlpDispatcher(cfg)
 
 
 def make_dispatcher(cfg):

@@ -1,0 +1,201 @@
+"""The RV and RTV graphs of a batch (paper, 'RV Graph' and 'RTV Graph'; Alonso-Mora et al. 2017).
+
+* **RV edges** (request-vehicle): ``travel(v, {r})`` is feasible; candidates come from the same
+  grid / great-circle / oracle-bound search as the other dispatchers, and each request keeps its
+  best ``n`` vehicles (paper: 30) by added route time, ties to the lower vehicle id.
+* **RR edges** (request-request): a hypothetical empty vehicle starting at either origin at the
+  decision time can serve both.
+* **RTV edges** (trip-vehicle): per vehicle, trips of size 1 are its RV edges; a trip of size
+  ``k`` is grown from one of size ``k - 1`` by a request with a higher index that is RR-linked to
+  every member and whose every ``(k - 1)``-subset is already a feasible trip of that vehicle (the
+  clique condition), and is kept when ``travel`` finds it feasible. The paper's per-vehicle time
+  budget (3 s) is a budget of ``travel`` calls here, so that runs stay reproducible.
+
+Every kernel runs in parallel over requests or vehicles (``prange``, both cores); each item
+writes only its own output slots, so results do not depend on the thread schedule.
+
+Trips are held as packed keys: up to four batch-local request indices of 16 bits, ascending,
+the first in the highest bits, so that numeric order is lexicographic order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..oracle import tt
+from .travel import trip_route, workspace
+
+MAX_TRIP = 4  # requests per trip the packed keys hold
+
+
+@njit(cache=True)
+def pack(members, k):
+    key = np.int64(0)
+    for i in range(k):
+        key |= np.int64(members[i] + 1) << np.int64(16 * (MAX_TRIP - 1 - i))
+    return key
+
+
+@njit(cache=True)
+def unpack(key, out):
+    """Members of a packed trip into ``out``; returns the trip size."""
+    k = 0
+    for i in range(MAX_TRIP):
+        m = (key >> np.int64(16 * (MAX_TRIP - 1 - i))) & np.int64(0xFFFF)
+        if m == 0:
+            break
+        out[i] = m - 1
+        k += 1
+    return k
+
+
+@njit(parallel=True, cache=True)
+def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+             reqs, cand_ptr, cand_veh, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
+             mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, out_cost):
+    """Added route time of ``travel(v, {r})`` for every candidate pair (``inf``: infeasible)."""
+    for i in prange(reqs.shape[0]):
+        ws = workspace(s_node.shape[1], 1, max_set)
+        trip = np.empty(1, np.int64)
+        trip[0] = reqs[i]
+        for e in range(cand_ptr[i], cand_ptr[i + 1]):
+            _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                     s_earliest, s_latest, cand_veh[e], 0, trip, 1, rq_origin, rq_dest, rq_pas,
+                                     rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
+                                     insertion, time_to, budget, 0, ws)
+            out_cost[e] = added
+
+
+@njit(parallel=True, cache=True)
+def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
+             mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, rr):
+    """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``."""
+    n = reqs.shape[0]
+    dummy_i = np.zeros((1, 1), np.int32)
+    dummy_k = np.zeros((1, 1), np.int8)
+    dummy_f = np.zeros((1, 1))
+    one_i = np.zeros(1, np.int32)
+    one_k = np.zeros(1, np.int8)
+    one_f = np.zeros(1)
+    for i in prange(n):
+        ws = workspace(max_stops, 2, max_set)
+        trip = np.empty(2, np.int64)
+        for j in range(i + 1, n):
+            a, b = reqs[i], reqs[j]
+            if rq_pas[a] + rq_pas[b] > cap_hyp:
+                continue
+            ok = False
+            for first in range(2):
+                s, t = (a, b) if first == 0 else (b, a)
+                # cheap bound: from s's origin, some pickup point of t must be reachable in time
+                reach = False
+                o = rq_origin[t]
+                for kp in range(mp_indptr[o], mp_indptr[o + 1]):
+                    if t_dec + tt(time_to, rq_origin[s], mp_nodes[kp]) <= rq_latest_p[t]:
+                        reach = True
+                        break
+                if not reach:
+                    continue
+                trip[0], trip[1] = s, t
+                dur, _, _ = trip_route(one_i, one_i, one_f, one_i, one_i, one_k, dummy_i, dummy_k, dummy_i, dummy_i,
+                                       dummy_f, dummy_f, -1, rq_origin[s], trip, 2, rq_origin, rq_dest, rq_pas,
+                                       rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes,
+                                       mp_dist, 0, time_to, budget, cap_hyp, ws)
+                if dur < np.inf:
+                    ok = True
+                    break
+            rr[i, j] = ok
+            rr[j, i] = ok
+
+
+@njit(cache=True)
+def _has(keys, lo, hi, key):
+    """Binary search of ``key`` in the sorted ``keys[lo:hi]``."""
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < end and keys[lo] == key
+
+
+@njit(parallel=True, cache=True)
+def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+              vehicles, vr_ptr, vr_req, vr_cost, rr, reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec,
+              t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, max_trip,
+              max_calls, out_key, out_cost, out_n, out_trunc):
+    """Feasible trips of each vehicle (the RTV graph), into per-vehicle slabs ``out_key/out_cost``."""
+    slab = out_key.shape[1]
+    for iv in prange(vehicles.shape[0]):
+        v = vehicles[iv]
+        ws = workspace(s_node.shape[1], max_trip, max_set)
+        members = np.empty(MAX_TRIP, np.int64)
+        sub = np.empty(MAX_TRIP, np.int64)
+        trip = np.empty(MAX_TRIP, np.int64)
+        n_t = 0
+        for e in range(vr_ptr[iv], vr_ptr[iv + 1]):  # size 1: the RV edges
+            if n_t < slab:
+                one = np.empty(1, np.int64)
+                one[0] = vr_req[e]
+                out_key[iv, n_t] = pack(one, 1)
+                out_cost[iv, n_t] = vr_cost[e]
+                n_t += 1
+        lo, hi = 0, n_t
+        calls = 0
+        stop = False
+        for size in range(2, max_trip + 1):
+            if stop or hi == lo:
+                break
+            for t in range(lo, hi):
+                k = unpack(out_key[iv, t], members)
+                load = 0
+                for q in range(k):
+                    load += rq_pas[reqs[members[q]]]
+                for e in range(vr_ptr[iv], vr_ptr[iv + 1]):
+                    r = vr_req[e]
+                    if r <= members[k - 1] or load + rq_pas[reqs[r]] > cap[v]:
+                        continue
+                    clique = True
+                    for q in range(k):
+                        if not rr[members[q], r]:
+                            clique = False
+                            break
+                    if not clique:
+                        continue
+                    if k >= 2:  # every (size-1)-subset with r must be a trip of this vehicle
+                        for drop in range(k):
+                            w = 0
+                            for q in range(k):
+                                if q != drop:
+                                    sub[w] = members[q]
+                                    w += 1
+                            sub[w] = r
+                            if not _has(out_key[iv], lo, hi, pack(sub, k)):
+                                clique = False
+                                break
+                        if not clique:
+                            continue
+                    if calls >= max_calls or n_t >= slab:
+                        stop = True
+                        break
+                    calls += 1
+                    for q in range(k):
+                        trip[q] = reqs[members[q]]
+                    trip[k] = reqs[r]
+                    _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
+                                             s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
+                                             rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
+                                             mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
+                    if added < np.inf:
+                        members[k] = r
+                        out_key[iv, n_t] = pack(members, k + 1)
+                        out_cost[iv, n_t] = added
+                        n_t += 1
+                if stop:
+                    break
+            lo, hi = hi, n_t
+        out_n[iv] = n_t
+        out_trunc[iv] = stop
