@@ -139,9 +139,16 @@ class IlpConfig(_Section):
     """``[ilp]``: the ILP baseline (``dispatch.strategy = "ilp"``), paper section 'ILP-based optimization'."""
 
     rv_vehicles: int = Field(30, gt=0, description="RV graph: best vehicles kept per request (paper: 30)")
+    rv_prefilter: bool = Field(
+        True, description="RPMP: rank RV candidates without meeting points under constraints relaxed by "
+                          "`flexibility`, then evaluate only the best `rv_vehicles` with meeting points (paper)")
+    flexibility: float = Field(0.15, ge=0, description="constraint flexibility factor of the RV pre-filter (paper: 15%)")
     max_trip_size: int = Field(4, ge=1, le=4, description="largest trip in the RTV graph (also <= capacity)")
     travel: Literal["exhaustive", "insertion"] = Field(
         "exhaustive", description="travel(v, T): reorder every stop, or keep the existing stops' order")
+    trip_search: Literal["auto", "full", "chain"] = Field(
+        "auto", description="RTV trips of 2+ requests: the full search over orders x meeting points, or insertion "
+                            "of each request into the route of the trip without it (chain); auto: chain for RPMP")
     exhaustive_max_stops: int = Field(
         10, ge=2, description="exhaustive: above this many stops a route keeps its existing order (insertion)")
     search_budget: int = Field(20000, gt=0, description="travel(): most layer expansions per call")

@@ -10,6 +10,9 @@ A grid file names a base scenario and the axes to vary (dotted config keys, list
     "constraints.max_walk_m" = [0, 400]
     "rebalance.strategy" = ["none", "stars", "stars+"]
 
+An optional ``[set]`` table fixes config keys for every cell (e.g. a demand window), and an axis
+value may be a table ``{value = ..., set = {...}}`` that brings its own settings.
+
 Every cell (the Cartesian product of the axes) is one ``starsplus run`` whose run directory is
 kept under ``OUT/cells/<cell>``, so it can be audited; a cell whose ``metrics.json`` exists is
 skipped, so an interrupted experiment resumes. Cells run in parallel on the local cores
@@ -71,12 +74,23 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
 
 
 def cells_of(grid: dict) -> list[Cell]:
+    """The Cartesian product of the axes; ``[set]`` applies to every cell.
+
+    An axis value may be a table ``{value = ..., set = {"key" = ...}}``: the cell takes ``value``
+    on that axis and the extra settings (e.g. the ILP with its own rebalancing LP).
+    """
     keys = list(grid["axes"])
+    fixed = [f"{k}={json.dumps(v)}" for k, v in grid.get("set", {}).items()]
     out = []
     for combo in itertools.product(*(grid["axes"][k] for k in keys)):
-        values = dict(zip(keys, combo))
+        values, extra = {}, []
+        for k, v in zip(keys, combo):
+            if isinstance(v, dict):
+                extra += [f"{kk}={json.dumps(vv)}" for kk, vv in v.get("set", {}).items()]
+                v = v["value"]
+            values[k] = v
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
-        overrides = [f"{k}={json.dumps(v)}" for k, v in values.items()]
+        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in values.items()] + extra
         out.append(Cell(name.replace("/", "_"), overrides, values))
     return out
 
@@ -156,7 +170,7 @@ def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
         row = paper.get("rebalancing_manhattan", {}).get(service, {}).get(names.get(values.get("rebalance.strategy")))
         cols = paper.get("rebalancing_manhattan", {}).get("columns", [])
     elif grid.get("paper") == "strategies":
-        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+"}
+        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP"}
         row = paper.get("strategies_manhattan", {}).get(service, {}).get(names.get(values.get("dispatch.strategy")))
         cols = paper.get("strategies_manhattan", {}).get("columns", [])
     else:

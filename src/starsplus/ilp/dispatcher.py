@@ -61,8 +61,12 @@ def collect_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node
 
 @njit(cache=True)
 def apply_trips(f, rq, keys, vehicles, reqs, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion,
-                time_to, budget, max_set, stats):
-    """Give each chosen trip (packed key of batch-local requests) to its vehicle; returns how many failed."""
+                time_to, budget, max_set, chain, stats):
+    """Give each chosen trip (packed key of batch-local requests) to its vehicle; returns how many failed.
+
+    The route is recomputed as the RTV graph computed it: the full search, or (``chain``) the same
+    insertion steps, each applied to the vehicle before the next.
+    """
     ws = workspace(f.s_node.shape[1], MAX_TRIP, max_set)
     members = np.empty(MAX_TRIP, np.int64)
     trip = np.empty(MAX_TRIP, np.int64)
@@ -72,15 +76,19 @@ def apply_trips(f, rq, keys, vehicles, reqs, t_dec, t_total, walk_speed, mp_indp
         for q in range(k):
             trip[q] = reqs[members[q]]
         v = vehicles[e]
-        dur, _, _ = trip_route(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind, f.s_req,
-                               f.s_pass, f.s_earliest, f.s_latest, v, 0, trip, k, rq.origin, rq.dest, rq.pas,
-                               rq.latest_pickup, rq.time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
-                               insertion, time_to, budget, 0, ws)
-        if dur == np.inf:
-            failed += 1  # cannot happen: the RTV graph evaluated the same route on the same state
-            continue
-        apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to)
-        stats[ST_SERVED] += k
+        steps = k if chain else 1
+        for step in range(steps):
+            part = trip[step:step + 1] if chain else trip[:k]
+            mode = insertion if step == 0 else 1  # later chain steps keep the route so far in order
+            dur, _, _ = trip_route(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind,
+                                   f.s_req, f.s_pass, f.s_earliest, f.s_latest, v, 0, part, part.shape[0], rq.origin,
+                                   rq.dest, rq.pas, rq.latest_pickup, rq.time, t_dec, t_total, walk_speed, mp_indptr,
+                                   mp_nodes, mp_dist, mode, time_to, budget, 0, ws)
+            if dur == np.inf:
+                failed += 1  # cannot happen: the RTV graph evaluated the same route on the same state
+                break
+            apply_route(f, rq, v, part, part.shape[0], t_dec, t_total, ws, time_to)
+            stats[ST_SERVED] += part.shape[0]
     return failed
 
 
@@ -108,6 +116,26 @@ class IlpDispatcher(BatchDispatcher):
         self.max_trip = min(cfg.ilp.max_trip_size, cfg.fleet.capacity, MAX_TRIP)
         self.insertion = 1 if cfg.ilp.travel == "insertion" else max(2, cfg.ilp.exhaustive_max_stops)
         self.batches: list[dict] = []
+        walk = cfg.constraints.max_walk_m > 0
+        self.chain = cfg.ilp.trip_search == "chain" or (cfg.ilp.trip_search == "auto" and walk)
+
+    def _prefilter(self, sim, reqs, t_dec, cand_ptr, cand_veh, req_idx, fleet_arrays):
+        """The paper's RV heuristic for RPMP: rank the candidates by ``travel`` without meeting points
+        under T_wait and T_total relaxed by ``ilp.flexibility``; keep the best ``ilp.rv_vehicles``
+        per request for the meeting-point evaluation."""
+        rq, flex, n = sim.rq, 1.0 + self.ilp.flexibility, sim.node_x.shape[0]
+        if getattr(self, "_points", None) is None:  # every node its own only point: RP
+            self._points = (np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n))
+        latest = rq.latest_pickup.copy()
+        latest[reqs] = rq.time[reqs] + (rq.latest_pickup[reqs] - rq.time[reqs]) * flex
+        cost = np.empty(cand_veh.size)
+        rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, rq.origin, rq.dest, rq.pas, latest, rq.time, t_dec,
+                 float(sim.params[P_MAX_TOTAL]) * flex, float(sim.params[P_WALK_SPEED]), *self._points,
+                 self.insertion, sim.time_to, self.ilp.search_budget, 1, cost)
+        keep = _top_n(req_idx, cand_veh, cost, self.ilp.rv_vehicles)
+        req_idx = req_idx[keep]
+        cand_ptr = np.searchsorted(req_idx, np.arange(reqs.size + 1)).astype(np.int64)
+        return cand_ptr, cand_veh[keep], req_idx
 
     def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
         t_start = time.perf_counter()
@@ -130,10 +158,12 @@ class IlpDispatcher(BatchDispatcher):
         common = (t_dec, t_total, walk_speed, mp.indptr, mp.nodes, mp.dist_m)
         t_cand = time.perf_counter()
         # RV graph
+        req_idx = np.repeat(np.arange(reqs.size), np.diff(cand_ptr))
+        if cfg.rv_prefilter and max_set > 1:
+            cand_ptr, cand_veh, req_idx = self._prefilter(sim, reqs, t_dec, cand_ptr, cand_veh, req_idx, fleet_arrays)
         cost = np.empty(cand_veh.size)
         rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, *rq_arrays, *common, self.insertion, sim.time_to,
                  cfg.search_budget, max_set, cost)
-        req_idx = np.repeat(np.arange(reqs.size), np.diff(cand_ptr))
         keep = _top_n(req_idx, cand_veh, cost, cfg.rv_vehicles)
         rv_req, rv_veh, rv_cost = req_idx[keep], cand_veh[keep].astype(np.int64), cost[keep]
         t_rv = time.perf_counter()
@@ -155,7 +185,7 @@ class IlpDispatcher(BatchDispatcher):
         if vehicles.size:
             rtv_trips(*fleet_arrays, vehicles, vr_ptr, rv_req[order], rv_cost[order], rr, reqs, *rq_arrays, *common,
                       self.insertion, sim.time_to, cfg.search_budget, max_set, self.max_trip,
-                      cfg.max_calls_per_vehicle, out_key, out_cost, out_n, out_trunc)
+                      cfg.max_calls_per_vehicle, self.chain, out_key, out_cost, out_n, out_trunc)
         mask = np.arange(slab)[None, :] < out_n[:, None]
         # a reordered route can beat the vehicle's current plan: such a trip costs 0, not less
         keys, edge_cost = out_key[mask], np.maximum(out_cost[mask], 0.0)
@@ -173,7 +203,7 @@ class IlpDispatcher(BatchDispatcher):
         chosen = res.chosen
         failed = apply_trips(f, rq, keys[chosen], vehicles[edge_vehicle[chosen]], reqs, t_dec, t_total, walk_speed,
                              mp.indptr, mp.nodes, mp.dist_m, self.insertion, sim.time_to, cfg.search_budget, max_set,
-                             sim.stats)
+                             self.chain, sim.stats)
         # what was left: candidates but no feasible vehicle, or a feasible vehicle but not chosen
         has_rv = np.zeros(reqs.size, dtype=bool)
         has_rv[rv_req] = True

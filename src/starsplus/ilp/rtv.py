@@ -5,7 +5,8 @@
   best ``n`` vehicles (paper: 30) by added route time, ties to the lower vehicle id.
 * **RR edges** (request-request): a hypothetical empty vehicle starting at either origin at the
   decision time can serve both.
-* **RTV edges** (trip-vehicle): per vehicle, trips of size 1 are its RV edges; a trip of size
+* **RTV edges** (trip-vehicle); ``travel`` of a trip is the full search (:func:`trip_route`) or,
+  with meeting points by default, insertion along the trip (:func:`chain_route`): per vehicle, trips of size 1 are its RV edges; a trip of size
   ``k`` is grown from one of size ``k - 1`` by a request with a higher index that is RR-linked to
   every member and whose every ``(k - 1)``-subset is already a feasible trip of that vehicle (the
   clique condition), and is kept when ``travel`` finds it feasible. The paper's per-vehicle time
@@ -24,7 +25,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..oracle import tt
-from .travel import trip_route, workspace
+from ..fleet import K_ROAM
+from .travel import trip_route, workspace, write_route
 
 MAX_TRIP = 4  # requests per trip the packed keys hold
 
@@ -48,6 +50,61 @@ def unpack(key, out):
         out[i] = m - 1
         k += 1
     return k
+
+
+def virtual_row(max_stops: int):
+    """A one-vehicle copy of the fleet arrays for :func:`chain_route`."""
+    return _virtual_row(max_stops)
+
+
+@njit(cache=True)
+def _virtual_row(max_stops):
+    s = max_stops
+    return (np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int32),
+            np.zeros(1, np.int8), np.zeros((1, s), np.int32), np.zeros((1, s), np.int8), np.zeros((1, s), np.int32),
+            np.zeros((1, s), np.int32), np.zeros((1, s)), np.zeros((1, s)))
+
+
+@njit(cache=True)
+def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                v, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
+                mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow):
+    """``travel(v, T)`` by insertion along the trip: its first request with the full search, then each
+    next one (with its meeting points) into the route so far, the earlier stops kept in order.
+
+    The route of ``T`` is thus built from the route of ``T`` minus its last member, the order in
+    which the RTV graph grows trips, and :func:`starsplus.ilp.dispatcher.apply_trips` replays the
+    same steps on the vehicle. Returns ``(duration_s, added_s, truncated)`` like :func:`trip_route`.
+    """
+    one = np.empty(1, np.int64)
+    one[0] = trip[0]
+    dur, added, trunc = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                   s_earliest, s_latest, v, 0, one, 1, rq_origin, rq_dest, rq_pas, rq_latest_p,
+                                   rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion,
+                                   time_to, budget, 0, ws)
+    if dur == np.inf or k == 1:
+        return dur, added, trunc
+    plan = dur - added
+    vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl = vrow
+    n_old = n_stops[v]
+    if n_old > 0 and s_kind[v, 0] == K_ROAM:
+        n_old = 0
+    vcap[0], vloc[0], von[0] = cap[v], loc[v], onboard[v]
+    vt[0] = t_loc[v] if n_old > 0 else max(t_loc[v], t_dec)
+    varr[0] = arrived[v] if n_old > 0 else 0
+    vn[0] = write_route(ws, one, n_old, 1, s_node[v], s_kind[v], s_req[v], s_pass[v], s_earliest[v], s_latest[v],
+                        vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
+    for j in range(1, k):
+        one[0] = trip[j]
+        dur, _, trunc = trip_route(vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl, 0, 0, one, 1,
+                                   rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
+                                   mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
+        if dur == np.inf:
+            return np.inf, np.inf, trunc
+        if j < k - 1:
+            vn[0] = write_route(ws, one, vn[0], 1, vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], vnode[0],
+                                vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
+    return dur, dur - plan, trunc
 
 
 @njit(parallel=True, cache=True)
@@ -126,12 +183,13 @@ def _has(keys, lo, hi, key):
 def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
               vehicles, vr_ptr, vr_req, vr_cost, rr, reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec,
               t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, max_trip,
-              max_calls, out_key, out_cost, out_n, out_trunc):
+              max_calls, chain, out_key, out_cost, out_n, out_trunc):
     """Feasible trips of each vehicle (the RTV graph), into per-vehicle slabs ``out_key/out_cost``."""
     slab = out_key.shape[1]
     for iv in prange(vehicles.shape[0]):
         v = vehicles[iv]
         ws = workspace(s_node.shape[1], max_trip, max_set)
+        vrow = _virtual_row(s_node.shape[1])
         members = np.empty(MAX_TRIP, np.int64)
         sub = np.empty(MAX_TRIP, np.int64)
         trip = np.empty(MAX_TRIP, np.int64)
@@ -185,10 +243,16 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                     for q in range(k):
                         trip[q] = reqs[members[q]]
                     trip[k] = reqs[r]
-                    _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
-                                             s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
-                                             rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
-                                             mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
+                    if chain:
+                        _, added, _ = chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
+                                                  s_pass, s_earliest, s_latest, v, trip, k + 1, rq_origin, rq_dest,
+                                                  rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
+                                                  mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow)
+                    else:
+                        _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
+                                                 s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
+                                                 rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
+                                                 mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
                     if added < np.inf:
                         members[k] = r
                         out_key[iv, n_t] = pack(members, k + 1)

@@ -18,7 +18,10 @@ cheapest feasible label over the previous layer, where checkConstraints adds the
 and checks the deadlines against the label's own path. The DAG's layers are shared between all
 orders with the same prefix, so a prefix that no meeting point can serve cuts every order below
 it, and a prefix whose earliest label is already later than the best complete route is cut too
-(times only grow along a route). Modes: ``exhaustive`` reorders everything; ``insertion`` keeps
+(times only grow along a route). The search runs twice: first with the existing stops kept in
+their order (the insertion heuristic, cheap), then over every order with that route's finish as
+the bound to beat, so the full search prunes from its first step and, if its budget runs out,
+the insertion route still stands. Modes: ``exhaustive`` reorders everything; ``insertion`` keeps
 the existing stops in their order (the new stops go anywhere: the insertion heuristic for large
 stop lists). A budget of layer expansions bounds the search; when it runs out the best route found
 so far is returned (still feasible) and flagged.
@@ -46,8 +49,8 @@ T_PICKUP, T_DROPOFF = 0, 1
 
 
 @njit(cache=True)
-def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_lo, st_hi, st_latest, st_new,
-                 st_base, first_fixed, c_node, c_ready, time_to, budget, n_new, best_order, best_cand):
+def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use_seq, st_lo, st_hi, st_latest,
+                 st_new, st_base, first_fixed, c_node, c_ready, time_to, budget, n_new, bound, best_order, best_cand):
     """Best route over the ``m`` stops of a stop table.
 
     Parameters
@@ -61,7 +64,9 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
     st_pre : (m,) int
         Stop that must come before (a dropoff's pickup), -1 for none.
     st_seq : (m,) int
-        ``insertion`` mode: the existing stop that must come before, -1 for none.
+        The existing stop just before in the current plan, -1 for none.
+    use_seq : bool
+        ``insertion`` mode: keep the existing stops in that order.
     st_lo, st_hi : (m,) int
         The stop's candidate points ``c_node[st_lo:st_hi]``, earliest departures ``c_ready``.
     st_latest : (m,) float, s
@@ -73,13 +78,16 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
         The vehicle is holding at stop 0: it stays first.
     budget : int
         Most layer expansions.
+    bound : float, s
+        Only routes finishing before this absolute time count (an incumbent's finish, or inf).
     best_order, best_cand : (m,) int, out
         The best order (stop indices) and, per position, the chosen candidate index.
 
     Returns
     -------
     (duration_s, expansions, truncated) : (float, int, bool)
-        ``duration_s = inf`` when no route is feasible.
+        ``duration_s = inf`` when no route is feasible (or none beats ``bound``); the outputs are
+        written only when one is found.
     """
     mc = 1
     for s in range(m):
@@ -91,7 +99,8 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
     nxt = np.zeros(m + 1, np.int64)  # next stop index to try at each depth
     load = np.zeros(m + 1, np.int64)
     used = np.zeros(m, np.bool_)
-    best = INF
+    best = bound
+    found = False
     expansions = 0
     truncated = False
     load[0] = load0
@@ -105,6 +114,7 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
                     bt, bc = lab_t[m, c], c
             if bt < best:
                 best = bt
+                found = True
                 for q in range(m - 1, -1, -1):
                     best_order[q] = order[q]
                     best_cand[q] = st_lo[order[q]] + bc
@@ -122,7 +132,7 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
                 continue
             if st_pre[cand_s] >= 0 and not used[st_pre[cand_s]]:
                 continue
-            if st_seq[cand_s] >= 0 and not used[st_seq[cand_s]]:
+            if use_seq and st_seq[cand_s] >= 0 and not used[st_seq[cand_s]]:
                 continue
             if load[d] + st_pass[cand_s] > cap:
                 continue
@@ -188,7 +198,7 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, st_
             d -= 1
             if d >= 0:
                 used[order[d]] = False
-    if best == INF:
+    if not found:
         return INF, expansions, truncated
     return best - t0, expansions, truncated
 
@@ -203,7 +213,7 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
     ``st`` (int, ``(7, M)``) rows: kind, passengers, pre, seq, lo, hi, new slot; ``st_f`` (float,
     ``(2, M)``) rows: latest, base. Candidate points go to ``c_node``/``c_ready``/``c_walk``.
 
-    Returns ``(m, t0, start, load0, cap, first_fixed, plan_s)``; ``m = -1`` when the vehicle's list
+    Returns ``(m, t0, start, load0, cap, first_fixed, plan_s, keep_order)``; ``m = -1`` when the vehicle's list
     holds stops the ILP does not reorder (shifts) or the table would not fit. ``plan_s`` is the
     duration of the vehicle's current plan (the baseline of the trip's added cost).
     """
@@ -222,7 +232,7 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
         t0 = max(t_loc_all[v], t_dec) if n == 0 else t_loc_all[v]
         first_fixed = n > 0 and arrived_all[v] == 1
     if n + 2 * k > st.shape[1]:
-        return -1, t0, start, load0, cap, first_fixed, 0.0
+        return -1, t0, start, load0, cap, first_fixed, 0.0, False
     # insertion: 0 exhaustive, 1 insertion (existing order kept), >= 2 insertion above that many stops
     keep_order = insertion == 1 or (insertion >= 2 and n + 2 * k > insertion)
     nc = 0
@@ -231,7 +241,7 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
     for q in range(n):
         kind = s_kind[v, q]
         if kind != K_PICKUP and kind != K_DROPOFF:  # only riders' stops are reordered
-            return -1, t0, start, load0, cap, first_fixed, 0.0
+            return -1, t0, start, load0, cap, first_fixed, 0.0, False
         st[0, q] = T_PICKUP if kind == K_PICKUP else T_DROPOFF
         st[1, q] = s_pass[v, q]
         st[2, q] = -1
@@ -239,7 +249,7 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
             for q2 in range(q):
                 if s_req[v, q2] == s_req[v, q] and s_kind[v, q2] == K_PICKUP:
                     st[2, q] = q2
-        st[3, q] = q - 1 if (keep_order and q > 0) else -1
+        st[3, q] = q - 1
         st[4, q], st[5, q], st[6, q] = nc, nc + 1, -1
         st_f[0, q] = s_latest[v, q]
         st_f[1, q] = 0.0
@@ -274,7 +284,7 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
         st[5, m] = nc
         st_f[0, m], st_f[1, m] = INF, rq_time[r] + t_total
         m += 1
-    return m, t0, start, load0, cap, first_fixed, plan
+    return m, t0, start, load0, cap, first_fixed, plan, keep_order
 
 
 @njit(cache=True)
@@ -287,8 +297,8 @@ def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s
     truncated)``; ``inf`` when infeasible; the route stays in ``ws`` (order, cand) for
     :func:`apply_route`.
     """
-    st, st_f, c_node, c_ready, c_walk, order, cand = ws
-    m, t0, start_, load0, cap, first_fixed, plan = build_stops(
+    st, st_f, c_node, c_ready, c_walk, order, cand, order2, cand2 = ws
+    m, t0, start_, load0, cap, first_fixed, plan, keep_order = build_stops(
         cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
         s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
         mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node, c_ready, c_walk)
@@ -296,8 +306,20 @@ def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s
         return INF, INF, False
     if v < 0:
         cap = cap_hyp
-    dur, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], st[4], st[5], st_f[0],
-                                 st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k, order, cand)
+    n_old = m - 2 * k
+    # the existing order first (the insertion heuristic): cheap, and its route bounds the full search
+    dur, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], n_old >= 2, st[4], st[5],
+                                 st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k, INF,
+                                 order, cand)
+    if n_old >= 2 and not keep_order:
+        dur2, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], False, st[4], st[5],
+                                      st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k,
+                                      t0 + dur, order2, cand2)
+        if dur2 < dur:
+            dur = dur2
+            for q in range(m):
+                order[q] = order2[q]
+                cand[q] = cand2[q]
     return dur, dur - plan, trunc
 
 
@@ -308,24 +330,22 @@ def workspace(max_stops, max_trip, max_set):
     mm = max_stops + 2 * max_trip
     nc = max_stops + 2 * max_trip * max_set
     return (np.empty((7, mm), np.int64), np.empty((2, mm)), np.empty(nc, np.int64), np.empty(nc), np.empty(nc),
-            np.empty(mm, np.int64), np.empty(mm, np.int64))
+            np.empty(mm, np.int64), np.empty(mm, np.int64), np.empty(mm, np.int64), np.empty(mm, np.int64))
 
 
 @njit(cache=True)
-def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
-    """Make the route left in ``ws`` by :func:`trip_route` vehicle ``v``'s stop list, and assign ``trip``."""
-    st, st_f, c_node, c_ready, c_walk, order, cand = ws
-    n = f.n_stops[v]
-    if n > 0 and f.s_kind[v, 0] == K_ROAM:
-        depart(f, v, t_dec)  # the rebalancing trip is overridden where the vehicle is now
-        pop_stop(f, v)
-        n = 0
-    elif n == 0 or order[0] != 0:
-        depart(f, v, t_dec)  # a new first stop: the vehicle turns at loc
+def write_route(ws, trip, n, k, src_node, src_kind, src_req, src_pass, src_e, src_l, dst_node, dst_kind, dst_req,
+                dst_pass, dst_e, dst_l, rq_time, t_total, time_to):
+    """Write the route left in ``ws`` (``n`` old stops from the ``src_*`` rows, plus ``trip[:k]``) to ``dst_*``.
+
+    ``src`` and ``dst`` may be the same row. A new dropoff is due by request time + T_total +
+    the direct time between the route's pickup and dropoff points. Returns the number of stops.
+    """
+    st, st_f, c_node, c_ready, c_walk, order, cand, _, _ = ws
     m = n + 2 * k
-    old_node, old_kind, old_req = f.s_node[v, :n].copy(), f.s_kind[v, :n].copy(), f.s_req[v, :n].copy()
-    old_pass, old_e, old_l = f.s_pass[v, :n].copy(), f.s_earliest[v, :n].copy(), f.s_latest[v, :n].copy()
-    pick_node = np.empty(k, np.int64)
+    old_node, old_kind, old_req = src_node[:n].copy(), src_kind[:n].copy(), src_req[:n].copy()
+    old_pass, old_e, old_l = src_pass[:n].copy(), src_e[:n].copy(), src_l[:n].copy()
+    pick_node = np.empty(max(k, 1), np.int64)
     for q in range(m):
         s = order[q]
         if st[0, s] == T_PICKUP and st[6, s] >= 0:
@@ -334,25 +354,48 @@ def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
         s = order[q]
         c = cand[q]
         if s < n:
-            f.s_node[v, q], f.s_kind[v, q], f.s_req[v, q] = old_node[s], old_kind[s], old_req[s]
-            f.s_pass[v, q], f.s_earliest[v, q], f.s_latest[v, q] = old_pass[s], old_e[s], old_l[s]
+            dst_node[q], dst_kind[q], dst_req[q] = old_node[s], old_kind[s], old_req[s]
+            dst_pass[q], dst_e[q], dst_l[q] = old_pass[s], old_e[s], old_l[s]
             continue
         j = st[6, s]
         r = trip[j]
-        f.s_node[v, q], f.s_req[v, q], f.s_pass[v, q] = c_node[c], r, st[1, s]
+        dst_node[q], dst_req[q], dst_pass[q] = c_node[c], r, st[1, s]
         if st[0, s] == T_PICKUP:
-            f.s_kind[v, q], f.s_earliest[v, q], f.s_latest[v, q] = K_PICKUP, c_ready[c], st_f[0, s]
+            dst_kind[q], dst_e[q], dst_l[q] = K_PICKUP, c_ready[c], st_f[0, s]
+        else:
+            dst_kind[q], dst_e[q] = K_DROPOFF, -INF
+            dst_l[q] = rq_time[r] + t_total + tt(time_to, pick_node[j], c_node[c])
+    return m
+
+
+@njit(cache=True)
+def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
+    """Make the route left in ``ws`` by :func:`trip_route` vehicle ``v``'s stop list, and assign ``trip``."""
+    c_node, c_walk, order, cand = ws[2], ws[4], ws[5], ws[6]
+    n = f.n_stops[v]
+    if n > 0 and f.s_kind[v, 0] == K_ROAM:
+        depart(f, v, t_dec)  # the rebalancing trip is overridden where the vehicle is now
+        pop_stop(f, v)
+        n = 0
+    elif n == 0 or order[0] != 0:
+        depart(f, v, t_dec)  # a new first stop: the vehicle turns at loc
+    m = write_route(ws, trip, n, k, f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
+                    f.s_latest[v], f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
+                    f.s_latest[v], rq.time, t_total, time_to)
+    f.n_stops[v] = m
+    for q in range(m):
+        if order[q] < n:
+            continue
+        r = f.s_req[v, q]
+        c = cand[q]
+        if f.s_kind[v, q] == K_PICKUP:
             rq.pickup_node[r] = c_node[c]
             rq.walk_pickup_m[r] = c_walk[c]
-            rq.ready[r] = c_ready[c]
+            rq.ready[r] = f.s_earliest[v, q]
             rq.status[r] = ASSIGNED
             rq.vehicle[r] = v
         else:
-            direct = tt(time_to, pick_node[j], c_node[c])
-            f.s_kind[v, q], f.s_earliest[v, q] = K_DROPOFF, -INF
-            f.s_latest[v, q] = rq.time[r] + t_total + direct
             rq.dropoff_node[r] = c_node[c]
             rq.walk_dropoff_m[r] = c_walk[c]
-            rq.direct[r] = direct
             rq.latest_dropoff[r] = f.s_latest[v, q]
-    f.n_stops[v] = m
+            rq.direct[r] = tt(time_to, rq.pickup_node[r], c_node[c])  # the pickup came earlier in the route
