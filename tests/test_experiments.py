@@ -44,7 +44,7 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
 
 def test_builtin_grids_and_errors(tmp_path: Path):
     grids = builtin_grids()
-    assert {"rebalancing", "strategies", "fleet", "walk", "capacity", "constraints"} <= set(grids)
+    assert {"rebalancing", "strategies", "strategies-day", "fleet", "walk", "capacity", "constraints"} <= set(grids)
     grid, _ = load_grid("rebalancing")
     assert len(cells_of(grid)) == 6
     with pytest.raises(StarsError, match="built-in"):
@@ -65,3 +65,19 @@ def test_grid_on_a_dask_local_cluster(tmp_path: Path):
     assert table.read_text().count("\n| ") == 3
     assert (tmp_path / "out" / "d_service_rate_pct.png").stat().st_size > 1000  # the figure (numeric axis)
     assert "Demand (first cell): 600 requests" in table.read_text()
+
+
+def test_grid_fixed_settings_and_axis_values_with_their_own_settings():
+    from starsplus.experiments import cells_of
+
+    grid = {"name": "g", "base": "x.toml", "set": {"demand.start": "00:00"},
+            "axes": {"constraints.max_walk_m": [0, 400],
+                     "dispatch.strategy": ["stars+", {"value": "ilp", "set": {"rebalance.strategy": "lp"}}]}}
+    cells = cells_of(grid)
+    assert [c.key for c in cells] == ["max_walk_m=0__strategy=stars+", "max_walk_m=0__strategy=ilp",
+                                      "max_walk_m=400__strategy=stars+", "max_walk_m=400__strategy=ilp"]
+    ilp = cells[1]
+    assert ilp.values == {"constraints.max_walk_m": 0, "dispatch.strategy": "ilp"}
+    assert ilp.overrides == ['demand.start="00:00"', "constraints.max_walk_m=0", 'dispatch.strategy="ilp"',
+                             'rebalance.strategy="lp"']
+    assert 'rebalance.strategy="lp"' not in cells[0].overrides
