@@ -52,6 +52,16 @@ def test_ilp_serves_more_than_one_to_one_matching_in_a_batch(tmp_path, walk):
     assert m_ilp["n_served"] > m_u["n_served"]
 
 
+def test_ilp_routes_respect_the_stop_slots(tmp_path):
+    """Trips of up to four requests must still fit dispatch.max_stops (a route longer than the
+    vehicle's stop slots would overwrite another vehicle's list)."""
+    cfg, base = load_config(None, [*SMALL, "dispatch.max_stops=5", "constraints.max_walk_m=200"])
+    _, out = run_scenario(cfg, base, tmp_path / "run")
+    assert audit_run(out).ok
+    stops = pd.read_parquet(out / "stops.parquet")
+    assert len(stops) > 0
+
+
 def test_ilp_rejects_unsupported_extra_delay():
     from starsplus.errors import StarsError
 

@@ -10,12 +10,11 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import require
 
 from starsplus.audit import audit_run
 from starsplus.config import load_config
 from starsplus.run import run_scenario
-
-from conftest import require
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
 
@@ -48,7 +47,7 @@ def test_real_manhattan_evening_passes_the_audit(evening_run):
 
 
 def test_real_manhattan_is_deterministic(shared_data, evening_run, tmp_path):
-    cfg, _, first = evening_run
+    _, _, first = evening_run
     again, base = load_config(EXAMPLE, ["demand.start=17:00", "demand.end=19:00",
                                         f"data_dir={json.dumps(str(shared_data))}"])
     _, second = run_scenario(again, base, tmp_path / "again")

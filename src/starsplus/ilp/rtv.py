@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..oracle import tt
 from ..fleet import K_ROAM
+from ..oracle import tt
 from .travel import trip_route, workspace, write_route
 
 MAX_TRIP = 4  # requests per trip the packed keys hold

@@ -231,7 +231,8 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
             n = 0
         t0 = max(t_loc_all[v], t_dec) if n == 0 else t_loc_all[v]
         first_fixed = n > 0 and arrived_all[v] == 1
-    if n + 2 * k > st.shape[1]:
+    # the route must fit the vehicle's stop slots (dispatch.max_stops), not only the stop table
+    if n + 2 * k > (s_node.shape[1] if v >= 0 else st.shape[1]) or n + 2 * k > st.shape[1]:
         return -1, t0, start, load0, cap, first_fixed, 0.0, False
     # insertion: 0 exhaustive, 1 insertion (existing order kept), >= 2 insertion above that many stops
     keep_order = insertion == 1 or (insertion >= 2 and n + 2 * k > insertion)
@@ -341,7 +342,7 @@ def write_route(ws, trip, n, k, src_node, src_kind, src_req, src_pass, src_e, sr
     ``src`` and ``dst`` may be the same row. A new dropoff is due by request time + T_total +
     the direct time between the route's pickup and dropoff points. Returns the number of stops.
     """
-    st, st_f, c_node, c_ready, c_walk, order, cand, _, _ = ws
+    st, st_f, c_node, c_ready, _, order, cand, _, _ = ws
     m = n + 2 * k
     old_node, old_kind, old_req = src_node[:n].copy(), src_kind[:n].copy(), src_req[:n].copy()
     old_pass, old_e, old_l = src_pass[:n].copy(), src_e[:n].copy(), src_l[:n].copy()
