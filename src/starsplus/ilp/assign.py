@@ -197,6 +197,13 @@ def _lp(cost, row_index, col_start, row_lower, row_upper, integer: bool) -> high
     return lp
 
 
+# Measured on RTV instances of the busiest Manhattan hours at the paper's demand (50k-100k edges):
+# presolve and the sub-MIP / reduced-cost / feasibility-jump heuristics took 70-85% of HiGHS's
+# time without improving the (proven optimal) result; without them a batch solves 3-8x faster.
+TUNED = dict(presolve="off", mip_heuristic_run_rins=False, mip_heuristic_run_rens=False,
+             mip_heuristic_run_root_reduced_cost=False, mip_heuristic_run_feasibility_jump=False)
+
+
 def solve_assignment(
     trips,
     edge_vehicle,
@@ -251,7 +258,7 @@ def solve_assignment(
     col_start = np.concatenate([[0], np.cumsum(mask.sum(axis=1)), rows.shape[0] - n_req + np.arange(1, n_req + 1)])
     lower = np.concatenate([np.full(n_veh, -highspy.kHighsInf), np.ones(n_req)])
     cost = np.concatenate([ec, np.full(n_req, float(ignore_penalty))])
-    h = _highs(threads, time_limit=float(time_limit_s), mip_rel_gap=float(mip_rel_gap))
+    h = _highs(threads, time_limit=float(time_limit_s), mip_rel_gap=float(mip_rel_gap), **TUNED)
     if h.passModel(_lp(cost, rows, col_start, lower, np.ones(n_veh + n_req), True)) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment model")
     if warm_start:
