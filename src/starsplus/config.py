@@ -34,7 +34,11 @@ class NetworkConfig(_Section):
     weights: Literal["speed", "network"] = Field("speed", description="'network': use the file's own edge times")
     day: Literal["week", "sat", "sun"] = Field("sun", description="Wallar graph: which hourly time table")
     hour: int = Field(8, ge=0, le=23, description="Wallar graph: hour of the time table")
-    oracle: Literal["matrix", "auto"] = "matrix"
+    oracle: Literal["matrix", "cache", "auto"] = Field(
+        "matrix", description="full all-pairs matrix, the paper's cover cache, or auto (the matrix when it fits)")
+    cache_partition_size: int = Field(500, ge=2, description="cover cache: destinations per partition (region)")
+    cache_min_len: int = Field(2, ge=1, le=6, description="cover cache: L, sub-paths shorter than this are forked")
+    cache_jobs: int = Field(2, ge=1, description="cover cache: processes building partitions")
     cache_dir: str | None = Field(None, description="oracle cache folder (default $STARSPLUS_CACHE or ~/.cache/starsplus)")
     max_memory_gb: float | None = Field(None, gt=0, description="memory budget for the oracle (default: 80% available)")
     # synthetic grid

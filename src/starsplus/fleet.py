@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .oracle import tt
+from .oracle import next_hop, tt
 from .types import StopKind, VehicleState
 
 # Integer constants for the kernels (numba reads module globals as compile-time constants).
@@ -259,7 +259,7 @@ def advance(f, rq, time_to, next_hop_to, v, t):
         if loc[v] != node0:
             if t_loc[v] > t:
                 return  # on its way to loc
-            nh = next_hop_to[node0, loc[v]]
+            nh = next_hop(next_hop_to, node0, loc[v])
             t_loc[v] += tt(time_to, loc[v], node0) - tt(time_to, nh, node0)
             loc[v] = nh
             continue

@@ -21,16 +21,24 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.errors import NumbaIRAssumptionWarning
+from numba.extending import overload
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from .cover.cache import cover_next_hop, cover_tt
 from .errors import StarsError
 from .types import Network
+
+# numba's pedantic IR check flags the loop variables of the cover lookup once it is inlined into
+# a kernel's loops (a false alarm: the cover tests check the compiled results)
+warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
 CACHE_ENV = "STARSPLUS_CACHE"
 _FORMAT_VERSION = "matrix-v1"
@@ -63,22 +71,71 @@ class MatrixOracle:
         return shortest_path(self.next_hop_to, int(s), int(t))
 
 
-@njit(cache=True, inline="always")
 def tt(time_to, a, b) -> float:
-    """Travel time (s) from node ``a`` to node ``b``, as float64."""
-    return np.float64(time_to[b, a])
+    """Travel time (s) from node ``a`` to node ``b``, as float64, from either oracle.
+
+    ``time_to`` is the full matrix (``time_to[b, a]``) or the cover cache
+    (:class:`starsplus.cover.cache.CoverArrays`); in numba kernels the choice is made at compile
+    time from the argument's type, so the same kernel serves both.
+    """
+    if isinstance(time_to, np.ndarray):
+        return float(time_to[b, a])
+    return float(cover_tt(time_to, a, b))
+
+
+@overload(tt, inline="always")
+def _tt_kernel(time_to, a, b):
+    if isinstance(time_to, types.Array):
+        def matrix_tt(time_to, a, b):
+            return np.float64(time_to[b, a])
+        return matrix_tt
+
+    def cache_tt(time_to, a, b):
+        return cover_tt(time_to, a, b)
+    return cache_tt
+
+
+def next_hop(next_hop_to, t, s) -> int:
+    """The node after ``s`` on a shortest path to ``t``, from either oracle (see :func:`tt`)."""
+    if isinstance(next_hop_to, np.ndarray):
+        return int(next_hop_to[t, s])
+    return int(cover_next_hop(next_hop_to, t, s))
+
+
+@overload(next_hop, inline="always")
+def _next_hop_kernel(next_hop_to, t, s):
+    if isinstance(next_hop_to, types.Array):
+        def matrix_hop(next_hop_to, t, s):
+            return next_hop_to[t, s]
+        return matrix_hop
+
+    def cache_hop(next_hop_to, t, s):
+        return cover_next_hop(next_hop_to, t, s)
+    return cache_hop
+
+
+@njit(cache=True)
+def travel_times(time_to, a, b):
+    """``tt(a[i], b[i])`` for arrays of nodes (s, float64)."""
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = tt(time_to, a[i], b[i])
+    return out
 
 
 @njit(cache=True)
 def shortest_path(next_hop_to, s, t) -> np.ndarray:
     """Nodes of the shortest path ``s -> t`` by following next hops (linear in its length)."""
-    n = next_hop_to.shape[0]
-    out = np.empty(n, dtype=np.int64)
     k = 0
     u = s
+    out = np.empty(64, dtype=np.int64)
     out[k] = u
     while u != t:
-        u = next_hop_to[t, u]
+        u = next_hop(next_hop_to, t, u)
+        if k + 1 >= out.shape[0]:
+            bigger = np.empty(out.shape[0] * 2, dtype=np.int64)
+            bigger[: k + 1] = out[: k + 1]
+            out = bigger
         k += 1
         out[k] = u
     return out[: k + 1].copy()
@@ -90,7 +147,7 @@ def path_length(next_hop_to, indptr, indices, length_m, s, t) -> float:
     total = 0.0
     u = s
     while u != t:
-        v = next_hop_to[t, u]
+        v = next_hop(next_hop_to, t, u)
         best = np.inf
         for e in range(indptr[u], indptr[u + 1]):
             if indices[e] == v and length_m[e] < best:
@@ -209,3 +266,28 @@ def build_oracle(
         except OSError:
             pass  # a read-only cache only costs the recomputation next time
     return MatrixOracle(time_to, next_hop_to, key, False, time.perf_counter() - t0)
+
+
+def fits(n: int, max_memory_gb: float | None = None) -> bool:
+    """Whether the full matrix of ``n`` nodes fits the memory budget."""
+    try:
+        check_fits(n, max_memory_gb)
+    except StarsError:
+        return False
+    return True
+
+
+def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
+                max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
+                progress=None):
+    """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits)."""
+    if kind == "auto":
+        kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
+    if kind == "matrix":
+        return build_oracle(net, cache=cache, max_memory_gb=max_memory_gb)
+    from .cover.oracle import build_cover_oracle
+
+    key = network_key(net)
+    folder = cache_dir(cache) / "cover" / f"{key}-s{partition_size}-L{min_len}"
+    return build_cover_oracle(net, folder, partition_size=partition_size, min_len=min_len, jobs=jobs,
+                              progress=progress, key=f"{key}-s{partition_size}-L{min_len}")

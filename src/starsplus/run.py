@@ -16,7 +16,7 @@ from .data import resolve_path
 from .demand import load_demand
 from .errors import StarsError
 from .network import load_network
-from .oracle import build_oracle
+from .oracle import MatrixOracle, make_oracle
 from .output import file_sha256, write_run
 from .scaling import scale_demand
 from .simulate import STAT_NAMES, check_fleet_fits, simulate
@@ -102,10 +102,13 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     if len(req) == 0:
         raise StarsError("no requests to simulate", source="demand")
     check_fleet_fits(cfg, net)  # before the oracle is built
-    oracle = build_oracle(net, cache=cfg.network.cache_dir, max_memory_gb=cfg.network.max_memory_gb)
+    nc = cfg.network
+    oracle = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
+                         partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs)
     t_oracle = time.perf_counter()
-    say(f"oracle: full matrix, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
-                                                                  f"computed in {oracle.build_s:.1f} s"))
+    kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"
+    say(f"oracle: {kind}, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
+                                                              f"computed in {oracle.build_s:.1f} s"))
     mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir)
     if cfg.constraints.max_walk_m > 0:
         say(f"meeting points: within {cfg.constraints.max_walk_m:g} m, {mp.mean_size:.1f} per node on average "

@@ -109,7 +109,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     check_fleet_fits(cfg, net)
     c = cfg.constraints
     time_to, next_hop_to = oracle.time_to, oracle.next_hop_to
-    direct = time_to[requests.destination, requests.origin].astype(np.float64)
+    direct = oracle.travel_time(requests.origin, requests.destination)
     rq = new_requests(requests.request_time_s, requests.origin, requests.destination, requests.passengers,
                       direct, c.max_wait_s, c.max_total_delay_s)
     initial = initial_positions(net.n_nodes, cfg.fleet.size, cfg.fleet_seed)

@@ -200,8 +200,8 @@ def _lp(cost, row_index, col_start, row_lower, row_upper, integer: bool) -> high
 # Measured on RTV instances of the busiest Manhattan hours at the paper's demand (50k-100k edges):
 # presolve and the sub-MIP / reduced-cost / feasibility-jump heuristics took 70-85% of HiGHS's
 # time without improving the (proven optimal) result; without them a batch solves 3-8x faster.
-TUNED = dict(presolve="off", mip_heuristic_run_rins=False, mip_heuristic_run_rens=False,
-             mip_heuristic_run_root_reduced_cost=False, mip_heuristic_run_feasibility_jump=False)
+TUNED = {"presolve": "off", "mip_heuristic_run_rins": False, "mip_heuristic_run_rens": False,
+         "mip_heuristic_run_root_reduced_cost": False, "mip_heuristic_run_feasibility_jump": False}
 
 
 def solve_assignment(
@@ -305,8 +305,9 @@ def rebalance_lp(vehicle_nodes, request_nodes, time_to) -> tuple[np.ndarray, np.
         Current node of each idle vehicle.
     request_nodes : array_like of int, shape (nR,)
         Origin node of each unserved request.
-    time_to : np.ndarray, shape (N, N)
-        float32 travel times in seconds, ``time_to[b, a]`` from ``a`` to ``b`` (row = target).
+    time_to : oracle
+        The full matrix (float32 seconds, ``time_to[b, a]`` from ``a`` to ``b``) or the cover
+        cache; read through :func:`starsplus.oracle.tt`.
 
     Returns
     -------
@@ -320,7 +321,9 @@ def rebalance_lp(vehicle_nodes, request_nodes, time_to) -> tuple[np.ndarray, np.
     m = min(n_v, n_r)
     if m == 0:
         return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-    cost = np.asarray(time_to)[rn[None, :], vn[:, None]].astype(np.float64).reshape(-1)  # [i * n_r + j]
+    from ..oracle import travel_times  # either oracle: the matrix or the cover cache
+
+    cost = travel_times(time_to, np.repeat(vn, n_r), np.tile(rn, n_v))  # [i * n_r + j]
     if not np.isfinite(cost).all():
         raise ValueError("a vehicle cannot reach a request origin (non-finite travel time)")
     i, j = np.divmod(np.arange(n_v * n_r), n_r)

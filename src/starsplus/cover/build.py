@@ -1,0 +1,112 @@
+"""Building the cover cache, one partition at a time (paper, 'Shortest Paths Caching').
+
+For a partition with destination set ``D`` (nodes of one region), every source ``u`` has its
+shortest paths to ``D``; their common sub-path ``p_u`` starts at ``u`` and goes on while every
+path takes the same next node. With the next-hop trees of the destinations (Dijkstra from each
+``v in D`` on the reversed graph), ``p_u = [u] + p_w`` when all of ``u``'s next hops towards
+``D`` are the same ``w`` (and ``u`` is not in ``D``), else ``p_u = [u]``: the sub-paths are the
+paths to the roots of a forest, which is how they are computed here, in ``O(|D| n)``.
+
+A node ``w`` on ``p_u`` *covers* ``u``: ``dist(u, v) = dist(u, w) + dist(w, v)`` for every
+``v`` in ``D``. The cover set ``C`` must hit every ``p_u`` (a hitting set). With the
+sub-paths of one forest the roots form the smallest hitting set (each root's own sub-path is
+itself), so ``L = 1`` takes them. With the paper's extension (``L >= 2``), a sub-path
+shorter than ``L`` nodes forks where it ends: each group of destinations reached through the same
+next node continues on its own common sub-path, recursively until every branch has ``L`` nodes or
+ends at a destination. ``u`` is then covered by a *set* of nodes, one per branch. The sets are
+no longer a forest's, and the paper's greedy hitting set (a bucket queue, ``O(sum |sets|)``)
+chooses ``C``.
+
+Per partition the cache keeps, for every source, its cover node(s) and the distance to each, and
+the ``|C| x |D|`` matrix of distances from the cover nodes to the destinations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+CHUNK = 256  # destinations per Dijkstra call (bounds the float64 scratch)
+
+
+def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
+    """The reversed graph (edge u->v becomes v->u), so Dijkstra from ``v`` gives next hops *to* ``v``."""
+    src = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
+    return csr_matrix((weight, (indices, src)), shape=(n, n))
+
+
+def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Travel times to (float32) and next hops towards (int32) each destination, ``(|D|, n)``."""
+    n = rev.shape[0]
+    dist = np.empty((dest.size, n), dtype=np.float32)
+    hop = np.empty((dest.size, n), dtype=np.int32)
+    for lo in range(0, dest.size, CHUNK):
+        idx = dest[lo:lo + CHUNK]
+        d, p = dijkstra(rev, directed=True, indices=idx, return_predecessors=True)
+        if not np.isfinite(d).all():
+            raise ValueError("the network is not strongly connected")
+        p[np.arange(idx.size), idx] = idx
+        dist[lo:lo + idx.size] = d
+        hop[lo:lo + idx.size] = p
+    return dist, hop
+
+
+@njit(cache=True)
+def forest(hop, is_dest):
+    """``parent[u]`` (the common next hop, or -1 at a root) and ``root[u]`` of every node."""
+    d, n = hop.shape
+    parent = np.empty(n, np.int32)
+    for u in range(n):
+        w = hop[0, u]
+        if is_dest[u]:
+            w = -1
+        else:
+            for j in range(1, d):
+                if hop[j, u] != w:
+                    w = -1
+                    break
+        parent[u] = w
+    root = np.full(n, -1, np.int32)
+    stack = np.empty(n, np.int32)
+    for u in range(n):
+        k = 0
+        x = u
+        while root[x] < 0 and parent[x] >= 0:
+            stack[k] = x
+            k += 1
+            x = parent[x]
+        r = x if root[x] < 0 else root[x]
+        root[x] = r
+        for i in range(k):
+            root[stack[i]] = r
+    return parent, root
+
+
+def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict[str, np.ndarray]:
+    """The cache of one partition (destination set ``dest``, sorted node ids).
+
+    Returns arrays: ``cover`` (C, node ids), ``cov_row`` (n,) the row of each source's cover in
+    the matrix (``-1 - k`` when it has a cover *set*, entry ``k`` of ``ov_ptr``), ``cov_d`` (n,)
+    seconds to it, ``matrix`` (|C|, |D|) seconds from cover nodes to destinations, and the cover
+    sets of forked sources ``ov_ptr``/``ov_row``/``ov_d``.
+    """
+    n = rev.shape[0]
+    dist, hop = destination_trees(rev, dest)
+    is_dest = np.zeros(n, dtype=np.bool_)
+    is_dest[dest] = True
+    parent, root = forest(hop, is_dest)
+    if min_len <= 1:
+        cover = np.unique(root)
+        cov_row = np.searchsorted(cover, root).astype(np.int32)
+        # the root lies on u's path to every destination, the first one included
+        cov_d = (dist[0] - dist[0, root]).astype(np.float32)
+        ov = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.float32))
+    else:
+        from .fork import fork_covers
+
+        cover, cov_row, cov_d, ov = fork_covers(dist, hop, is_dest, parent, root, min_len)
+    matrix = np.ascontiguousarray(dist[:, cover].T)
+    return {"dest": dest.astype(np.int32), "cover": cover.astype(np.int32), "cov_row": cov_row,
+            "cov_d": cov_d, "matrix": matrix, "ov_ptr": ov[0], "ov_row": ov[1], "ov_d": ov[2]}

@@ -1,0 +1,132 @@
+"""The cover cache as a distance oracle: queries by lookups, paths by distance-pruned search.
+
+Layout (flat arrays, so the numba kernels take one tuple; ``k`` partitions, ``n`` nodes):
+
+* ``part[v]``, ``col[v]``: the partition holding destination ``v`` and its column there;
+* ``cov_row[p * n + u]``, ``cov_d[p * n + u]``: source ``u``'s cover node in partition ``p`` (its
+  row in that partition's matrix) and the time to it; a negative row ``-1 - q`` points to the
+  cover *set* ``ov_ptr[q]:ov_ptr[q + 1]`` of ``ov_row``/``ov_d`` (the forked sources, ``L >= 2``);
+* ``matrix[m_off[p] + row * m_cols[p] + col]``: cover node to destination, seconds.
+
+``dist(u, v) = min over the cover set w of u in part(v) of dist(u, w) + dist(w, v)``: one or a
+few lookups, exact (up to float32 rounding). Path queries follow the paper's pruning: from ``s``,
+the next node towards ``t`` is the neighbour ``w`` minimising ``time(s, w) + dist(w, t)``, which
+lies on a shortest path, so a path costs its length times the degree in lookups.
+
+:func:`starsplus.oracle.tt` and :func:`starsplus.oracle.next_hop` dispatch on the oracle's
+type, so every kernel runs on either oracle without change.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+
+class CoverArrays(NamedTuple):
+    part: np.ndarray  # int32 (n,)
+    col: np.ndarray  # int32 (n,)
+    cov_row: np.ndarray  # int32 (k * n,)
+    cov_d: np.ndarray  # float32 (k * n,)
+    m_off: np.ndarray  # int64 (k,)
+    m_cols: np.ndarray  # int64 (k,)
+    matrix: np.ndarray  # float32 (sum |C_p| |D_p|,)
+    ov_ptr: np.ndarray  # int64 (n_sets + 1,)
+    ov_row: np.ndarray  # int32
+    ov_d: np.ndarray  # float32
+    n: int
+
+
+class CoverHops(NamedTuple):
+    """What path queries need: the cache and the graph (CSR with edge travel times)."""
+
+    cache: CoverArrays
+    indptr: np.ndarray
+    indices: np.ndarray
+    weight: np.ndarray
+
+
+@njit(cache=True, inline="always")
+def cover_tt(c, a, b):
+    """Travel time (s) from ``a`` to ``b`` by cover lookups."""
+    p = c.part[b]
+    e = p * c.n + a
+    r = c.cov_row[e]
+    base = c.m_off[p]
+    cols = c.m_cols[p]
+    j = c.col[b]
+    if r >= 0:
+        return np.float64(c.cov_d[e]) + np.float64(c.matrix[base + r * cols + j])
+    q = -1 - r
+    best = np.inf
+    for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
+        x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols + j])
+        best = min(best, x)
+    return best
+
+
+@njit(cache=True)
+def cover_next_hop(h, t, s):
+    """The node after ``s`` on a shortest path to ``t`` (``t`` itself at ``t``)."""
+    if s == t:
+        return t
+    best = np.inf
+    bw = -1
+    for e in range(h.indptr[s], h.indptr[s + 1]):
+        w = h.indices[e]
+        x = h.weight[e] + cover_tt(h.cache, w, t)
+        if x < best:
+            best = x
+            bw = w
+    return bw
+
+
+def assemble(parts: list[dict], n: int) -> CoverArrays:
+    """Flatten the partitions (:func:`starsplus.cover.build.build_partition`) into one cache."""
+    k = len(parts)
+    part = np.full(n, -1, np.int32)
+    col = np.zeros(n, np.int32)
+    cov_row = np.empty(k * n, np.int32)
+    cov_d = np.empty(k * n, np.float32)
+    m_off = np.zeros(k, np.int64)
+    m_cols = np.zeros(k, np.int64)
+    sizes = [p["matrix"].size for p in parts]
+    matrix = np.empty(int(sum(sizes)), np.float32)
+    ov_ptr, ov_row, ov_d = [np.zeros(1, np.int64)], [], []
+    n_sets, n_items, off = 0, 0, 0
+    for i, p in enumerate(parts):
+        part[p["dest"]] = i
+        col[p["dest"]] = np.arange(p["dest"].size)
+        rows = p["cov_row"].astype(np.int64)
+        forked = rows < 0
+        rows[forked] -= n_sets  # the partition's own set numbers, shifted past the earlier ones
+        cov_row[i * n:(i + 1) * n] = rows
+        cov_d[i * n:(i + 1) * n] = p["cov_d"]
+        m_off[i], m_cols[i] = off, p["dest"].size
+        matrix[off:off + sizes[i]] = p["matrix"].reshape(-1)
+        off += sizes[i]
+        ov_ptr.append(p["ov_ptr"][1:] + n_items)
+        ov_row.append(p["ov_row"])
+        ov_d.append(p["ov_d"])
+        n_sets += p["ov_ptr"].size - 1
+        n_items += p["ov_row"].size
+    if (part < 0).any():
+        raise ValueError("the partitions do not cover every node")
+    return CoverArrays(part, col, cov_row, cov_d, m_off, m_cols, matrix, np.concatenate(ov_ptr),
+                       np.concatenate(ov_row).astype(np.int32) if ov_row else np.zeros(0, np.int32),
+                       np.concatenate(ov_d).astype(np.float32) if ov_d else np.zeros(0, np.float32), n)
+
+
+def nbytes(c: CoverArrays) -> int:
+    """Size of the cache in bytes."""
+    return int(sum(a.nbytes for a in c if isinstance(a, np.ndarray)))
+
+
+def mean_cover_size(c: CoverArrays) -> float:
+    """Lookups per distance query, averaged over all (source, partition) pairs."""
+    forked = c.cov_row < 0
+    q = -1 - c.cov_row[forked].astype(np.int64)
+    extra = (c.ov_ptr[q + 1] - c.ov_ptr[q]).sum() if q.size else 0
+    return float((c.cov_row.size - q.size + extra) / c.cov_row.size)

@@ -1,0 +1,350 @@
+"""Extended cover sets (the paper's 'Improvements'): forking short sub-paths, then a greedy hitting set.
+
+A source ``u`` whose common sub-path ``p_u`` has fewer than ``L`` nodes is extended where ``p_u``
+ends (at its root ``r``): the destinations are grouped by the next node their paths take from
+``r``, and each group continues on its own common sub-path; a branch still short of ``L - 1``
+nodes past ``r`` forks again, and a branch stops at a destination. The leaves of this fork tree
+depend only on ``r``. ``u`` must then be hit on ``p_u`` or on every leaf (``p_u`` followed by the
+leaf). All these node sets go to the paper's greedy hitting set: the node in the most uncovered
+sets first, frequencies kept in a bucket queue, ``O(sum of set sizes)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _depths(parent):
+    n = parent.shape[0]
+    depth = np.full(n, -1, np.int64)
+    stack = np.empty(n, np.int64)
+    for u in range(n):
+        k = 0
+        x = u
+        while depth[x] < 0 and parent[x] >= 0:
+            stack[k] = x
+            k += 1
+            x = parent[x]
+        base = 0 if parent[x] < 0 else depth[x]
+        depth[x] = base
+        for i in range(k - 1, -1, -1):
+            base += 1
+            depth[stack[i]] = base
+    return depth
+
+
+@njit(cache=True)
+def _emit(pbuf, pl, jrep, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item):
+    for i in range(pl):
+        leaf_nodes[n_item] = pbuf[i]
+        n_item += 1
+    leaf_dest[n_leaf] = jrep
+    n_leaf += 1
+    leaf_ptr[n_leaf] = n_item
+    return n_leaf, n_item
+
+
+@njit(cache=True)
+def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item, sbuf, pbuf, stack, spath):
+    """Append the leaves of root ``r``'s fork tree: their nodes past ``r`` and one destination each.
+
+    ``sbuf`` (levels, |D|) holds the destination groups (a child's group is a sub-range of its
+    parent's, on the next level, so pending frames never collide); a frame's prefix (shorter
+    than ``need``) is kept in ``spath`` with it.
+    """
+    d = hop.shape[0]
+    for j in range(d):
+        sbuf[0, j] = j
+    stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3], stack[0, 4] = r, 0, 0, d, 0
+    top = 1
+    while top > 0:
+        top -= 1
+        x, lev, lo, hi, plen = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3], stack[top, 4]
+        for i in range(plen):
+            pbuf[i] = spath[top, i]
+        # destinations reached at x end their branch here: one leaf, the prefix itself
+        rest = lo
+        for q in range(lo, hi):
+            j = sbuf[lev, q]
+            if dest[j] == x:
+                sbuf[lev, q], sbuf[lev, rest] = sbuf[lev, rest], sbuf[lev, q]
+                rest += 1
+        if rest > lo:
+            n_leaf, n_item = _emit(pbuf, plen, sbuf[lev, lo], leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item)
+        m = hi - rest
+        if m == 0:
+            continue
+        # the others, grouped by their next node from x (sorted, so the groups are contiguous)
+        keys = np.empty(m, np.int64)
+        for q in range(m):
+            keys[q] = hop[sbuf[lev, rest + q], x]
+        order = np.argsort(keys, kind="mergesort")
+        tmp = np.empty(m, np.int64)
+        for q in range(m):
+            tmp[q] = sbuf[lev, rest + order[q]]
+        a = 0
+        while a < m:
+            y = hop[tmp[a], x]
+            b = a
+            while b < m and hop[tmp[b], x] == y:
+                b += 1
+            # the group's common sub-path from y: on while every path takes the same next node
+            pl = plen
+            pbuf[pl] = y
+            pl += 1
+            z = y
+            while True:
+                w = -1
+                for q in range(a, b):
+                    j = tmp[q]
+                    if dest[j] == z:
+                        w = -2
+                        break
+                    h = hop[j, z]
+                    if w == -1:
+                        w = h
+                    elif h != w:
+                        w = -2
+                        break
+                if w < 0:
+                    break
+                if pl >= pbuf.shape[0]:
+                    break
+                pbuf[pl] = w
+                pl += 1
+                z = w
+            if pl >= need or lev + 1 >= sbuf.shape[0]:
+                n_leaf, n_item = _emit(pbuf, pl, tmp[a], leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item)
+            else:  # still short: fork again where it ends
+                for q in range(a, b):
+                    sbuf[lev + 1, rest + q] = tmp[q]
+                stack[top, 0], stack[top, 1] = z, lev + 1
+                stack[top, 2], stack[top, 3], stack[top, 4] = rest + a, rest + b, pl
+                for i in range(pl):
+                    spath[top, i] = pbuf[i]
+                top += 1
+            a = b
+    return n_leaf, n_item
+
+
+@njit(cache=True)
+def _all_leaves(hop, dest, root, need):
+    """Fork-tree leaves of every root: ``(ptr by node, leaf_ptr, leaf_nodes, leaf_dest)``."""
+    d, n = hop.shape
+    is_root = np.zeros(n, np.bool_)
+    for u in range(n):
+        is_root[root[u]] = True
+    n_roots = int(is_root.sum())
+    cap_leaf = n_roots * d + 1
+    leaf_ptr = np.zeros(cap_leaf + 1, np.int64)
+    cap_item = 1024
+    leaf_nodes = np.empty(cap_item, np.int32)
+    leaf_dest = np.empty(cap_leaf, np.int64)
+    levels = max(need, 1) + 1
+    sbuf = np.empty((levels, d), np.int64)
+    pbuf = np.empty(n, np.int64)
+    stack = np.empty((d * levels + 1, 5), np.int64)
+    spath = np.empty((d * levels + 1, max(need, 1) + 1), np.int64)
+    n_leaf = 0
+    n_item = 0
+    first = np.full(n, -1, np.int64)
+    count = np.zeros(n, np.int64)
+    for r in range(n):
+        if not is_root[r]:
+            continue
+        # room for the worst case of this root: d leaves of up to n nodes is too much; grow instead
+        while n_item + d * 64 + n > leaf_nodes.shape[0]:
+            bigger = np.empty(leaf_nodes.shape[0] * 2, np.int32)
+            bigger[:n_item] = leaf_nodes[:n_item]
+            leaf_nodes = bigger
+        first[r] = n_leaf
+        before = n_leaf
+        n_leaf, n_item = _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item, sbuf,
+                                      pbuf, stack, spath)
+        count[r] = n_leaf - before
+    return first, count, leaf_ptr[:n_leaf + 1], leaf_nodes[:n_item], leaf_dest[:n_leaf]
+
+
+@njit(cache=True)
+def _sets(parent, root, depth, need, first, count, leaf_ptr, leaf_nodes):
+    """Every set to hit, as CSR: a source's root path, or its root path followed by each leaf."""
+    n = parent.shape[0]
+    total = 0
+    n_sets = 0
+    for u in range(n):
+        if depth[u] >= need:
+            total += depth[u] + 1
+            n_sets += 1
+        else:
+            r = root[u]
+            for lf in range(first[r], first[r] + count[r]):
+                total += depth[u] + 1 + leaf_ptr[lf + 1] - leaf_ptr[lf]
+                n_sets += 1
+    ptr = np.zeros(n_sets + 1, np.int64)
+    items = np.empty(total, np.int32)
+    owner = np.empty(n_sets, np.int32)
+    leaf = np.empty(n_sets, np.int64)
+    s = 0
+    k = 0
+    for u in range(n):
+        nl = 1 if depth[u] >= need else count[root[u]]
+        for t in range(nl):
+            x = u
+            while True:
+                items[k] = x
+                k += 1
+                if parent[x] < 0:
+                    break
+                x = parent[x]
+            lf = -1
+            if depth[u] < need:
+                lf = first[root[u]] + t
+                for i in range(leaf_ptr[lf], leaf_ptr[lf + 1]):
+                    items[k] = leaf_nodes[i]
+                    k += 1
+            owner[s] = u
+            leaf[s] = lf
+            s += 1
+            ptr[s] = k
+    return ptr, items, owner, leaf
+
+
+@njit(cache=True)
+def greedy_hitting_set(ptr, items, n):
+    """The paper's greedy hitting set: repeatedly the node in the most unhit sets (bucket queue)."""
+    n_sets = ptr.shape[0] - 1
+    freq = np.zeros(n, np.int64)
+    for k in range(items.shape[0]):
+        freq[items[k]] += 1
+    # node -> sets incidence
+    inc_ptr = np.zeros(n + 1, np.int64)
+    for x in range(n):
+        inc_ptr[x + 1] = inc_ptr[x] + freq[x]
+    fill = inc_ptr[:-1].copy()
+    inc = np.empty(items.shape[0], np.int64)
+    for s in range(n_sets):
+        for k in range(ptr[s], ptr[s + 1]):
+            x = items[k]
+            inc[fill[x]] = s
+            fill[x] += 1
+    maxf = int(freq.max()) if n > 0 else 0
+    head = np.full(maxf + 1, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    prv = np.full(n, -1, np.int64)
+    for x in range(n - 1, -1, -1):
+        f = freq[x]
+        if f > 0:
+            nxt[x] = head[f]
+            if head[f] >= 0:
+                prv[head[f]] = x
+            head[f] = x
+    chosen = np.zeros(n, np.bool_)
+    hit = np.zeros(n_sets, np.bool_)
+    while True:
+        while maxf > 0 and head[maxf] < 0:
+            maxf -= 1
+        if maxf == 0:
+            break
+        x = head[maxf]
+        head[maxf] = nxt[x]
+        if nxt[x] >= 0:
+            prv[nxt[x]] = -1
+        chosen[x] = True
+        for k in range(inc_ptr[x], inc_ptr[x + 1]):
+            s = inc[k]
+            if hit[s]:
+                continue
+            hit[s] = True
+            for q in range(ptr[s], ptr[s + 1]):
+                y = items[q]
+                if chosen[y]:
+                    continue
+                f = freq[y]
+                # unlink y from bucket f, relink into f - 1
+                if prv[y] >= 0:
+                    nxt[prv[y]] = nxt[y]
+                else:
+                    head[f] = nxt[y]
+                if nxt[y] >= 0:
+                    prv[nxt[y]] = prv[y]
+                freq[y] = f - 1
+                prv[y] = -1
+                nxt[y] = -1
+                if f - 1 > 0:
+                    nxt[y] = head[f - 1]
+                    if head[f - 1] >= 0:
+                        prv[head[f - 1]] = y
+                    head[f - 1] = y
+    return chosen
+
+
+@njit(cache=True)
+def _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes, leaf_dest, chosen, row_of, dist):
+    """Each source's cover: one node on its root path if hit there, else one per leaf."""
+    n = parent.shape[0]
+    cov_row = np.empty(n, np.int32)
+    cov_d = np.empty(n, np.float32)
+    ov_ptr = [0]
+    ov_row = []
+    ov_d = []
+    for u in range(n):
+        x = u
+        w = -1
+        while True:
+            if chosen[x]:
+                w = x
+                break
+            if parent[x] < 0:
+                break
+            x = parent[x]
+        if w >= 0:  # on the common sub-path: on the path to every destination (the first one too)
+            cov_row[u] = row_of[w]
+            cov_d[u] = dist[0, u] - dist[0, w]
+            continue
+        r = root[u]
+        q = len(ov_ptr) - 1
+        cov_row[u] = -1 - q
+        cov_d[u] = 0.0
+        start = len(ov_row)
+        for lf in range(first[r], first[r] + count[r]):
+            wb = -1
+            for i in range(leaf_ptr[lf], leaf_ptr[lf + 1]):
+                if chosen[leaf_nodes[i]]:
+                    wb = leaf_nodes[i]
+                    break
+            j = leaf_dest[lf]
+            dup = False
+            for i in range(start, len(ov_row)):
+                if ov_row[i] == row_of[wb]:
+                    dup = True
+            if not dup:
+                ov_row.append(row_of[wb])
+                ov_d.append(dist[j, u] - dist[j, wb])
+        ov_ptr.append(len(ov_row))
+    return cov_row, cov_d, ov_ptr, ov_row, ov_d
+
+
+def fork_covers(dist, hop, is_dest, parent, root, min_len):
+    """Cover nodes and per-source covers with sub-paths extended to ``min_len`` nodes (``L``)."""
+    need = int(min_len) - 1
+    dest_nodes = _dest_nodes(hop)
+    depth = _depths(parent)
+    first, count, leaf_ptr, leaf_nodes, leaf_dest = _all_leaves(hop, dest_nodes, root, need)
+    ptr, items, _, _ = _sets(parent, root, depth, need, first, count, leaf_ptr, leaf_nodes)
+    chosen = greedy_hitting_set(ptr, items, parent.shape[0])
+    cover = np.flatnonzero(chosen).astype(np.int32)
+    row_of = np.full(parent.shape[0], -1, np.int32)
+    row_of[cover] = np.arange(cover.size, dtype=np.int32)
+    cov_row, cov_d, ov_ptr, ov_row, ov_d = _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes,
+                                                   leaf_dest, chosen, row_of, dist)
+    return cover, cov_row, cov_d, (np.asarray(ov_ptr, np.int64), np.asarray(ov_row, np.int32),
+                                   np.asarray(ov_d, np.float32))
+
+
+def _dest_nodes(hop: np.ndarray) -> np.ndarray:
+    """The destination node of each row: the one node that is its own next hop."""
+    n = hop.shape[1]
+    own = hop == np.arange(n)[None, :]
+    return np.argmax(own, axis=1).astype(np.int64)
