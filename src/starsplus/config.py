@@ -34,6 +34,9 @@ class NetworkConfig(_Section):
     weights: Literal["speed", "network"] = Field("speed", description="'network': use the file's own edge times")
     day: Literal["week", "sat", "sun"] = Field("sun", description="Wallar graph: which hourly time table")
     hour: int = Field(8, ge=0, le=23, description="Wallar graph: hour of the time table")
+    clip: str | None = Field(None, description="GeoJSON (.gz) of polygons to clip the network to; may use {data}")
+    clip_names: list[str] | None = Field(None, description="features to keep by their name/borough (default: all)")
+    clip_buffer_m: float = Field(0.0, ge=0, description="also keep nodes this close to a node inside (bridges)")
     oracle: Literal["matrix", "cache", "auto"] = Field(
         "matrix", description="full all-pairs matrix, the paper's cover cache, or auto (the matrix when it fits)")
     cache_partition_size: int = Field(500, ge=2, description="cover cache: destinations per partition (region)")

@@ -173,6 +173,11 @@ def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
         names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP"}
         row = paper.get("strategies_manhattan", {}).get(service, {}).get(names.get(values.get("dispatch.strategy")))
         cols = paper.get("strategies_manhattan", {}).get("columns", [])
+    elif grid.get("paper") == "nyc":
+        table = paper.get("nyc_metro", {}).get(service, {})
+        cols = table.get("columns", [])
+        fleet = values.get("fleet.size")
+        row = next((r for r in table.get("rows", []) if r and r[0] == fleet), None)
     else:
         return None
     column = PAPER_NAMES.get(column, column)

@@ -42,6 +42,13 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
         p = _path(nc.path, base, cfg, "network.path")
         files.append(p)
         net = load_network(p, nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day, hour=nc.hour)
+    if nc.clip:
+        from .clip import clip_network, read_polygons
+
+        poly = _path(nc.clip, base, cfg, "network.clip")
+        files.append(poly)
+        net = clip_network(net, read_polygons(poly, nc.clip_names), name=f"{net.name}-clipped",
+                           buffer_m=nc.clip_buffer_m)
     if dc.format == "synthetic":
         req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
                              passengers=dc.passengers, n_zones=min(24, net.n_nodes))

@@ -34,7 +34,12 @@ CHUNK = 256  # destinations per Dijkstra call (bounds the float64 scratch)
 def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
     """The reversed graph (edge u->v becomes v->u), so Dijkstra from ``v`` gives next hops *to* ``v``."""
     src = np.repeat(np.arange(n, dtype=np.int32), np.diff(indptr))
-    return csr_matrix((weight, (indices, src)), shape=(n, n))
+    # parallel edges: keep the fastest (a sparse matrix built from duplicates would sum them)
+    order = np.lexsort((weight, src, indices))
+    row, col, w = indices[order], src[order], weight[order]
+    first = np.ones(row.size, dtype=bool)
+    first[1:] = (row[1:] != row[:-1]) | (col[1:] != col[:-1])
+    return csr_matrix((w[first], (row[first], col[first])), shape=(n, n))
 
 
 def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

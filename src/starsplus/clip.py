@@ -1,0 +1,106 @@
+"""Clipping a network to polygons (e.g. the five NYC boroughs), keeping the largest SCC.
+
+Polygons come from a GeoJSON file (optionally gzipped) of Polygon / MultiPolygon features in
+lon/lat; ``names`` picks features by their ``name`` (or ``borough``) property, case-insensitive.
+A node is kept when it lies inside any picked polygon (holes excluded; matplotlib's
+point-in-polygon test); an edge is kept when both its ends are. The clipped graph is then
+restricted to its largest strongly connected component, as every network is.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.path import Path as MplPath
+
+from .errors import StarsError
+from .netbuild import build_network
+from .types import Network
+
+
+def read_polygons(path: str | Path, names: list[str] | None = None) -> list[list[np.ndarray]]:
+    """Polygons (each a list of rings, outer first, as ``(k, 2)`` lon/lat arrays) of the chosen features."""
+    p = Path(path)
+    if not p.is_file():
+        raise StarsError("polygon file does not exist", source=str(p))
+    try:
+        opener = gzip.open if p.suffix == ".gz" else open
+        with opener(p, "rt", encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError) as e:
+        raise StarsError(f"not a readable GeoJSON file ({e})", source=str(p)) from None
+    feats = data.get("features", [data] if data.get("type") == "Feature" else [])
+    wanted = {n.lower() for n in names} if names else None
+    polys, found = [], set()
+    for f in feats:
+        props = f.get("properties") or {}
+        label = {str(props.get(k, "")).lower() for k in ("name", "borough")} - {""}
+        if wanted is not None and not (label & wanted):
+            continue
+        found |= label
+        geom = f.get("geometry") or {}
+        coords = geom.get("coordinates", [])
+        if geom.get("type") == "Polygon":
+            coords = [coords]
+        elif geom.get("type") != "MultiPolygon":
+            continue
+        for poly in coords:
+            polys.append([np.asarray(ring, dtype=np.float64)[:, :2] for ring in poly])
+    if wanted is not None and wanted - found:
+        raise StarsError(f"no feature named {sorted(wanted - found)} (names: 'name' or 'borough' properties)",
+                         source=str(p))
+    if not polys:
+        raise StarsError("no Polygon or MultiPolygon features", source=str(p))
+    return polys
+
+
+def inside(lon: np.ndarray, lat: np.ndarray, polygons: list[list[np.ndarray]]) -> np.ndarray:
+    """Mask of the points inside any polygon (outside its holes)."""
+    pts = np.column_stack([lon, lat])
+    mask = np.zeros(lon.shape[0], dtype=bool)
+    for rings in polygons:
+        outer = rings[0]
+        box = ((lon >= outer[:, 0].min()) & (lon <= outer[:, 0].max()) & (lat >= outer[:, 1].min())
+               & (lat <= outer[:, 1].max()) & ~mask)
+        idx = np.flatnonzero(box)
+        if idx.size == 0:
+            continue
+        hit = MplPath(outer).contains_points(pts[idx])
+        for hole in rings[1:]:
+            hit &= ~MplPath(hole).contains_points(pts[idx])
+        mask[idx[hit]] = True
+    return mask
+
+
+def clip_network(net: Network, polygons: list[list[np.ndarray]], name: str | None = None,
+                 buffer_m: float = 0.0) -> Network:
+    """The sub-network inside the polygons, restricted to its largest strongly connected component.
+
+    ``buffer_m`` also keeps the nodes within that distance of a node inside: bridges and tunnels
+    whose middle nodes lie over water (outside every polygon) would otherwise cut a borough off
+    (Staten Island, with the DIMACS graph); nodes beyond the water stay out when the buffer is
+    narrower than it.
+    """
+    keep = inside(net.lon, net.lat, polygons)
+    if not keep.any():
+        raise StarsError("no node of the network lies inside the clipping polygons", source=net.name)
+    if buffer_m > 0:
+        from scipy.spatial import cKDTree
+
+        x, y = net.projected()
+        d, _ = cKDTree(np.column_stack([x[keep], y[keep]])).query(np.column_stack([x, y]), k=1,
+                                                                    distance_upper_bound=buffer_m)
+        keep |= np.isfinite(d)
+    src = np.repeat(np.arange(net.n_nodes), np.diff(net.indptr))
+    dst = net.indices.astype(np.int64)
+    e = keep[src] & keep[dst]
+    new = np.cumsum(keep) - 1
+    clipped = build_network(name or f"{net.name}-clipped", net.node_ids[keep], net.lat[keep], net.lon[keep],
+                            new[src[e]], new[dst[e]], net.length_m[e], net.travel_time_s[e], weights="network",
+                            min_edge_time_s=0.0, source_files=net.source_files)
+    clipped.info.update({"clipped_from_nodes": net.n_nodes, "kept_by_polygons_and_buffer": int(keep.sum()),
+                         "buffer_m": buffer_m, "parent": net.info})
+    return clipped
