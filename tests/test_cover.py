@@ -267,8 +267,6 @@ def test_parallel_edges_keep_the_fastest():
     assert travel_times(c, np.array([0]), np.array([1]))[0] == 3.0
 
 
-@pytest.mark.xfail(reason="oracle.compute_matrices sums parallel edges (csr_matrix sums duplicates); "
-                   "loaders never produce them", strict=False)
 def test_matrix_oracle_keeps_the_fastest_parallel_edge():
     net = make_net(2, [(0, 1, 5.0, 1.0), (0, 1, 3.0, 1.0), (1, 0, 1.0, 1.0)])
     assert compute_matrices(net)[0][1, 0] == 3.0
@@ -404,13 +402,15 @@ def test_cover_oracle_builds_saves_and_reloads_memory_mapped(tmp_path):
     folder = oracle_folder(tmp_path, net, 20, 2)
     meta = json.loads((folder / "cache.json").read_text())
     assert meta["format"] == "cover-v1" and meta["min_len"] == 2 and meta["partition_size"] == 20
-    assert meta["partitions"] == first.time_to.m_off.size and meta["bytes"] == first.nbytes == nbytes(first.time_to)
+    assert meta["partitions"] == first.storage.m_off.size and meta["bytes"] == first.nbytes == nbytes(first.storage)
     for name in ("part", "col", "cov_row", "cov_d", "m_off", "m_cols", "matrix", "ov_ptr", "ov_row", "ov_d"):
         assert (folder / f"{name}.npy").exists()
     assert not (folder / "parts").exists()
     second = make_oracle(net, "cache", cache=tmp_path, partition_size=20, min_len=2, jobs=1)
     assert second.cache_hit and second.key == first.key
-    assert all(isinstance(a, np.memmap) for a in second.time_to if isinstance(a, np.ndarray))
+    # the stored arrays are memory-mapped; the kernels read a compact copy of the per-source covers
+    assert all(isinstance(a, np.memmap) for a in second.storage if isinstance(a, np.ndarray))
+    assert isinstance(second.time_to.matrix, np.memmap)
     n = net.n_nodes
     a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     got1, got2 = first.travel_time(a, b), second.travel_time(a, b)
@@ -497,7 +497,7 @@ def test_real_manhattan_cover_is_exact_and_smaller(shared_data, tmp_path):
     np.testing.assert_allclose(oracle.travel_time(a, b), time_to[b, a], rtol=RTOL, atol=ATOL)
     full = matrix_bytes(net.n_nodes)
     print(f"Manhattan {net.n_nodes} nodes: cover cache {oracle.nbytes / 1e6:.1f} MB "
-          f"(mean {mean_cover_size(oracle.time_to):.2f} lookups/query), full matrix {full / 1e6:.1f} MB "
+          f"(mean {mean_cover_size(oracle.storage):.2f} lookups/query), full matrix {full / 1e6:.1f} MB "
           f"(times only {time_to.nbytes / 1e6:.1f} MB)")
     assert oracle.nbytes < time_to.nbytes < full
     assert math.isfinite(oracle.info["mean_cover_size"])

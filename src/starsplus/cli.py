@@ -110,6 +110,42 @@ def run(
 
 
 @app.command()
+def oracle(
+    config: Annotated[Path | None, typer.Argument(help="scenario TOML file (its [network] section)")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
+    progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
+) -> None:
+    """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
+    cfg, base = load_config(config, list(set_ or []))
+    from .oracle import MatrixOracle, make_oracle
+    from .run import load_network_of
+
+    net = load_network_of(cfg, base)
+    nc = cfg.network
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(),
+                   TimeRemainingColumn(), console=console, disable=not progress, transient=False)
+    state: dict = {}
+
+    def on_progress(done: int, total: int) -> None:
+        if "task" not in state:
+            state["task"] = bar.add_task("cover cache partitions", total=total)
+        bar.update(state["task"], completed=done)
+
+    t0 = time.perf_counter()
+    with bar:
+        orc = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
+                          partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
+                          progress=on_progress)
+    kind = "full matrix" if isinstance(orc, MatrixOracle) else "cover cache"
+    out_console.print(f"{net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges; {kind}, "
+                      f"{orc.nbytes / 1e9:.3f} GB, {'loaded' if orc.cache_hit else 'built'} in "
+                      f"{time.perf_counter() - t0:.1f} s")
+    info = getattr(orc, "info", None)
+    if info:
+        out_console.print_json(json.dumps(info))
+
+
+@app.command()
 def audit(
     run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
     max_show: Annotated[int, typer.Option(help="violations to print per check")] = 5,

@@ -32,7 +32,7 @@ from numba.extending import overload
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .cover.cache import cover_next_hop, cover_tt
+from .cover.cache import cover_lookup, cover_next_hop
 from .errors import StarsError
 from .types import Network
 
@@ -80,7 +80,7 @@ def tt(time_to, a, b) -> float:
     """
     if isinstance(time_to, np.ndarray):
         return float(time_to[b, a])
-    return float(cover_tt(time_to, a, b))
+    return cover_lookup(time_to, a, b)
 
 
 @overload(tt, inline="always")
@@ -91,7 +91,7 @@ def _tt_kernel(time_to, a, b):
         return matrix_tt
 
     def cache_tt(time_to, a, b):
-        return cover_tt(time_to, a, b)
+        return cover_lookup(time_to, a, b)
     return cache_tt
 
 
@@ -211,9 +211,10 @@ def cache_dir(explicit: str | os.PathLike | None = None) -> Path:
 def compute_matrices(net: Network, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs shortest travel times and next hops by Dijkstra on the reversed graph."""
     n = net.n_nodes
-    src = net.edge_sources
+    from .cover.build import reversed_graph  # keeps the fastest of parallel edges (scipy would add them)
+
     # Reversed graph: an edge u->v becomes v->u, so the tree rooted at t gives next hops to t.
-    rev = csr_matrix((net.travel_time_s, (net.indices, src)), shape=(n, n))
+    rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, n)
     time_to = np.empty((n, n), dtype=np.float32)
     next_hop_to = np.empty((n, n), dtype=hop_dtype(n))
     for lo in range(0, n, chunk):

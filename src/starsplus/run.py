@@ -32,10 +32,10 @@ def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
     return p
 
 
-def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
-    """The network and the requests of a scenario, with the input files used."""
-    files: list[Path] = []
-    nc, dc = cfg.network, cfg.demand
+def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = None) -> Network:
+    """The scenario's network: loaded (or generated), clipped when asked; appends the files read."""
+    files = [] if files is None else files
+    nc = cfg.network
     if nc.format == "synthetic":
         net = manhattan_grid(n_avenues=nc.n_avenues, n_streets=nc.n_streets, seed=cfg.seed, speed_mph=nc.speed_mph)
     else:
@@ -49,6 +49,14 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
         files.append(poly)
         net = clip_network(net, read_polygons(poly, nc.clip_names), name=f"{net.name}-clipped",
                            buffer_m=nc.clip_buffer_m)
+    return net
+
+
+def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
+    """The network and the requests of a scenario, with the input files used."""
+    files: list[Path] = []
+    net = load_network_of(cfg, base, files)
+    dc = cfg.demand
     if dc.format == "synthetic":
         req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
                              passengers=dc.passengers, n_zones=min(24, net.n_nodes))

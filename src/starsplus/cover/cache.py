@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 
 class CoverArrays(NamedTuple):
@@ -39,10 +40,37 @@ class CoverArrays(NamedTuple):
     n: int
 
 
+class CoverKernel(NamedTuple):
+    """The layout the kernels read (derived from :class:`CoverArrays` on load): fewer arrays and
+    fewer cache lines per lookup. ``tab[b] = (partition, m_off + col, m_cols)``; ``cov[e] = (row,
+    bits of the float32 time)``, and ``cov_f`` is the same memory seen as float32."""
+
+    tab: np.ndarray  # int64 (n, 3)
+    cov: np.ndarray  # int32 (k * n, 2)
+    cov_f: np.ndarray  # float32 (k * n, 2), a view of cov
+    matrix: np.ndarray
+    ov_ptr: np.ndarray
+    ov_row: np.ndarray
+    ov_d: np.ndarray
+    n: int
+
+
+def kernel_view(c: CoverArrays) -> CoverKernel:
+    """The kernels' layout of a cache (about 8 bytes per source and partition, copied once)."""
+    p = np.asarray(c.part, np.int64)
+    tab = np.ascontiguousarray(np.column_stack([p, np.asarray(c.m_off)[p] + np.asarray(c.col),
+                                                np.asarray(c.m_cols)[p]]).astype(np.int64))
+    cov = np.empty((np.asarray(c.cov_row).size, 2), np.int32)
+    cov[:, 0] = c.cov_row
+    cov_f = cov.view(np.float32)
+    cov_f[:, 1] = c.cov_d
+    return CoverKernel(tab, cov, cov_f, c.matrix, c.ov_ptr, c.ov_row, c.ov_d, c.n)
+
+
 class CoverHops(NamedTuple):
     """What path queries need: the cache and the graph (CSR with edge travel times)."""
 
-    cache: CoverArrays
+    cache: CoverKernel
     indptr: np.ndarray
     indices: np.ndarray
     weight: np.ndarray
@@ -50,7 +78,7 @@ class CoverHops(NamedTuple):
 
 @njit(cache=True, inline="always")
 def cover_tt(c, a, b):
-    """Travel time (s) from ``a`` to ``b`` by cover lookups."""
+    """Travel time (s) from ``a`` to ``b`` by cover lookups (on :class:`CoverArrays`, the storage layout)."""
     p = c.part[b]
     e = p * c.n + a
     r = c.cov_row[e]
@@ -63,8 +91,41 @@ def cover_tt(c, a, b):
     best = np.inf
     for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
         x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols + j])
-        best = min(best, x)
+        if x < best:
+            best = x
     return best
+
+
+@njit(cache=True, inline="always")
+def kernel_tt(c, a, b):
+    """:func:`cover_tt` on the kernels' layout (:class:`CoverKernel`)."""
+    tab = c.tab
+    p = tab[b, 0]
+    e = p * c.n + a
+    r = c.cov[e, 0]
+    if r >= 0:
+        return np.float64(c.cov_f[e, 1]) + np.float64(c.matrix[tab[b, 1] + r * tab[b, 2]])
+    q = -1 - r
+    base = tab[b, 1]
+    cols = tab[b, 2]
+    best = np.inf
+    for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
+        x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols])
+        if x < best:
+            best = x
+    return best
+
+
+def cover_lookup(c, a, b) -> float:
+    """Travel time from ``a`` to ``b`` on either layout of the cache."""
+    return float(kernel_tt(c, a, b) if isinstance(c, CoverKernel) else cover_tt(c, a, b))
+
+
+@overload(cover_lookup, inline="always")
+def _cover_lookup(c, a, b):
+    if getattr(c, "instance_class", None) is CoverKernel:
+        return lambda c, a, b: kernel_tt(c, a, b)
+    return lambda c, a, b: cover_tt(c, a, b)
 
 
 @njit(cache=True)
@@ -76,7 +137,7 @@ def cover_next_hop(h, t, s):
     bw = -1
     for e in range(h.indptr[s], h.indptr[s + 1]):
         w = h.indices[e]
-        x = h.weight[e] + cover_tt(h.cache, w, t)
+        x = h.weight[e] + cover_lookup(h.cache, w, t)
         if x < best:
             best = x
             bw = w

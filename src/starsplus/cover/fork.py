@@ -37,6 +37,8 @@ def _depths(parent):
 
 @njit(cache=True)
 def _emit(pbuf, pl, jrep, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item):
+    if n_item + pl > leaf_nodes.shape[0]:
+        return n_leaf, -1  # out of room: the caller grows leaf_nodes and redoes this root
     for i in range(pl):
         leaf_nodes[n_item] = pbuf[i]
         n_item += 1
@@ -73,6 +75,8 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
                 rest += 1
         if rest > lo:
             n_leaf, n_item = _emit(pbuf, plen, sbuf[lev, lo], leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item)
+            if n_item < 0:
+                return n_leaf, -1
         m = hi - rest
         if m == 0:
             continue
@@ -117,6 +121,8 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
                 z = w
             if pl >= need or lev + 1 >= sbuf.shape[0]:
                 n_leaf, n_item = _emit(pbuf, pl, tmp[a], leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item)
+                if n_item < 0:
+                    return n_leaf, -1
             else:  # still short: fork again where it ends
                 for q in range(a, b):
                     sbuf[lev + 1, rest + q] = tmp[q]
@@ -154,16 +160,17 @@ def _all_leaves(hop, dest, root, need):
     for r in range(n):
         if not is_root[r]:
             continue
-        # room for the worst case of this root: d leaves of up to n nodes is too much; grow instead
-        while n_item + d * 64 + n > leaf_nodes.shape[0]:
+        first[r] = n_leaf
+        while True:  # a root whose leaves do not fit is redone with twice the room
+            got_leaf, got_item = _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item,
+                                              sbuf, pbuf, stack, spath)
+            if got_item >= 0:
+                break
             bigger = np.empty(leaf_nodes.shape[0] * 2, np.int32)
             bigger[:n_item] = leaf_nodes[:n_item]
             leaf_nodes = bigger
-        first[r] = n_leaf
-        before = n_leaf
-        n_leaf, n_item = _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item, sbuf,
-                                      pbuf, stack, spath)
-        count[r] = n_leaf - before
+        count[r] = got_leaf - n_leaf
+        n_leaf, n_item = got_leaf, got_item
     return first, count, leaf_ptr[:n_leaf + 1], leaf_nodes[:n_item], leaf_dest[:n_leaf]
 
 

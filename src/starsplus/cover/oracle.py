@@ -22,7 +22,7 @@ import numpy as np
 
 from ..types import Network
 from .build import build_partition, reversed_graph
-from .cache import CoverArrays, CoverHops, assemble, mean_cover_size, nbytes
+from .cache import CoverArrays, CoverHops, CoverKernel, assemble, kernel_view, mean_cover_size, nbytes
 from .partition import groups, spatial_partition
 
 FORMAT = "cover-v1"
@@ -33,7 +33,7 @@ _REV = None  # the reversed graph, per worker process
 class CoverOracle:
     """Distance oracle backed by the cover cache (same interface as :class:`starsplus.oracle.MatrixOracle`)."""
 
-    time_to: CoverArrays
+    time_to: CoverKernel
     next_hop_to: CoverHops
     key: str = ""
     cache_hit: bool = False
@@ -44,9 +44,11 @@ class CoverOracle:
     def n_nodes(self) -> int:
         return int(self.time_to.n)
 
+    storage: CoverArrays | None = None
+
     @property
     def nbytes(self) -> int:
-        return nbytes(self.time_to)
+        return nbytes(self.storage) if self.storage is not None else nbytes(self.time_to)
 
     def travel_time(self, s, t) -> np.ndarray:
         """Travel time in seconds from ``s`` to ``t`` (scalars or arrays), float64."""
@@ -81,8 +83,9 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
     meta = json.loads((folder / "cache.json").read_text())
     arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
     cache = CoverArrays(**arrays, n=net.n_nodes)
-    hops = CoverHops(cache, net.indptr, net.indices, net.travel_time_s.astype(np.float64))
-    return CoverOracle(cache, hops, key, hit, time.perf_counter() - t0, meta)
+    kernel = kernel_view(cache)
+    hops = CoverHops(kernel, net.indptr, net.indices, net.travel_time_s.astype(np.float64))
+    return CoverOracle(kernel, hops, key, hit, time.perf_counter() - t0, meta, cache)
 
 
 def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
