@@ -29,7 +29,6 @@ import numpy as np
 from numba import njit, types
 from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import overload
-from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .cover.cache import cover_lookup, cover_next_hop

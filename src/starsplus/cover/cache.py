@@ -91,8 +91,7 @@ def cover_tt(c, a, b):
     best = np.inf
     for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
         x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols + j])
-        if x < best:
-            best = x
+        best = min(best, x)
     return best
 
 
@@ -111,8 +110,7 @@ def kernel_tt(c, a, b):
     best = np.inf
     for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
         x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols])
-        if x < best:
-            best = x
+        best = min(best, x)
     return best
 
 
