@@ -57,10 +57,38 @@ def lookups(time_to, a, b):
 
 
 def timed_lookups(time_to, a, b) -> float:
-    lookups(time_to, a[:10], b[:10])  # compile
+    """ns per lookup, steady state (a first pass compiles and faults the memory-mapped pages in)."""
+    lookups(time_to, a, b)
     t = time.perf_counter()
     lookups(time_to, a, b)
     return (time.perf_counter() - t) / a.size * 1e9
+
+
+def references(net, a: np.ndarray, b: np.ndarray) -> dict:
+    """Side-by-side references: a Contraction Hierarchy (``ch-router``, RoutingKit; optional) and
+    scipy's Dijkstra, per single distance query from Python."""
+    out = {}
+    n = net.n_nodes
+    rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, n)
+    t = time.perf_counter()
+    for x, y in zip(a[:30], b[:30]):
+        dijkstra(rev, directed=True, indices=int(y))[int(x)]
+    out["dijkstra_us"] = (time.perf_counter() - t) / 30 * 1e6
+    try:
+        import ch_router
+    except ImportError:
+        return out
+    src = np.repeat(np.arange(n, dtype=np.uint32), np.diff(net.indptr))
+    w = np.maximum(np.round(net.travel_time_s * 1000), 1).astype(np.uint32)  # milliseconds
+    t = time.perf_counter()
+    ch = ch_router.ContractionHierarchy.build(n, src, net.indices.astype(np.uint32), w)
+    out["ch_build_s"] = time.perf_counter() - t
+    q = ch_router.CHQuery(ch)
+    t = time.perf_counter()
+    for x, y in zip(a[:20000], b[:20000]):
+        q.reset().add_source(int(x)).add_target(int(y)).run().get_distance()
+    out["ch_query_us"] = (time.perf_counter() - t) / 20000 * 1e6
+    return out
 
 
 def main() -> None:
@@ -90,6 +118,8 @@ def main() -> None:
         m = build_oracle(net)
         matrix_ns = timed_lookups(m.time_to, a, b)
         print(f"matrix: {m.nbytes / 1e6:,.0f} MB, lookup {matrix_ns:.1f} ns")
+    ref = references(net, a, b)
+    print("references:", {k: round(v, 2) for k, v in ref.items()}, flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for size in args.sizes:

@@ -91,7 +91,8 @@ def cover_tt(c, a, b):
     best = np.inf
     for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
         x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols + j])
-        best = min(best, x)
+        if x < best:  # noqa: PLR1730 - a branch: numba's min() here made every lookup 6x slower
+            best = x
     return best
 
 
@@ -110,7 +111,8 @@ def kernel_tt(c, a, b):
     best = np.inf
     for i in range(c.ov_ptr[q], c.ov_ptr[q + 1]):
         x = np.float64(c.ov_d[i]) + np.float64(c.matrix[base + c.ov_row[i] * cols])
-        best = min(best, x)
+        if x < best:  # noqa: PLR1730 - a branch: numba's min() here made every lookup 6x slower
+            best = x
     return best
 
 
