@@ -48,7 +48,7 @@ def network(name: str):
     raise SystemExit(f"unknown network {name}")
 
 
-@njit(cache=True)
+@njit  # not cached: numba's cache would keep an old inlined copy of the package's lookup
 def lookups(time_to, a, b):
     s = 0.0
     for i in range(a.shape[0]):
