@@ -379,7 +379,7 @@ def test_l1_cover_is_the_forest_roots(grids):
         _, hop = destination_trees(rev, dest)
         is_dest = np.zeros(net.n_nodes, np.bool_)
         is_dest[dest] = True
-        parent, root = forest(hop, is_dest)
+        parent, root, _ = forest(hop, is_dest)
         part = build_partition(rev, dest, 1)
         assert part["cover"].tolist() == np.unique(root).tolist()
         assert set(np.flatnonzero(greedy_hitting_set(*csr_sets(root_path_sets(parent)), net.n_nodes))) == set(

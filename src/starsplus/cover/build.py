@@ -60,7 +60,7 @@ def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np
 
 @njit(cache=True)
 def forest(hop, is_dest):
-    """``parent[u]`` (the common next hop, or -1 at a root) and ``root[u]`` of every node."""
+    """``parent[u]`` (the common next hop, or -1 at a root), ``root[u]`` and ``depth[u]`` (hops to it)."""
     d, n = hop.shape
     parent = np.empty(n, np.int32)
     for u in range(n):
@@ -74,19 +74,25 @@ def forest(hop, is_dest):
                     break
         parent[u] = w
     root = np.full(n, -1, np.int32)
+    depth = np.full(n, -1, np.int64)
     stack = np.empty(n, np.int32)
     for u in range(n):
         k = 0
         x = u
-        while root[x] < 0 and parent[x] >= 0:
+        while root[x] < 0 and parent[x] >= 0:  # up to a node already done, or a root
             stack[k] = x
             k += 1
             x = parent[x]
-        r = x if root[x] < 0 else root[x]
-        root[x] = r
-        for i in range(k):
+        if root[x] < 0:
+            root[x] = x
+            depth[x] = 0
+        r = root[x]
+        base = depth[x]
+        for i in range(k - 1, -1, -1):
+            base += 1
             root[stack[i]] = r
-    return parent, root
+            depth[stack[i]] = base
+    return parent, root, depth
 
 
 def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict[str, np.ndarray]:
@@ -101,7 +107,7 @@ def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict
     dist, hop = destination_trees(rev, dest)
     is_dest = np.zeros(n, dtype=np.bool_)
     is_dest[dest] = True
-    parent, root = forest(hop, is_dest)
+    parent, root, depth = forest(hop, is_dest)
     if min_len <= 1:
         cover = np.unique(root)
         cov_row = np.searchsorted(cover, root).astype(np.int32)
@@ -111,7 +117,7 @@ def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict
     else:
         from .fork import fork_covers
 
-        cover, cov_row, cov_d, ov = fork_covers(dist, hop, is_dest, parent, root, min_len)
+        cover, cov_row, cov_d, ov = fork_covers(dist, hop, parent, root, depth, min_len)
     matrix = np.ascontiguousarray(dist[:, cover].T)
     return {"dest": dest.astype(np.int32), "cover": cover.astype(np.int32), "cov_row": cov_row,
             "cov_d": cov_d, "matrix": matrix, "ov_ptr": ov[0], "ov_row": ov[1], "ov_d": ov[2]}

@@ -16,26 +16,6 @@ from numba import njit
 
 
 @njit(cache=True)
-def _depths(parent):
-    n = parent.shape[0]
-    depth = np.full(n, -1, np.int64)
-    stack = np.empty(n, np.int64)
-    for u in range(n):
-        k = 0
-        x = u
-        while depth[x] < 0 and parent[x] >= 0:
-            stack[k] = x
-            k += 1
-            x = parent[x]
-        base = 0 if parent[x] < 0 else depth[x]
-        depth[x] = base
-        for i in range(k - 1, -1, -1):
-            base += 1
-            depth[stack[i]] = base
-    return depth
-
-
-@njit(cache=True)
 def _emit(pbuf, pl, jrep, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item):
     if n_item + pl > leaf_nodes.shape[0]:
         return n_leaf, -1  # out of room: the caller grows leaf_nodes and redoes this root
@@ -333,11 +313,10 @@ def _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes, leaf_
     return cov_row, cov_d, ov_ptr, ov_row, ov_d
 
 
-def fork_covers(dist, hop, is_dest, parent, root, min_len):
+def fork_covers(dist, hop, parent, root, depth, min_len):
     """Cover nodes and per-source covers with sub-paths extended to ``min_len`` nodes (``L``)."""
     need = int(min_len) - 1
     dest_nodes = _dest_nodes(hop)
-    depth = _depths(parent)
     first, count, leaf_ptr, leaf_nodes, leaf_dest = _all_leaves(hop, dest_nodes, root, need)
     ptr, items, _, _ = _sets(parent, root, depth, need, first, count, leaf_ptr, leaf_nodes)
     chosen = greedy_hitting_set(ptr, items, parent.shape[0])
