@@ -1,4 +1,4 @@
-"""Command line: ``starsplus run``, ``starsplus audit``. Thin: parse, call one function, print.
+"""Command line: ``starsplus run``, ``audit``, ``experiment``, ``oracle``. Thin: parse, call one function, print.
 
 Every user error is printed on one line (``error: <file or key>: <what was expected>``) and
 exits with status 2; a failed audit exits with status 1.
