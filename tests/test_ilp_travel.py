@@ -40,7 +40,7 @@ from starsplus.walking import meeting_points
 
 INF = math.inf
 TOL = 1e-6
-S_SLOTS = 8  # stop slots per vehicle in the fleet arrays
+S_SLOTS = 10  # stop slots per vehicle in the fleet arrays (>= the longest route the shapes draw)
 MAX_TRIP = 3
 V_FLEET = 2
 BIG_BUDGET = 10**9
@@ -662,3 +662,28 @@ def test_table_overflow_and_foreign_stops():
     fa = fleet_arrays(inst)
     fa[7][inst.v, 1] = 6  # neither a pickup nor a dropoff (e.g. a waypoint)
     assert trip_route(*args(fa, 1, ws_for(0.0))) == (INF, INF, False)
+
+
+def test_route_longer_than_the_stop_slots_is_refused():
+    """A route must fit the vehicle's stop slots (dispatch.max_stops): writing a longer one would
+    run into the next vehicle's row of the fleet arrays."""
+    import numpy as np
+
+    from starsplus.ilp.travel import trip_route, workspace
+    from starsplus.oracle import compute_matrices
+    from starsplus.synthetic import manhattan_grid
+    from starsplus.walking import meeting_points
+
+    net = manhattan_grid(5, 5)
+    time_to, _ = compute_matrices(net)
+    mp = meeting_points(net, 0, use_cache=False)
+    for slots, expect_route in ((3, False), (4, True)):  # an empty vehicle, a trip of two: 4 stops
+        z = np.zeros((1, slots))
+        zi = np.zeros((1, slots), np.int32)
+        args = (np.array([4], np.int32), np.array([0], np.int32), np.zeros(1), np.zeros(1, np.int32),
+                np.zeros(1, np.int32), np.zeros(1, np.int8), zi, np.zeros((1, slots), np.int8), zi, zi, z, z, 0, 0,
+                np.array([0, 1]), 2, np.array([3, 7], np.int32), np.array([12, 20], np.int32), np.ones(2, np.int32),
+                np.full(2, 1e6), np.zeros(2), 5.0, 1e6, 1.4, mp.indptr, mp.nodes, mp.dist_m, 0, time_to, 10**6, 4,
+                workspace(8, 2, 1))
+        dur, _, _ = trip_route(*args)
+        assert (dur < math.inf) == expect_route
