@@ -118,7 +118,7 @@ def oracle(
     """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
     cfg, base = load_config(config, list(set_ or []))
     from .oracle import MatrixOracle, make_oracle
-    from .run import load_network_of
+    from .run import load_network_of, zones_of
 
     net = load_network_of(cfg, base)
     nc = cfg.network
@@ -135,7 +135,7 @@ def oracle(
     with bar:
         orc = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
                           partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
-                          progress=on_progress)
+                          zones=zones_of(cfg, base), progress=on_progress)
     kind = "full matrix" if isinstance(orc, MatrixOracle) else "cover cache"
     out_console.print(f"{net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges; {kind}, "
                       f"{orc.nbytes / 1e9:.3f} GB, {'loaded' if orc.cache_hit else 'built'} in "

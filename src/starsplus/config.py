@@ -42,6 +42,9 @@ class NetworkConfig(_Section):
     cache_partition_size: int = Field(500, ge=2, description="cover cache: destinations per partition (region)")
     cache_min_len: int = Field(2, ge=1, le=6, description="cover cache: L, sub-paths shorter than this are forked")
     cache_jobs: int = Field(2, ge=1, description="cover cache: processes building partitions")
+    cache_partition: Literal["kmeans", "zones"] = Field(
+        "kmeans", description="cover cache partitions: k-means regions, or the NYC taxi zones (the paper)")
+    cache_zones: str = Field("{data}/zones/taxi_zones.zip", description="taxi zones shapefile (zip)")
     cache_dir: str | None = Field(None, description="oracle cache folder (default $STARSPLUS_CACHE or ~/.cache/starsplus)")
     max_memory_gb: float | None = Field(None, gt=0, description="memory budget for the oracle (default: 80% available)")
     # synthetic grid

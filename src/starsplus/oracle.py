@@ -279,15 +279,25 @@ def fits(n: int, max_memory_gb: float | None = None) -> bool:
 
 def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
                 max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
-                progress=None):
-    """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits)."""
+                progress=None, zones: str | os.PathLike | None = None):
+    """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits).
+
+    ``zones``: partition the cover cache by the taxi zones of this shapefile (zip) instead of
+    k-means regions of ``partition_size`` nodes.
+    """
     if kind == "auto":
         kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
     if kind == "matrix":
         return build_oracle(net, cache=cache, max_memory_gb=max_memory_gb)
     from .cover.oracle import build_cover_oracle
 
-    key = network_key(net)
-    folder = cache_dir(cache) / "cover" / f"{key}-s{partition_size}-L{min_len}"
-    return build_cover_oracle(net, folder, partition_size=partition_size, min_len=min_len, jobs=jobs,
-                              progress=progress, key=f"{key}-s{partition_size}-L{min_len}")
+    labels, part = None, f"s{partition_size}"
+    if zones is not None:
+        from .cover.zones import read_taxi_zones, zone_partition
+
+        x, y = net.projected()
+        labels = zone_partition(net.lon, net.lat, read_taxi_zones(zones), x, y)
+        part = "zones"
+    name = f"{network_key(net)}-{part}-L{min_len}"
+    return build_cover_oracle(net, cache_dir(cache) / "cover" / name, partition_size=partition_size,
+                              min_len=min_len, jobs=jobs, progress=progress, key=name, labels=labels)

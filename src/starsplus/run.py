@@ -52,6 +52,14 @@ def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = 
     return net
 
 
+def zones_of(cfg: ScenarioConfig, base: Path) -> Path | None:
+    """The taxi-zone shapefile when the cover cache is partitioned by zones."""
+    nc = cfg.network
+    if nc.oracle == "matrix" or nc.cache_partition != "zones":
+        return None
+    return _path(nc.cache_zones, base, cfg, "network.cache_zones")
+
+
 def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
     """The network and the requests of a scenario, with the input files used."""
     files: list[Path] = []
@@ -119,7 +127,8 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     check_fleet_fits(cfg, net)  # before the oracle is built
     nc = cfg.network
     oracle = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
-                         partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs)
+                         partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
+                         zones=zones_of(cfg, base))
     t_oracle = time.perf_counter()
     kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"
     say(f"oracle: {kind}, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else

@@ -89,7 +89,8 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
 
 
 def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
-                       progress: Callable[[int, int], None] | None = None, key: str = "") -> CoverOracle:
+                       progress: Callable[[int, int], None] | None = None, key: str = "",
+                       labels: np.ndarray | None = None) -> CoverOracle:
     """Load the cover cache from ``folder``, or build (or finish building) it there.
 
     Parameters
@@ -104,13 +105,17 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     jobs : int
         Worker processes building partitions.
     progress : callable(done, total), optional
+    labels : array (n,), optional
+        The partition of each node (e.g. :func:`starsplus.cover.zones.zone_partition`); default
+        k-means regions of ``partition_size`` nodes.
     """
     t0 = time.perf_counter()
     if (folder / "cache.json").exists():
         return _load(folder, net, key, t0, True)
     parts_dir = folder / "parts"
     parts_dir.mkdir(parents=True, exist_ok=True)
-    labels = spatial_partition(net, partition_size)
+    if labels is None:
+        labels = spatial_partition(net, partition_size)
     dests = groups(labels)
     paths = [str(parts_dir / f"{i:05d}.npz") for i in range(len(dests))]
     todo = [i for i, p in enumerate(paths) if not Path(p).exists()]
@@ -134,6 +139,7 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     for name in _ARRAYS:
         np.save(folder / f"{name}.npy", getattr(cache, name))
     meta = {"format": FORMAT, "partitions": len(dests), "partition_size": partition_size, "min_len": min_len,
+            "largest_partition": int(max(d.size for d in dests)),
             "bytes": nbytes(cache), "mean_cover_size": mean_cover_size(cache),
             "cover_nodes": int(sum(p["cover"].size for p in parts)), "build_s": time.perf_counter() - t0}
     (folder / "cache.json").write_text(json.dumps(meta, indent=2) + "\n")
