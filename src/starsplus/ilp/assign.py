@@ -26,6 +26,8 @@ constraint matrix is totally unimodular.
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -173,8 +175,26 @@ def _run(h: highspy.Highs) -> None:
             raise RuntimeError(f"HiGHS failed: {h.modelStatusToString(h.getModelStatus())}")
 
 
+def _new_highs() -> highspy.Highs:
+    """``highspy.Highs()`` without the banner it prints on stdout (from C++, so at the fd level):
+    a run's console output stays the simulator's own."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # a captured stream without a file descriptor
+        return highspy.Highs()
+    sys.stdout.flush()
+    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        return highspy.Highs()
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
 def _highs(threads: int, **options) -> highspy.Highs:
-    h = highspy.Highs()
+    h = _new_highs()
     for k, v in dict(output_flag=False, threads=int(threads), random_seed=0, **options).items():
         if h.setOptionValue(k, v) == highspy.HighsStatus.kError:
             raise ValueError(f"HiGHS rejects option {k}={v!r}")
