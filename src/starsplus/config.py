@@ -40,7 +40,7 @@ class NetworkConfig(_Section):
     oracle: Literal["matrix", "cache", "auto"] = Field(
         "matrix", description="full all-pairs matrix, the paper's cover cache, or auto (the matrix when it fits)")
     cache_partition_size: int = Field(500, ge=2, description="cover cache: destinations per partition (region)")
-    cache_min_len: int = Field(2, ge=1, le=6, description="cover cache: L, sub-paths shorter than this are forked")
+    cache_min_len: int = Field(2, ge=1, le=16, description="cover cache: L, sub-paths shorter than this are forked")
     cache_jobs: int = Field(2, ge=1, description="cover cache: processes building partitions")
     cache_partition: Literal["kmeans", "zones"] = Field(
         "kmeans", description="cover cache partitions: k-means regions, or the NYC taxi zones (the paper)")

@@ -26,9 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
-CHUNK = 256  # destinations per Dijkstra call (bounds the float64 scratch)
+from .sssp import bucket_sssp, scratch
 
 
 def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
@@ -42,19 +41,36 @@ def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, 
     return csr_matrix((w[first], (row[first], col[first])), shape=(n, n))
 
 
+_BUFFERS: dict[str, np.ndarray] = {}  # per process: the (|D|, n) tables, reused between partitions
+
+
+def _rows(name: str, shape: tuple[int, int], dtype) -> np.ndarray:
+    """A ``shape`` table from a buffer kept between calls: a fresh 1-2 GB array per partition spent
+    about as long in page faults (the kernel zeroing new pages) as in the shortest paths."""
+    size = shape[0] * shape[1]
+    buf = _BUFFERS.get(name)
+    if buf is None or buf.size < size:
+        buf = _BUFFERS[name] = np.empty(size, dtype)
+    return buf[:size].reshape(shape)
+
+
 def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Travel times to (float32) and next hops towards (int32) each destination, ``(|D|, n)``."""
+    """Travel times to (float32) and next hops towards (int32) each destination, ``(|D|, n)``.
+
+    One bucket-queue shortest-path tree per destination on the reversed graph
+    (:func:`starsplus.cover.sssp.bucket_sssp`, about twice as fast as scipy's Dijkstra here).
+    The tables are views of per-process buffers, valid until the next call.
+    """
     n = rev.shape[0]
-    dist = np.empty((dest.size, n), dtype=np.float32)
-    hop = np.empty((dest.size, n), dtype=np.int32)
-    for lo in range(0, dest.size, CHUNK):
-        idx = dest[lo:lo + CHUNK]
-        d, p = dijkstra(rev, directed=True, indices=idx, return_predecessors=True)
-        if not np.isfinite(d).all():
+    indptr, indices = rev.indptr.astype(np.int64), rev.indices.astype(np.int32)
+    weight = rev.data.astype(np.float64)
+    delta, work = scratch(indptr, weight)
+    dist = _rows("dist", (dest.size, n), np.float32)
+    hop = _rows("hop", (dest.size, n), np.int32)
+    for j, v in enumerate(dest):
+        bucket_sssp(indptr, indices, weight, int(v), delta, dist[j], hop[j], *work)
+        if hop[j].min() < 0:
             raise ValueError("the network is not strongly connected")
-        p[np.arange(idx.size), idx] = idx
-        dist[lo:lo + idx.size] = d
-        hop[lo:lo + idx.size] = p
     return dist, hop
 
 

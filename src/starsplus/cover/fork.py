@@ -210,7 +210,7 @@ def greedy_hitting_set(ptr, items, n):
     for x in range(n):
         inc_ptr[x + 1] = inc_ptr[x] + freq[x]
     fill = inc_ptr[:-1].copy()
-    inc = np.empty(items.shape[0], np.int64)
+    inc = np.empty(items.shape[0], np.int32)  # set ids; int32 halves the largest array of the build
     for s in range(n_sets):
         for k in range(ptr[s], ptr[s + 1]):
             x = items[k]
