@@ -9,13 +9,22 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-.PHONY: install demo test manhattan bench
+.PHONY: install browser demo test manhattan bench
 install: $(STAMP)
 
 demo: $(STAMP)  ## the embedded default scenario (synthetic city), run directory in runs/default
 	$(VENV)/bin/starsplus run
 
-test: $(STAMP)  ## the whole test suite (real-data tests skip when ../shared/data is absent)
+browser:  ## Debian's Chromium for the browser tests of the report and animation (they skip without it)
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get install -y -q chromium >/dev/null 2>&1 || \
+	    { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q chromium >/dev/null 2>&1; } || \
+	    echo "could not install chromium: the browser tests will skip"; \
+	  else echo "chromium not found (as root: apt-get install chromium): the browser tests will skip"; fi; }
+
+test: $(STAMP) browser  ## the whole test suite (real-data tests skip when ../shared/data is absent)
 	$(PY) -m pytest -q -ra
 
 manhattan: $(STAMP)  ## the real Manhattan Sunday, then its audit

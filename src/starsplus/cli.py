@@ -1,4 +1,6 @@
-"""Command line: ``starsplus run``, ``audit``, ``experiment``, ``oracle``. Thin: parse, call one function, print.
+"""Command line: ``starsplus run``, ``audit``, ``report``, ``compare``, ``animate``, ``experiment``, ``oracle``.
+
+Thin: parse, call one function, print.
 
 Every user error is printed on one line (``error: <file or key>: <what was expected>``) and
 exits with status 2; a failed audit exits with status 1.
@@ -163,6 +165,56 @@ def audit(
         out_console.print(f"[red]audit failed: {report.n_violations} violation(s)[/red]")
         raise typer.Exit(1)
     out_console.print(f"[green]audit passed[/green]: {report.summary}")
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/report.html)")] = None,
+) -> None:
+    """Write a self-contained HTML report of one run (metrics, distributions, fleet over the day, maps)."""
+    from .report.html import write_report
+
+    path = write_report(run_dir, out)
+    out_console.print(f"report: {path} (figures in {path.with_name(path.stem + '_files')})")
+
+
+@app.command()
+def compare(
+    run_dirs: Annotated[list[Path], typer.Argument(help="two or more run directories; the first is the baseline")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="HTML file")] = Path("compare.html"),
+    label: Annotated[list[str] | None, typer.Option("--label", help="a name per run, in order (repeatable)")] = None,
+) -> None:
+    """Write one HTML page with several runs side by side, differences from the first highlighted."""
+    from .report.html import write_comparison
+
+    if len(run_dirs) < 2:
+        raise StarsError("give at least two run directories to compare", source="compare")
+    path = write_comparison(run_dirs, out, label or None)
+    out_console.print(f"comparison: {path} (figures in {path.with_name(path.stem + '_files')})")
+
+
+@app.command()
+def animate(
+    run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
+    start: Annotated[str | None, typer.Option(help="window start: time of day HH:MM, or seconds since the "
+                                                   "scenario start (default: the busiest hour)")] = None,
+    minutes: Annotated[float, typer.Option(help="window length (minutes)")] = 30.0,
+    vehicles: Annotated[int | None, typer.Option(help="show at most this many vehicles")] = None,
+    basemap: Annotated[bool, typer.Option(help="OpenStreetMap tiles under the streets when online")] = True,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/animation.html)")] = None,
+) -> None:
+    """Write an interactive map animation of a time window of a run: one HTML file that opens offline."""
+    from .report.animate import parse_clock, write_animation
+    from .report.rundir import RunDir
+
+    start_s = None
+    if start is not None:
+        run = RunDir(run_dir)
+        start_s = parse_clock(start, run.run.get("start_datetime"))
+    path = write_animation(run_dir, out, start_s=start_s, duration_s=minutes * 60.0, max_vehicles=vehicles,
+                           basemap=basemap)
+    out_console.print(f"animation: {path}")
 
 
 @app.command()

@@ -28,7 +28,7 @@ EDGE_COLUMNS = ("source", "target", "length_m", "travel_time_s")
 STOP_KINDS = ("start", "pickup", "dropoff", "rebalance", "waypoint", "deactivate", "idle")
 
 
-def _read_table(run_dir: Path, name: str, columns: Iterable[str]) -> pd.DataFrame:
+def read_table(run_dir: Path, name: str, columns: Iterable[str]) -> pd.DataFrame:
     path = run_dir / name
     if not path.is_file():
         raise StarsError("file missing from the run directory", source=str(path))
@@ -42,7 +42,7 @@ def _read_table(run_dir: Path, name: str, columns: Iterable[str]) -> pd.DataFram
     return df
 
 
-def _read_json(run_dir: Path, name: str) -> dict:
+def read_json(run_dir: Path, name: str) -> dict:
     path = run_dir / name
     if not path.is_file():
         raise StarsError("file missing from the run directory", source=str(path))

@@ -15,8 +15,8 @@ from .read import (
     STOP_COLUMNS,
     VEHICLE_COLUMNS,
     _number,
-    _read_json,
-    _read_table,
+    read_json,
+    read_table,
 )
 from .report import AuditReport
 
@@ -33,13 +33,13 @@ def audit_run(run_dir: str | Path) -> AuditReport:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise StarsError("run directory not found", source=str(run_dir))
-    req_df = _read_table(run_dir, "requests.parquet", REQUEST_COLUMNS)
-    stops_df = _read_table(run_dir, "stops.parquet", STOP_COLUMNS)
-    veh_df = _read_table(run_dir, "vehicles.parquet", VEHICLE_COLUMNS)
-    nodes_df = _read_table(run_dir, "nodes.parquet", NODE_COLUMNS)
-    edges_df = _read_table(run_dir, "edges.parquet", EDGE_COLUMNS)
-    metrics = _read_json(run_dir, "metrics.json")
-    run_info = _read_json(run_dir, "run.json")
+    req_df = read_table(run_dir, "requests.parquet", REQUEST_COLUMNS)
+    stops_df = read_table(run_dir, "stops.parquet", STOP_COLUMNS)
+    veh_df = read_table(run_dir, "vehicles.parquet", VEHICLE_COLUMNS)
+    nodes_df = read_table(run_dir, "nodes.parquet", NODE_COLUMNS)
+    edges_df = read_table(run_dir, "edges.parquet", EDGE_COLUMNS)
+    metrics = read_json(run_dir, "metrics.json")
+    run_info = read_json(run_dir, "run.json")
     run_path, met_path = run_dir / "run.json", run_dir / "metrics.json"
     limits = {k: _number(run_info, f"resolved.{k}", run_path)
               for k in ("max_wait_s", "max_total_delay_s", "max_walk_m", "walk_speed_mps")}
