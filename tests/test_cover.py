@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 from starsplus.audit import audit_run
 from starsplus.config import load_config
 from starsplus.cover.build import build_partition, destination_trees, forest, reversed_graph
-from starsplus.cover.cache import CoverArrays, CoverHops, assemble, mean_cover_size, nbytes
+from starsplus.cover.cache import CoverArrays, CoverHops, SourceCover, assemble, kernel_view, mean_cover_size, nbytes
 from starsplus.cover.fork import greedy_hitting_set
 from starsplus.cover.oracle import CoverOracle
 from starsplus.cover.partition import groups, spatial_partition
@@ -93,6 +93,14 @@ def floyd_warshall(net: Network) -> np.ndarray:
 def build_cache(net: Network, labels: np.ndarray, min_len: int) -> CoverArrays:
     rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, net.n_nodes)
     return assemble([build_partition(rev, dest, min_len) for dest in groups(np.asarray(labels))], net.n_nodes)
+
+
+def build_source_cache(net: Network, labels: np.ndarray, min_len: int) -> SourceCover:
+    """The symmetrical version: partitions of sources, built on the reversed graph's reverse."""
+    rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, net.n_nodes)
+    fwd = reversed_graph(rev.indptr, rev.indices, rev.data, net.n_nodes)
+    parts = [build_partition(fwd, dest, min_len) for dest in groups(np.asarray(labels))]
+    return SourceCover(kernel_view(assemble(parts, net.n_nodes)), net.n_nodes)
 
 
 def all_pairs(c, n: int) -> np.ndarray:
@@ -232,13 +240,17 @@ def scenarios(draw, min_n=2, max_n=36, min_len=(1, 4), kinds=("labels", "few", "
     return n, edges, np.array(labels, dtype=np.int64), draw(st.integers(*min_len))
 
 
-def check_scenario(sc) -> None:
+def check_scenario(sc, direction: str = "destination") -> None:
     n, edges, labels, min_len = sc
     net = make_net(n, edges)
     ref = floyd_warshall(net)
-    c = build_cache(net, labels, min_len)
-    check_structure(c, n, min_len)
-    event(f"L={min_len}, forked sources: {'yes' if (c.cov_row < 0).any() else 'no'}")
+    if direction == "source":
+        c = build_source_cache(net, labels, min_len)  # its layout is a destination cache's (checked below)
+    else:
+        c = build_cache(net, labels, min_len)
+        check_structure(c, n, min_len)
+    rows = c.inner.cov[:, 0] if direction == "source" else c.cov_row
+    event(f"{direction}, L={min_len}, forked sources: {'yes' if (rows < 0).any() else 'no'}")
     note(f"edges={edges} labels={labels.tolist()} L={min_len}")
     np.testing.assert_allclose(all_pairs(c, n), ref, rtol=RTOL, atol=ATOL)
     pairs = list(itertools.product(range(n), range(n)))
@@ -258,6 +270,31 @@ def test_every_pair_is_exact_on_random_multigraphs(sc):
 def test_every_pair_is_exact_on_random_multigraphs_that_fork(sc):
     """Larger sparse graphs with L >= 2, where sources use cover sets far more often."""
     check_scenario(sc)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(min_n=2, max_n=40, min_len=(1, 4)))
+def test_source_partition_cache_is_exact_on_random_multigraphs(sc):
+    """The symmetrical version (partitions of sources): every pair and path, as the main one."""
+    check_scenario(sc, "source")
+
+
+def test_source_partition_oracle_builds_reloads_and_is_exact(tmp_path):
+    net = tied(manhattan_grid(6, 15))
+    ref = floyd_warshall(net)
+    dst = make_oracle(net, "cache", cache=tmp_path, partition_size=20, min_len=2, jobs=1)
+    src = make_oracle(net, "cache", cache=tmp_path, partition_size=20, min_len=2, jobs=1, direction="source")
+    assert isinstance(src.time_to, SourceCover) and src.key == dst.key + "-src" and not src.cache_hit
+    assert json.loads((tmp_path / "cover" / src.key / "cache.json").read_text())["direction"] == "source"
+    again = make_oracle(net, "cache", cache=tmp_path, partition_size=20, min_len=2, jobs=1, direction="source")
+    assert again.cache_hit and isinstance(again.time_to, SourceCover) and again.n_nodes == net.n_nodes
+    n = net.n_nodes
+    a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    np.testing.assert_allclose(again.travel_time(a, b), ref, rtol=RTOL, atol=ATOL)
+    for s_, t_ in [(0, n - 1), (n - 1, 0), (5, 37), (12, 12)]:
+        p = again.path(s_, t_)
+        assert p[0] == s_ and p[-1] == t_
+        assert sum(ref[u, v] for u, v in itertools.pairwise(p)) == pytest.approx(ref[s_, t_], rel=RTOL, abs=ATOL)
 
 
 def test_parallel_edges_keep_the_fastest():
@@ -469,7 +506,8 @@ def _run(tmp_path: Path, extra: list[str], name: str, n_requests: int = 1500, fl
     return metrics, out
 
 
-@pytest.mark.parametrize("extra", [[], ["constraints.max_walk_m=300"]], ids=["rp", "rpmp"])
+@pytest.mark.parametrize("extra", [[], ["constraints.max_walk_m=300"], ['network.cache_direction="source"']],
+                         ids=["rp", "rpmp", "rp-source-partitions"])
 def test_simulation_on_the_cover_oracle_passes_the_audit(tmp_path, extra):
     metrics, _ = _run(tmp_path, extra, "run")
     assert 0 < metrics["service_rate_pct"] <= 100

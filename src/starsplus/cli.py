@@ -137,6 +137,7 @@ def oracle(
     with bar:
         orc = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
                           partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
+                          direction=nc.cache_direction,
                           zones=zones_of(cfg, base), progress=on_progress)
     kind = "full matrix" if isinstance(orc, MatrixOracle) else "cover cache"
     out_console.print(f"{net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges; {kind}, "

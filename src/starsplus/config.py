@@ -42,6 +42,9 @@ class NetworkConfig(_Section):
     cache_partition_size: int = Field(500, ge=2, description="cover cache: destinations per partition (region)")
     cache_min_len: int = Field(2, ge=1, le=16, description="cover cache: L, sub-paths shorter than this are forked")
     cache_jobs: int = Field(2, ge=1, description="cover cache: processes building partitions")
+    cache_direction: Literal["destination", "source"] = Field(
+        "destination", description="cover cache: partition the destinations (the paper) or the sources (its "
+                                   "symmetrical version)")
     cache_partition: Literal["kmeans", "zones"] = Field(
         "kmeans", description="cover cache partitions: k-means regions, or the NYC taxi zones (the paper)")
     cache_zones: str = Field("{data}/zones/taxi_zones.zip", description="taxi zones shapefile (zip)")

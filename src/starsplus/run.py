@@ -128,6 +128,7 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     nc = cfg.network
     oracle = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
                          partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
+                         direction=nc.cache_direction,
                          zones=zones_of(cfg, base))
     t_oracle = time.perf_counter()
     kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"

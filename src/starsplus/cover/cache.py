@@ -67,6 +67,16 @@ def kernel_view(c: CoverArrays) -> CoverKernel:
     return CoverKernel(tab, cov, cov_f, c.matrix, c.ov_ptr, c.ov_row, c.ov_d, c.n)
 
 
+class SourceCover(NamedTuple):
+    """The symmetrical version (partitions of *sources*): a destination-partition cache of the
+    reversed graph, queried with the ends swapped, ``dist(u, v) = dist_rev(v, u)``. Its partitions
+    group the sources of a region, and each destination's cover lies on the common end of the
+    paths reaching it from that region."""
+
+    inner: CoverKernel
+    n: int
+
+
 class CoverHops(NamedTuple):
     """What path queries need: the cache and the graph (CSR with edge travel times)."""
 
@@ -117,13 +127,18 @@ def kernel_tt(c, a, b):
 
 
 def cover_lookup(c, a, b) -> float:
-    """Travel time from ``a`` to ``b`` on either layout of the cache."""
+    """Travel time from ``a`` to ``b`` on any layout of the cache (storage, kernels', source-partition)."""
+    if isinstance(c, SourceCover):
+        return float(kernel_tt(c.inner, b, a))
     return float(kernel_tt(c, a, b) if isinstance(c, CoverKernel) else cover_tt(c, a, b))
 
 
 @overload(cover_lookup, inline="always")
 def _cover_lookup(c, a, b):
-    if getattr(c, "instance_class", None) is CoverKernel:
+    cls = getattr(c, "instance_class", None)
+    if cls is SourceCover:
+        return lambda c, a, b: kernel_tt(c.inner, b, a)
+    if cls is CoverKernel:
         return lambda c, a, b: kernel_tt(c, a, b)
     return lambda c, a, b: cover_tt(c, a, b)
 

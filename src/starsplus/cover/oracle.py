@@ -22,7 +22,7 @@ import numpy as np
 
 from ..types import Network
 from .build import build_partition, reversed_graph
-from .cache import CoverArrays, CoverHops, CoverKernel, assemble, kernel_view, mean_cover_size, nbytes
+from .cache import CoverArrays, CoverHops, CoverKernel, SourceCover, assemble, kernel_view, mean_cover_size, nbytes
 from .partition import groups, spatial_partition
 
 FORMAT = "cover-v1"
@@ -33,7 +33,7 @@ _REV = None  # the reversed graph, per worker process
 class CoverOracle:
     """Distance oracle backed by the cover cache (same interface as :class:`starsplus.oracle.MatrixOracle`)."""
 
-    time_to: CoverKernel
+    time_to: CoverKernel | SourceCover
     next_hop_to: CoverHops
     key: str = ""
     cache_hit: bool = False
@@ -63,9 +63,11 @@ class CoverOracle:
         return shortest_path(self.next_hop_to, int(s), int(t))
 
 
-def _init(indptr, indices, weight, n) -> None:
+def _init(indptr, indices, weight, n, direction="destination") -> None:
     global _REV
     _REV = reversed_graph(indptr, indices, weight, n)
+    if direction == "source":  # the symmetrical version: destination partitions of the reversed graph
+        _REV = reversed_graph(_REV.indptr, _REV.indices, _REV.data, n)
 
 
 def _build_one(dest: np.ndarray, min_len: int, path: str) -> str:
@@ -84,13 +86,15 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
     arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
     cache = CoverArrays(**arrays, n=net.n_nodes)
     kernel = kernel_view(cache)
+    if meta.get("direction", "destination") == "source":
+        kernel = SourceCover(kernel, net.n_nodes)
     hops = CoverHops(kernel, net.indptr, net.indices, net.travel_time_s.astype(np.float64))
     return CoverOracle(kernel, hops, key, hit, time.perf_counter() - t0, meta, cache)
 
 
 def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
                        progress: Callable[[int, int], None] | None = None, key: str = "",
-                       labels: np.ndarray | None = None) -> CoverOracle:
+                       labels: np.ndarray | None = None, direction: str = "destination") -> CoverOracle:
     """Load the cover cache from ``folder``, or build (or finish building) it there.
 
     Parameters
@@ -108,7 +112,12 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     labels : array (n,), optional
         The partition of each node (e.g. :func:`starsplus.cover.zones.zone_partition`); default
         k-means regions of ``partition_size`` nodes.
+    direction : {"destination", "source"}
+        Partition the destinations (the paper's main scheme) or the sources (its symmetrical
+        version, :class:`~starsplus.cover.cache.SourceCover`).
     """
+    if direction not in ("destination", "source"):
+        raise ValueError(f"direction must be 'destination' or 'source', not {direction!r}")
     t0 = time.perf_counter()
     if (folder / "cache.json").exists():
         return _load(folder, net, key, t0, True)
@@ -122,7 +131,7 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     done = len(dests) - len(todo)
     if progress:
         progress(done, len(dests))
-    args = (net.indptr, net.indices, net.travel_time_s.astype(np.float64), net.n_nodes)
+    args = (net.indptr, net.indices, net.travel_time_s.astype(np.float64), net.n_nodes, direction)
     if todo:
         with ProcessPoolExecutor(max_workers=max(1, jobs), initializer=_init, initargs=args) as pool:
             futures = [pool.submit(_build_one, dests[i], min_len, paths[i]) for i in todo]
@@ -138,7 +147,7 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     cache = assemble(parts, net.n_nodes)
     for name in _ARRAYS:
         np.save(folder / f"{name}.npy", getattr(cache, name))
-    meta = {"format": FORMAT, "partitions": len(dests), "partition_size": partition_size, "min_len": min_len,
+    meta = {"format": FORMAT, "direction": direction, "partitions": len(dests), "partition_size": partition_size, "min_len": min_len,
             "largest_partition": int(max(d.size for d in dests)),
             "bytes": nbytes(cache), "mean_cover_size": mean_cover_size(cache),
             "cover_nodes": int(sum(p["cover"].size for p in parts)), "build_s": time.perf_counter() - t0}
