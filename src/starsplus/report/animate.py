@@ -317,7 +317,7 @@ def build_animation_data(run_dir: str | Path, start_s: float | None = None, dura
         raise StarsError(f"must be at least 1 (got {max_vehicles})", source="max_vehicles")
     w0 = busiest_hour_start(run.requests["request_time"].to_numpy(np.float64), start_dt) if start_s is None \
         else float(start_s)
-    end = max(run.horizon_s, float(np.nanmax(run.stops["arrival_time"].to_numpy(np.float64), initial=0.0)))
+    end = run.horizon_s  # the demand horizon, or the last stop after it
     if not (math.isfinite(w0) and 0 <= w0 <= end):
         raise StarsError(f"window start {w0:g} s is outside the run (0 to {end:g} s)", source="start_s")
     duration = math.ceil(duration_s)
