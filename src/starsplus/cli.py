@@ -172,11 +172,13 @@ def audit(
 def report(
     run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/report.html)")] = None,
+    regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons (e.g. the boroughs): metrics by "
+                                                      "region of origin (default: the network's clip polygons)")] = None,
 ) -> None:
     """Write a self-contained HTML report of one run (metrics, distributions, fleet over the day, maps)."""
     from .report.html import write_report
 
-    path = write_report(run_dir, out)
+    path = write_report(run_dir, out, regions)
     out_console.print(f"report: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 
@@ -185,13 +187,14 @@ def compare(
     run_dirs: Annotated[list[Path], typer.Argument(help="two or more run directories; the first is the baseline")],
     out: Annotated[Path, typer.Option("--out", "-o", help="HTML file")] = Path("compare.html"),
     label: Annotated[list[str] | None, typer.Option("--label", help="a name per run, in order (repeatable)")] = None,
+    regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons: metrics by region of origin")] = None,
 ) -> None:
     """Write one HTML page with several runs side by side, differences from the first highlighted."""
     from .report.html import write_comparison
 
     if len(run_dirs) < 2:
         raise StarsError("give at least two run directories to compare", source="compare")
-    path = write_comparison(run_dirs, out, label or None)
+    path = write_comparison(run_dirs, out, label or None, regions)
     out_console.print(f"comparison: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 

@@ -21,8 +21,9 @@ from .netbuild import build_network
 from .types import Network
 
 
-def read_polygons(path: str | Path, names: list[str] | None = None) -> list[list[np.ndarray]]:
-    """Polygons (each a list of rings, outer first, as ``(k, 2)`` lon/lat arrays) of the chosen features."""
+def _features(path: str | Path) -> list[tuple[str, set[str], list[list[np.ndarray]]]]:
+    """Each Polygon / MultiPolygon feature: its name, its lower-cased ``name`` / ``borough`` labels,
+    and its polygons (each a list of rings, outer first, as ``(k, 2)`` lon/lat arrays)."""
     p = Path(path)
     if not p.is_file():
         raise StarsError("polygon file does not exist", source=str(p))
@@ -32,28 +33,42 @@ def read_polygons(path: str | Path, names: list[str] | None = None) -> list[list
             data = json.load(fh)
     except (OSError, ValueError) as e:
         raise StarsError(f"not a readable GeoJSON file ({e})", source=str(p)) from None
-    feats = data.get("features", [data] if data.get("type") == "Feature" else [])
-    wanted = {n.lower() for n in names} if names else None
-    polys, found = [], set()
-    for f in feats:
+    out = []
+    for i, f in enumerate(data.get("features", [data] if data.get("type") == "Feature" else [])):
         props = f.get("properties") or {}
-        label = {str(props.get(k, "")).lower() for k in ("name", "borough")} - {""}
-        if wanted is not None and not (label & wanted):
-            continue
-        found |= label
+        labels = {str(props.get(k, "")).lower() for k in ("name", "borough")} - {""}
         geom = f.get("geometry") or {}
         coords = geom.get("coordinates", [])
         if geom.get("type") == "Polygon":
             coords = [coords]
         elif geom.get("type") != "MultiPolygon":
             continue
-        for poly in coords:
-            polys.append([np.asarray(ring, dtype=np.float64)[:, :2] for ring in poly])
+        polys = [[np.asarray(ring, dtype=np.float64)[:, :2] for ring in poly] for poly in coords]
+        out.append((str(props.get("name") or props.get("borough") or f"feature {i}"), labels, polys))
+    if not out:
+        raise StarsError("no Polygon or MultiPolygon features", source=str(p))
+    return out
+
+
+def read_named_polygons(path: str | Path) -> dict[str, list[list[np.ndarray]]]:
+    """The polygons of every feature by its ``name`` (else ``borough``) property, in file order."""
+    named: dict[str, list[list[np.ndarray]]] = {}
+    for name, _, polys in _features(path):
+        named.setdefault(name, []).extend(polys)
+    return named
+
+
+def read_polygons(path: str | Path, names: list[str] | None = None) -> list[list[np.ndarray]]:
+    """Polygons of the features whose ``name`` or ``borough`` is in ``names`` (case-insensitive; default all)."""
+    wanted = {n.lower() for n in names} if names else None
+    polys, found = [], set()
+    for _, labels, p in _features(path):
+        if wanted is None or labels & wanted:
+            polys.extend(p)
+            found |= labels
     if wanted is not None and wanted - found:
         raise StarsError(f"no feature named {sorted(wanted - found)} (names: 'name' or 'borough' properties)",
-                         source=str(p))
-    if not polys:
-        raise StarsError("no Polygon or MultiPolygon features", source=str(p))
+                         source=str(path))
     return polys
 
 

@@ -36,6 +36,8 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .config import load_config, read_toml
 from .data import data_dir, resolve_path
 from .errors import StarsError
@@ -153,6 +155,10 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     path.write_text(table)
+    if grid.get("regions"):
+        by_region = out / f"{grid['name']}_by_region.md"
+        by_region.write_text(tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder)))
+        say(f"  by region: {by_region}")
     rows = [(c.values, cell_values(out / "cells" / c.key)) for c in cells]
     for png in plot_experiment(grid["name"], grid["axes"], rows, grid.get("columns", DEFAULT_COLUMNS), out):
         say(f"  figure: {png}")
@@ -196,6 +202,28 @@ def cell_values(cell: Path) -> dict:
     timings = json.loads((cell / "run.json").read_text()).get("timings_s", {})
     m.update({col: timings[key] for col, key in TIMING_COLUMNS.items() if key in timings})
     return m
+
+
+def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
+    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
+    from .clip import read_named_polygons
+    from .metrics import metrics_by_region, region_of
+    from .report.rundir import RunDir
+
+    regions = read_named_polygons(regions_file)
+    keys = list(grid["axes"])
+    cols = ["n_requests", "service_rate_pct", "t_wait_s", "t_total_s", "w_pick_m", "w_drop_m"]
+    head = [k.split(".")[-1] for k in keys] + ["region"] + cols
+    lines = [f"# {grid['name']}: by region of origin ({regions_file.name})", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for cell in cells:
+        run = RunDir(out / "cells" / cell.key)
+        lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
+        for row in metrics_by_region(run.requests, region_of(lon, lat, regions)).to_dict("records"):
+            vals = [f"{row[c]:,.2f}" if isinstance(row[c], float) else ("-" if row[c] is None else f"{row[c]:,}")
+                    for c in cols]
+            lines.append("| " + " | ".join([*(str(cell.values[k]) for k in keys), row["region"], *vals]) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:

@@ -75,3 +75,41 @@ COLUMNS = [("service_rate_pct", "Service rate (%)", 2), ("t_wait_s", "t_wait (s)
            ("w_drop_m", "w_drop (m)", 1), ("w_total_m", "w_total (m)", 1), ("vmt_mi", "VMT per vehicle (mi)", 2),
            ("vmt_plus_d_hold_mi", "VMT + d_hold (mi)", 2), ("occ", "occupancy", 2),
            ("bph", "BPH", 2), ("t_exe_s", "t_exe (s)", 2)]
+
+
+OUTSIDE = "outside"  #: the region of a point in none of the polygons
+
+
+def region_of(lon: np.ndarray, lat: np.ndarray, regions: dict[str, list]) -> np.ndarray:
+    """The name of the region (``{name: polygons}``, :func:`starsplus.clip.read_named_polygons`) each
+    point lies in, the first in file order when they overlap; :data:`OUTSIDE` for none."""
+    from .clip import inside
+
+    out = np.full(np.asarray(lon).shape, OUTSIDE, dtype=object)
+    todo = np.isfinite(lon) & np.isfinite(lat)
+    for name, polys in regions.items():
+        idx = np.flatnonzero(todo)
+        hit = inside(np.asarray(lon)[idx], np.asarray(lat)[idx], polys)
+        out[idx[hit]] = name
+        todo[idx[hit]] = False
+    return out
+
+
+def metrics_by_region(requests: pd.DataFrame, region: np.ndarray) -> pd.DataFrame:
+    """Per region of origin (one row each, and ``all``): requests, served, service rate (%), mean
+    wait, in-vehicle delay and total delay (s) and mean walks (m) of the served requests.
+    ``region`` gives each request's region (e.g. :func:`region_of` its origin)."""
+    df = requests.assign(region=np.asarray(region, dtype=object))
+    rows = []
+    present = set(df["region"])
+    names = sorted(present - {OUTSIDE}) + ([OUTSIDE] if OUTSIDE in present else []) + ["all"]
+    for name in names:
+        part = df if name == "all" else df[df["region"] == name]
+        served = part[part["status"] == "served"]
+        row = {"region": name, "n_requests": len(part), "n_served": len(served),
+               "service_rate_pct": 100.0 * len(served) / len(part) if len(part) else None}
+        for key, col in (("t_wait_s", "wait_s"), ("t_extra_s", "extra_s"), ("t_total_s", "total_delay_s"),
+                         ("w_pick_m", "walk_pickup_m"), ("w_drop_m", "walk_dropoff_m")):
+            row[key] = float(served[col].mean()) if len(served) else None
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -16,8 +16,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
 from .. import __version__
+from ..metrics import metrics_by_region, region_of
 from . import maps, plots
 from .rundir import RunDir, load_runs
 
@@ -59,7 +62,7 @@ def metric_values(run: RunDir) -> dict:
 def _fmt(value, digits: int) -> str:
     if value is None:
         return "–"
-    if isinstance(value, (int, float)):
+    if isinstance(value, (int, float, np.integer, np.floating)):
         return f"{value:,.{digits}f}"
     return html.escape(str(value))
 
@@ -143,6 +146,49 @@ def _differences(runs: list[RunDir]) -> str:
     return f"<table>{head}{body}</table>"
 
 
+REGION_COLUMNS = [("n_requests", "requests", 0), ("service_rate_pct", "served %", 2), ("t_wait_s", "wait s", 1),
+                  ("t_total_s", "total delay s", 1), ("w_pick_m", "walk to pickup m", 1)]
+
+
+def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
+    """The regions to split the metrics by: the given polygon file, else the polygons the first
+    run's network was clipped to (``network.clip``, e.g. the NYC boroughs), else None."""
+    from ..clip import read_named_polygons
+    from ..data import resolve_path
+
+    if regions is not None:
+        return read_named_polygons(regions)
+    clip = runs[0].config.get("network", {}).get("clip")
+    if not clip:
+        return None
+    try:
+        path = resolve_path(clip, data=runs[0].config.get("data_dir"))
+    except Exception:  # noqa: BLE001 - the data may have moved since the run: no split then
+        return None
+    return read_named_polygons(path) if path.is_file() else None
+
+
+def _regions_table(runs: list[RunDir], regions: dict) -> str:
+    """Metrics by region of origin, a group of columns per run."""
+    tables = []
+    for run in runs:
+        lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
+        tables.append(metrics_by_region(run.requests, region_of(lon, lat, regions)).set_index("region"))
+    names = list(dict.fromkeys(name for t in tables for name in t.index))
+    head = "<tr><th>region of origin</th>" + "".join(
+        f"<th>{html.escape(label)}{'' if len(runs) == 1 else ' · ' + html.escape(r.label)}</th>"
+        for r in runs for _, label, _ in REGION_COLUMNS) + "</tr>"
+    body = []
+    for name in names:
+        cells = []
+        for t in tables:
+            for key, _, digits in REGION_COLUMNS:
+                v = t[key].get(name) if name in t.index else None
+                cells.append(f'<td class="num">{_fmt(None if v is None or pd.isna(v) else v, digits)}</td>')
+        body.append(f"<tr><td>{html.escape(str(name))}</td>{''.join(cells)}</tr>")
+    return f"<table>{head}{''.join(body)}</table>"
+
+
 Section = tuple[str, str, Callable[[list[RunDir]], object]]
 
 
@@ -161,10 +207,14 @@ def _sections(runs: list[RunDir]) -> list[Section]:
     return out
 
 
-def _page(title: str, intro: str, runs: list[RunDir], folder: Path, after: str = "") -> str:
+def _page(title: str, intro: str, runs: list[RunDir], folder: Path, after: str = "",
+          regions: dict | None = None) -> str:
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              f"<style>{CSS}</style></head><body><h1>{html.escape(title)}</h1>", intro,
-             "<h2>Metrics</h2>", _metrics_table(runs), after]
+             "<h2>Metrics</h2>", _metrics_table(runs)]
+    if regions:
+        parts += ["<h2>By region of origin</h2>", _regions_table(runs, regions)]
+    parts.append(after)
     for heading, name, draw in _sections(runs):
         parts.append(f"<h2>{html.escape(heading)}</h2>{_figure(draw(runs), folder, name)}")
     parts.append(f"<p class='muted'>Written by starsplus {html.escape(__version__)} from the run "
@@ -172,18 +222,24 @@ def _page(title: str, intro: str, runs: list[RunDir], folder: Path, after: str =
     return "\n".join(parts)
 
 
-def write_report(run_dir: Path | str, out: Path | str | None = None) -> Path:
-    """The HTML report of one run: ``<run_dir>/report.html`` by default, PNGs in ``report_files/``."""
+def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Path | str | None = None) -> Path:
+    """The HTML report of one run: ``<run_dir>/report.html`` by default, PNGs in ``report_files/``.
+
+    ``regions``: a GeoJSON of named polygons to split the metrics by region of origin (default:
+    the polygons the network was clipped to, when the run had ``network.clip``).
+    """
     run = RunDir(Path(run_dir))
     out = Path(out) if out else run.path / "report.html"
     folder = out.with_name(out.stem + "_files")
-    out.write_text(_page(f"starsplus run: {run.label}", _summary([run]), [run], folder), encoding="utf-8")
+    page = _page(f"starsplus run: {run.label}", _summary([run]), [run], folder, regions=regions_of([run], regions))
+    out.write_text(page, encoding="utf-8")
     return out
 
 
 def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html",
-                     labels: list[str] | None = None) -> Path:
-    """The side-by-side HTML page of several runs (the first is the baseline of the differences)."""
+                     labels: list[str] | None = None, regions: Path | str | None = None) -> Path:
+    """The side-by-side HTML page of several runs (the first is the baseline of the differences);
+    ``regions`` as in :func:`write_report`."""
     runs = load_runs(list(run_dirs), labels)
     out = Path(out)
     folder = out.with_name(out.stem + "_files")
@@ -192,5 +248,6 @@ def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html
              "<span class='worse'>red</span> worse; the best value of each row is in bold.</p>")
     after = "<h2>Settings that differ</h2>" + _differences(runs) + "<h2>Runs</h2>" + _summary(runs)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(_page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after), encoding="utf-8")
+    page = _page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after, regions_of(runs, regions))
+    out.write_text(page, encoding="utf-8")
     return out
