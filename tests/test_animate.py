@@ -119,7 +119,10 @@ def test_window_selection_and_clock_parsing(tmp_path):
     assert parse_clock("08:30:30", "2024-01-01T08:00:00") == 1830
     assert parse_clock("01:00", None) == 3600
     assert parse_clock("5400.5", "2024-01-01T08:00:00") == 5400.5
-    for bad in ("07:59", "25:00", "8h", "-5", "nan", ""):
+    # earlier than the start's time of day: the next day (a run from 17:00 past midnight)
+    assert parse_clock("00:30", "2024-01-01T17:00:00") == 7.5 * 3600
+    assert parse_clock("07:59", "2024-01-01T08:00:00") == 86340
+    for bad in ("25:00", "8h", "-5", "nan", ""):
         with pytest.raises(StarsError, match="--start"):
             parse_clock(bad, "2024-01-01T08:00:00")
     run = tiny_run(tmp_path / "tiny")

@@ -12,7 +12,7 @@ import pytest
 
 from starsplus.clip import inside, read_named_polygons, read_polygons
 from starsplus.errors import StarsError
-from starsplus.metrics import OUTSIDE, metrics_by_region, region_of
+from starsplus.metrics import ALL, OUTSIDE, metrics_by_region, region_of
 
 # the synthetic city spans lon -74.013..-73.967, lat 40.732..40.768: a west and an east half
 WEST = [[-74.02, 40.72], [-73.99, 40.72], [-73.99, 40.78], [-74.02, 40.78], [-74.02, 40.72]]
@@ -65,6 +65,12 @@ def test_bad_polygon_files(tmp_path):
     path = geojson(tmp_path / "lines.geojson", [feature("x", {"type": "Point", "coordinates": [0, 0]})])
     with pytest.raises(StarsError, match="no Polygon or MultiPolygon"):
         read_polygons(path)
+    (tmp_path / "list.geojson").write_text("[1, 2]")
+    with pytest.raises(StarsError, match="list.geojson: expected a GeoJSON object"):
+        read_polygons(tmp_path / "list.geojson")
+    path = geojson(tmp_path / "empty.geojson", [feature("x", {"type": "Polygon", "coordinates": [[]]})])
+    with pytest.raises(StarsError, match="feature 0: bad polygon coordinates"):
+        read_named_polygons(path)
 
 
 def test_overlapping_regions_take_the_first():
@@ -79,10 +85,13 @@ def test_metrics_by_region_account_for_every_request():
                        "total_delay_s": [11.0, np.nan, 32.0, 53.0], "walk_pickup_m": [0.0, np.nan, 100.0, 0.0],
                        "walk_dropoff_m": [0.0, np.nan, 0.0, 0.0]})
     t = metrics_by_region(rq, np.array(["B", "B", OUTSIDE, "A"], dtype=object)).set_index("region")
-    assert t.index.tolist() == ["A", "B", OUTSIDE, "all"]
+    assert t.index.tolist() == ["A", "B", OUTSIDE, ALL]
     assert t.loc["B", "n_requests"] == 2 and t.loc["B", "service_rate_pct"] == 50.0
-    assert t.loc["all", "n_requests"] == t.drop("all")["n_requests"].sum() == 4
-    assert t.loc["all", "t_wait_s"] == pytest.approx(30.0) and t.loc[OUTSIDE, "w_pick_m"] == 100.0
+    assert t.loc[ALL, "n_requests"] == t.drop(ALL)["n_requests"].sum() == 4
+    assert t.loc[ALL, "t_wait_s"] == pytest.approx(30.0) and t.loc[OUTSIDE, "w_pick_m"] == 100.0
+    # names that look like the special rows stay regions of their own
+    t = metrics_by_region(rq, np.array(["all", "outside", "all", "all"], dtype=object)).set_index("region")
+    assert t.loc["all", "n_requests"] == 3 and t.loc[ALL, "n_requests"] == 4
 
 
 SCENARIO = """
@@ -111,7 +120,7 @@ def test_report_and_experiment_split_by_region(halves, tmp_path):
     run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=1, say=lambda _: None)
     text = (tmp_path / "out" / "g_by_region.md").read_text()
     rows = [line for line in text.splitlines() if line.startswith(("| 8 ", "| 12 "))]
-    assert len(rows) == 2 * 3 and all(" West " in r or " East " in r or " all " in r for r in rows)
+    assert len(rows) == 2 * 3 and all(" West " in r or " East " in r or f" {ALL} " in r for r in rows)
     # the report of one cell: a table by region of origin
     cell = next((tmp_path / "out" / "cells").iterdir())
     page = write_report(cell, tmp_path / "r.html", regions=halves).read_text()

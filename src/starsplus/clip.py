@@ -33,6 +33,8 @@ def _features(path: str | Path) -> list[tuple[str, set[str], list[list[np.ndarra
             data = json.load(fh)
     except (OSError, ValueError) as e:
         raise StarsError(f"not a readable GeoJSON file ({e})", source=str(p)) from None
+    if not isinstance(data, dict):
+        raise StarsError("expected a GeoJSON object (a FeatureCollection or a Feature)", source=str(p))
     out = []
     for i, f in enumerate(data.get("features", [data] if data.get("type") == "Feature" else [])):
         props = f.get("properties") or {}
@@ -43,11 +45,21 @@ def _features(path: str | Path) -> list[tuple[str, set[str], list[list[np.ndarra
             coords = [coords]
         elif geom.get("type") != "MultiPolygon":
             continue
-        polys = [[np.asarray(ring, dtype=np.float64)[:, :2] for ring in poly] for poly in coords]
+        try:  # rings of at least three [lon, lat] points; an empty or broken ring is an error
+            polys = [[_ring(ring) for ring in poly] for poly in coords]
+        except (TypeError, ValueError) as e:
+            raise StarsError(f"feature {i}: bad polygon coordinates ({e})", source=str(p)) from None
         out.append((str(props.get("name") or props.get("borough") or f"feature {i}"), labels, polys))
     if not out:
         raise StarsError("no Polygon or MultiPolygon features", source=str(p))
     return out
+
+
+def _ring(ring) -> np.ndarray:
+    a = np.asarray(ring, dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] < 3 or a.shape[1] < 2:
+        raise ValueError(f"a ring needs at least 3 [lon, lat] points, got shape {a.shape}")
+    return a[:, :2]
 
 
 def read_named_polygons(path: str | Path) -> dict[str, list[list[np.ndarray]]]:

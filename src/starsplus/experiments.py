@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from .config import load_config, read_toml
 from .data import data_dir, resolve_path
@@ -220,9 +221,10 @@ def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Pat
         run = RunDir(out / "cells" / cell.key)
         lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
         for row in metrics_by_region(run.requests, region_of(lon, lat, regions)).to_dict("records"):
-            vals = [f"{row[c]:,.2f}" if isinstance(row[c], float) else ("-" if row[c] is None else f"{row[c]:,}")
-                    for c in cols]
-            lines.append("| " + " | ".join([*(str(cell.values[k]) for k in keys), row["region"], *vals]) + " |")
+            vals = ["-" if row[c] is None or pd.isna(row[c]) else f"{row[c]:,.2f}" if isinstance(row[c], float)
+                    else f"{row[c]:,}" for c in cols]
+            region = str(row["region"]).replace("|", "/")  # a bar would end the Markdown cell
+            lines.append("| " + " | ".join([*(str(cell.values[k]) for k in keys), region, *vals]) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -77,7 +77,8 @@ COLUMNS = [("service_rate_pct", "Service rate (%)", 2), ("t_wait_s", "t_wait (s)
            ("bph", "BPH", 2), ("t_exe_s", "t_exe (s)", 2)]
 
 
-OUTSIDE = "outside"  #: the region of a point in none of the polygons
+OUTSIDE = "(outside)"  #: the region of a point in none of the polygons
+ALL = "(all)"  #: the row of every request in :func:`metrics_by_region`
 
 
 def region_of(lon: np.ndarray, lat: np.ndarray, regions: dict[str, list]) -> np.ndarray:
@@ -96,15 +97,15 @@ def region_of(lon: np.ndarray, lat: np.ndarray, regions: dict[str, list]) -> np.
 
 
 def metrics_by_region(requests: pd.DataFrame, region: np.ndarray) -> pd.DataFrame:
-    """Per region of origin (one row each, and ``all``): requests, served, service rate (%), mean
+    """Per region of origin (one row each, and :data:`ALL`): requests, served, service rate (%), mean
     wait, in-vehicle delay and total delay (s) and mean walks (m) of the served requests.
     ``region`` gives each request's region (e.g. :func:`region_of` its origin)."""
     df = requests.assign(region=np.asarray(region, dtype=object))
     rows = []
     present = set(df["region"])
-    names = sorted(present - {OUTSIDE}) + ([OUTSIDE] if OUTSIDE in present else []) + ["all"]
+    names = sorted(present - {OUTSIDE}) + ([OUTSIDE] if OUTSIDE in present else []) + [ALL]
     for name in names:
-        part = df if name == "all" else df[df["region"] == name]
+        part = df if name == ALL else df[df["region"] == name]
         served = part[part["status"] == "served"]
         row = {"region": name, "n_requests": len(part), "n_served": len(served),
                "service_rate_pct": 100.0 * len(served) / len(part) if len(part) else None}

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
 
-from .sssp import bucket_sssp, scratch
+from .sssp import scratch, shortest_tree
 
 
 def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
@@ -68,7 +68,7 @@ def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np
     dist = _rows("dist", (dest.size, n), np.float32)
     hop = _rows("hop", (dest.size, n), np.int32)
     for j, v in enumerate(dest):
-        bucket_sssp(indptr, indices, weight, int(v), delta, dist[j], hop[j], *work)
+        shortest_tree(indptr, indices, weight, int(v), delta, dist[j], hop[j], work)
         if hop[j].min() < 0:
             raise ValueError("the network is not strongly connected")
     return dist, hop

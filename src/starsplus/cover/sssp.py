@@ -9,8 +9,11 @@ Buckets of width ``delta`` seconds hold the nodes whose tentative time falls in 
 current bucket is scanned until it is empty, re-scanning a node whose time improves again
 (label-correcting inside a bucket), so when it empties its nodes are final: the result is exact
 for any ``delta > 0`` and any non-negative weights; ``delta`` only trades heap-like order for
-re-scans. The buckets are circular (``max weight / delta + 2`` of them) and entries are
-recycled through a free list, so the memory is ``O(n + m)``.
+re-scans. The buckets are circular: a relaxation lands at most ``max weight / delta + 1``
+buckets ahead, so ``max weight / delta + 3`` slots (one spare for floating-point rounding) never
+alias the slot being emptied. Entries are recycled through a free list; stale ones (a node that
+improved into an earlier bucket) wait in later buckets, so the pool can run out on adversarial
+graphs: the kernel then says so and :func:`shortest_tree` retries with twice the pool.
 """
 
 from __future__ import annotations
@@ -19,9 +22,16 @@ import numpy as np
 from numba import njit
 
 
+OK, OUT_OF_ENTRIES, ALIASED = 0, 1, 2  #: what :func:`bucket_sssp` returns
+
+
 @njit(cache=True)
 def bucket_sssp(indptr, indices, weight, s, delta, dist_out, hop_out, d, bkt, head, e_node, e_next):
     """Shortest times from ``s`` on a CSR graph into ``dist_out`` (float32) and the previous node into ``hop_out``.
+
+    Returns :data:`OK`, or :data:`OUT_OF_ENTRIES` when the entry pool was too small (the outputs
+    are then incomplete), or :data:`ALIASED` if a relaxation landed a full circle of buckets ahead
+    (impossible with the bucket count of :func:`scratch`).
 
     Parameters
     ----------
@@ -32,7 +42,7 @@ def bucket_sssp(indptr, indices, weight, s, delta, dist_out, hop_out, d, bkt, he
         Bucket width (seconds), > 0.
     dist_out : float32 (n,), hop_out : int32 (n,)
         Outputs; ``hop_out[s] = s``; unreachable nodes get ``inf`` and -1.
-    d : float64 (n,), bkt : int64 (n,), head : int64 (n_buckets,), e_node : int32 (n + m + 1,), e_next : int64 (same)
+    d : float64 (n,), bkt : int64 (n,), head : int64 (n_buckets,), e_node : int32 (k,), e_next : int64 (k,)
         Scratch, reused between calls (see :func:`scratch`).
     """
     n = indptr.shape[0] - 1
@@ -76,11 +86,15 @@ def bucket_sssp(indptr, indices, weight, s, delta, dist_out, hop_out, d, bkt, he
                     nbk = int(nd * inv)
                     if bkt[v] == nbk:
                         continue  # already waiting in that bucket
+                    if nbk - cur >= nb:
+                        return ALIASED
                     bkt[v] = nbk
                     if free >= 0:
                         f = free
                         free = e_next[f]
                     else:
+                        if n_e >= e_node.shape[0]:
+                            return OUT_OF_ENTRIES
                         f = n_e
                         n_e += 1
                     q = nbk % nb
@@ -91,15 +105,36 @@ def bucket_sssp(indptr, indices, weight, s, delta, dist_out, hop_out, d, bkt, he
         cur += 1
     for i in range(n):
         dist_out[i] = d[i]
+    return OK
 
 
-def scratch(indptr: np.ndarray, weight: np.ndarray) -> tuple[float, tuple[np.ndarray, ...]]:
-    """The bucket width (the median edge time, seconds) and the scratch arrays of :func:`bucket_sssp`."""
+def scratch(indptr: np.ndarray, weight: np.ndarray, delta: float | None = None) -> tuple[float, list[np.ndarray]]:
+    """The bucket width (default: the median edge time, seconds) and the scratch arrays of
+    :func:`bucket_sssp` for it (the bucket count depends on the width)."""
     n, m = indptr.size - 1, weight.size
     if m and float(weight.min()) < 0:
         raise ValueError("shortest paths need non-negative edge times")
-    delta = float(np.median(weight)) if m else 1.0
+    wmax = float(weight.max()) if m else 0.0
+    if delta is None:
+        delta = float(np.median(weight)) if m else 1.0
+    # at most a million buckets (a tiny median, denormal even, would ask for more than memory holds)
+    delta = max(float(delta), wmax / 1e6, 1e-9)
     delta = delta if delta > 0 else 1.0
-    n_buckets = int(float(weight.max()) / delta) + 2 if m else 2
-    return delta, (np.empty(n), np.empty(n, np.int64), np.empty(n_buckets, np.int64),
-                   np.empty(n + m + 1, np.int32), np.empty(n + m + 1, np.int64))
+    n_buckets = int(wmax * (1.0 / delta)) + 3
+    return delta, [np.empty(n), np.empty(n, np.int64), np.empty(n_buckets, np.int64), *_pool(n + m + 1)]
+
+
+def _pool(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.empty(k, np.int32), np.empty(k, np.int64)
+
+
+def shortest_tree(indptr, indices, weight, s: int, delta: float, dist_out, hop_out, work: list) -> None:
+    """:func:`bucket_sssp` into ``dist_out`` / ``hop_out``, growing the entry pool in ``work``
+    (the list from :func:`scratch`) until it suffices."""
+    while True:
+        status = bucket_sssp(indptr, indices, weight, s, delta, dist_out, hop_out, *work)
+        if status == OK:
+            return
+        if status == ALIASED:
+            raise RuntimeError("bucket queue aliasing: the bucket count is too small")
+        work[3:5] = _pool(2 * work[3].size)

@@ -78,7 +78,9 @@ def parse_clock(text: str, start_datetime: str | None) -> float:
     of_day = h * 3600 + mnt * 60 + sec
     start = _clock_origin(start_datetime)
     if of_day < start:
-        raise StarsError(f"{text.strip()} is before the run's start ({_hhmmss(start)})", source="--start")
+        if not start_datetime:
+            raise StarsError(f"{text.strip()} is before the run's start ({_hhmmss(start)})", source="--start")
+        of_day += 86400.0  # earlier than the start's time of day: the next day (a run past midnight)
     return of_day - start
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from .plots import label
 from .rundir import RunDir
 
 
@@ -59,7 +60,7 @@ def pickups_and_rejections(runs: list[RunDir]) -> Figure:
             hb = ax.hexbin(lon[ok], lat[ok], gridsize=_gridsize(run), bins="log", mincnt=1, cmap="viridis",
                            alpha=0.85, zorder=2, extent=(*ax.get_xlim(), *ax.get_ylim()))
             fig.colorbar(hb, ax=ax, shrink=0.7, label="pickups")
-        ax.set_title(f"{run.label}: {len(served):,} pickups", fontsize=9)
+        ax.set_title(f"{label(run)}: {len(served):,} pickups", fontsize=9)
         ax = axes[1, k]
         _streets(ax, run)
         rej = rq[rq["status"] != "served"]
@@ -69,7 +70,7 @@ def pickups_and_rejections(runs: list[RunDir]) -> Figure:
             sel = reasons == reason
             ax.scatter(lon[sel], lat[sel], s=3, alpha=0.5, zorder=2, label=f"{reason} ({int(sel.sum()):,})",
                        color=plt.cm.tab10(3 + i))
-        ax.set_title(f"{run.label}: {len(rej):,} rejected (origins)", fontsize=9)
+        ax.set_title(f"{label(run)}: {len(rej):,} rejected (origins)", fontsize=9)
         if len(rej):
             ax.legend(fontsize=7, markerscale=3, loc="upper left")
     fig.tight_layout()
@@ -95,7 +96,7 @@ def walks(runs: list[RunDir]) -> Figure:
                                extent=(*ax.get_xlim(), *ax.get_ylim()))
                 fig.colorbar(hb, ax=ax, shrink=0.7, label="mean walk (m)")
             share = 100.0 * float((w[ok] > 0).mean()) if ok.any() else 0.0
-            ax.set_title(f"{run.label}: {title}\n(mean {np.nanmean(w) if w.size else 0:.0f} m; {share:.0f} % walk)",
+            ax.set_title(f"{label(run)}: {title}\n(mean {np.nanmean(w) if w.size else 0:.0f} m; {share:.0f} % walk)",
                          fontsize=9)
     fig.tight_layout()
     return fig

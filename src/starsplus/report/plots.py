@@ -23,8 +23,17 @@ STATE_COLOURS = {"For-hire": "#4C72B0", "For-share": "#55A868", "Transition-hold
 RUN_COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def _hours(t: np.ndarray) -> np.ndarray:
-    return np.asarray(t, dtype=np.float64) / 3600.0
+def _hours(t: np.ndarray, run: RunDir | None = None, first: RunDir | None = None) -> np.ndarray:
+    """Hours since the first run's start: runs that start later are shifted, so clock times line up."""
+    shift = 0.0
+    if run is not None and first is not None and run.start and first.start:
+        shift = (run.start - first.start).total_seconds()
+    return (np.asarray(t, dtype=np.float64) + shift) / 3600.0
+
+
+def label(run: RunDir) -> str:
+    """A run's label, safe for matplotlib legends (``_``-prefixed labels are hidden, ``$`` starts maths)."""
+    return " " + run.label.replace("$", r"\$") if run.label.startswith("_") else run.label.replace("$", r"\$")
 
 
 def _clock_label(run: RunDir) -> str:
@@ -50,7 +59,7 @@ def distributions(runs: list[RunDir]) -> Figure:
             if v.size:
                 ax.hist(v, bins=bins, histtype="step" if len(runs) > 1 else "stepfilled", lw=1.6,
                         color=RUN_COLOURS[i % len(RUN_COLOURS)], alpha=1.0 if len(runs) > 1 else 0.75,
-                        label=f"{run.label} (mean {np.nanmean(v):.0f})")
+                        label=f"{label(run)} (mean {np.nanmean(v):.0f})")
         ax.set_title(title, fontsize=10)
         ax.set_ylabel("requests")
         ax.grid(alpha=0.3)
@@ -72,8 +81,8 @@ def requests_over_time(runs: list[RunDir], step_s: float = 900.0) -> Figure:
     else:
         for i, run in enumerate(runs):
             per = S.requests_per_period(run.requests, run.horizon_s, step_s)
-            ax.step(_hours(per["time_s"]), per["service_rate_pct"], where="post", lw=1.5,
-                    color=RUN_COLOURS[i % len(RUN_COLOURS)], label=run.label)
+            ax.step(_hours(per["time_s"], run, runs[0]), per["service_rate_pct"], where="post", lw=1.5,
+                    color=RUN_COLOURS[i % len(RUN_COLOURS)], label=label(run))
         ax.set_ylabel(f"service rate per {step_s / 60:.0f} min (%)")
     ax.set_xlabel(_clock_label(runs[0]))
     ax.grid(alpha=0.3)
@@ -90,10 +99,10 @@ def fleet_states(runs: list[RunDir], step_s: float = 300.0) -> Figure:
         iv = S.state_intervals(run.stops, run.horizon_s)
         states = S.fleet_states(iv, S.sample_times(run.horizon_s, step_s))
         labels = [f"{s} (mean {states[s].mean():,.1f})" for s in S.STATES]
-        ax.stackplot(_hours(states["time_s"]), *[states[s] for s in S.STATES], labels=labels,
+        ax.stackplot(_hours(states["time_s"], run, runs[0]), *[states[s] for s in S.STATES], labels=labels,
                      colors=[STATE_COLOURS[s] for s in S.STATES], alpha=0.9)
         ax.set_ylabel("vehicles")
-        ax.set_title(run.label, fontsize=10)
+        ax.set_title(label(run), fontsize=10)
         ax.set_ylim(0, max(len(run.vehicles), 1))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right", ncol=4)
@@ -109,12 +118,12 @@ def occupancy(runs: list[RunDir], step_s: float = 300.0) -> Figure:
         iv = S.state_intervals(run.stops, run.horizon_s)
         times = S.sample_times(run.horizon_s, step_s)
         riders = S.riders_on_board(iv, times)
-        sharing = S.fleet_states(iv, times)["For-share"].to_numpy()
+        carrying = S.vehicles_carrying(iv, times)  # For-share, and holding with riders on board
         c = RUN_COLOURS[i % len(RUN_COLOURS)]
-        axes[0].plot(_hours(times), riders / max(len(run.vehicles), 1), color=c, lw=1.4, label=run.label)
+        x = _hours(times, run, runs[0])
+        axes[0].plot(x, riders / max(len(run.vehicles), 1), color=c, lw=1.4, label=label(run))
         with np.errstate(invalid="ignore", divide="ignore"):
-            axes[1].plot(_hours(times), np.where(sharing > 0, riders / sharing, np.nan), color=c, lw=1.4,
-                         label=run.label)
+            axes[1].plot(x, np.where(carrying > 0, riders / carrying, np.nan), color=c, lw=1.4, label=label(run))
     axes[0].set_ylabel("riders on board per vehicle")
     axes[1].set_ylabel("riders per carrying vehicle")
     for ax in axes:
@@ -144,7 +153,7 @@ def vmt_split(runs: list[RunDir]) -> Figure:
         bottom += vals
     for xi, total in zip(x, bottom):
         ax.text(xi, total, f"{total:.1f}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [r.label for r in runs], fontsize=8, rotation=15 if len(runs) > 2 else 0)
+    ax.set_xticks(x, [label(r) for r in runs], fontsize=8, rotation=15 if len(runs) > 2 else 0)
     ax.set_ylabel("miles per vehicle")
     ax.set_ylim(0, max(bottom.max() * 1.15, 1.0))
     ax.legend(fontsize=8)

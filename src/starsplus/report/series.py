@@ -104,6 +104,14 @@ def fleet_states(intervals: pd.DataFrame, times: np.ndarray) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def vehicles_carrying(intervals: pd.DataFrame, times: np.ndarray) -> np.ndarray:
+    """Vehicles with at least one rider on board at each sample time (For-share, and Transition-hold
+    with riders on board)."""
+    sel = intervals["onboard"].to_numpy() > 0
+    return _active(intervals["t0"].to_numpy(np.float64)[sel], intervals["t1"].to_numpy(np.float64)[sel],
+                   np.ones(int(sel.sum())), times)
+
+
 def riders_on_board(intervals: pd.DataFrame, times: np.ndarray) -> np.ndarray:
     """Riders on board over the whole fleet at each sample time."""
     return _active(intervals["t0"].to_numpy(np.float64), intervals["t1"].to_numpy(np.float64),
