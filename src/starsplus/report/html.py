@@ -155,6 +155,7 @@ def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
     run's network was clipped to (``network.clip``, e.g. the NYC boroughs), else None."""
     from ..clip import read_named_polygons
     from ..data import resolve_path
+    from ..errors import StarsError
 
     if regions is not None:
         return read_named_polygons(regions)
@@ -163,7 +164,7 @@ def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
         return None
     try:
         path = resolve_path(clip, data=runs[0].config.get("data_dir"))
-    except Exception:  # noqa: BLE001 - the data may have moved since the run: no split then
+    except StarsError:  # no data directory here (the run was made elsewhere): no split then
         return None
     return read_named_polygons(path) if path.is_file() else None
 
