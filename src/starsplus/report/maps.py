@@ -29,17 +29,33 @@ def _panels(runs: list[RunDir], kinds: int = 2, height: float = 5.6) -> tuple[Fi
 
 
 def _streets(ax, run: RunDir) -> None:
+    """The street network in light grey, framed on where the requests are (a city-scale network
+    with demand in one borough is shown around that borough)."""
     seg = run.street_segments()
     seg = seg[np.isfinite(seg).all(axis=(1, 2))]
-    ax.add_collection(LineCollection(seg, colors="#BBBBBB", linewidths=0.3, zorder=1))
-    if seg.size:
+    lo, hi = _extent(run)
+    if lo is None and seg.size:
         lo, hi = seg.reshape(-1, 2).min(axis=0), seg.reshape(-1, 2).max(axis=0)
-        pad = 0.02 * (hi - lo)
-        ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-        ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+    if lo is not None:
+        pad = 0.04 * np.maximum(hi - lo, 1e-3)
+        lo, hi = lo - pad, hi + pad
+        near = ((seg >= lo) & (seg <= hi)).all(axis=2).any(axis=1)  # a segment with an end in the frame
+        ax.add_collection(LineCollection(seg[near], colors="#BBBBBB", linewidths=0.3, zorder=1))
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_aspect(1.0 / np.cos(np.radians(0.5 * (lo[1] + hi[1]))))
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+def _extent(run: RunDir) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The box (lon, lat) of the requests' origins and destinations, or (None, None)."""
+    rq = run.requests
+    lon, lat = run.lonlat(np.r_[rq["origin_node"].to_numpy(np.float64), rq["destination_node"].to_numpy(np.float64)])
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    if not ok.any():
+        return None, None
+    return np.array([lon[ok].min(), lat[ok].min()]), np.array([lon[ok].max(), lat[ok].max()])
 
 
 def _gridsize(run: RunDir) -> int:
