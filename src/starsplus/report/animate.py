@@ -120,9 +120,9 @@ class _Graph:
     """The driving network as a CSR matrix of travel times (seconds), nodes by row of ``nodes``."""
 
     def __init__(self, run: RunDir) -> None:
-        nodes, edges = run.nodes, run.edges
-        self.index = pd.Index(nodes["node_id"].to_numpy())
-        self.n = len(self.index)
+        edges = run.edges
+        self.run = run
+        self.n = len(run.nodes)
         src = self.node_rows(edges["source"].to_numpy(), "edges.parquet")
         tgt = self.node_rows(edges["target"].to_numpy(), "edges.parquet")
         w = edges["travel_time_s"].to_numpy(np.float64)
@@ -130,11 +130,9 @@ class _Graph:
         e = pd.DataFrame({"s": src, "t": tgt, "w": w})
         e = e[e["s"] != e["t"]].groupby(["s", "t"], sort=True)["w"].min().reset_index()
         self.matrix = csr_matrix((e["w"].to_numpy(), (e["s"].to_numpy(), e["t"].to_numpy())), shape=(self.n, self.n))
-        lo, hi = np.minimum(e["s"], e["t"]).to_numpy(), np.maximum(e["s"], e["t"]).to_numpy()
-        self.streets = np.unique(lo * self.n + hi)  # each two-way street once, sorted
 
     def node_rows(self, ids: np.ndarray, table: str) -> np.ndarray:
-        rows = self.index.get_indexer(ids)
+        rows = self.run.node_rows(ids)
         if (rows < 0).any():
             raise StarsError(f"node id {ids[rows < 0][0]} is not in nodes.parquet", source=table)
         return rows.astype(np.int64)
@@ -339,7 +337,7 @@ def build_animation_data(run_dir: str | Path, start_s: float | None = None, dura
             "vehicles_total": n_total, "walking": run.walking, "horizon_s": end}
     return {"meta": meta,
             "nodes": {"scale": SCALE, "x0": x0, "y0": y0, "x": (qx - x0).tolist(), "y": (qy - y0).tolist()},
-            "streets": np.c_[graph.streets // graph.n, graph.streets % graph.n].ravel().tolist(),
+            "streets": run.street_pairs().ravel().tolist(),
             "vehicles": _vehicle_tracks(run, graph, vehicles, w0, w1), "requests": requests, "walkers": walkers}
 
 

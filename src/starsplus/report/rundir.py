@@ -97,31 +97,43 @@ class RunDir:
         """True for RPMP (riders may walk to meeting points)."""
         return float(self.config.get("constraints", {}).get("max_walk_m", 0) or 0) > 0
 
+    @cached_property
+    def _node_index(self) -> pd.Index:
+        return pd.Index(self.nodes["node_id"].to_numpy())
+
+    def node_rows(self, node_ids: np.ndarray) -> np.ndarray:
+        """Rows in ``nodes.parquet`` of network node ids (int64); -1 for ids not there (or NaN)."""
+        q = np.asarray(node_ids)
+        if q.dtype.kind == "f":
+            ok = np.isfinite(q)
+            rows = np.full(q.shape, -1, np.int64)
+            rows[ok] = self._node_index.get_indexer(q[ok].astype(self._node_index.dtype))
+            return rows
+        return self._node_index.get_indexer(q).astype(np.int64)
+
     def lonlat(self, node_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Longitude and latitude (degrees) of network node ids; NaN for ids not in ``nodes.parquet``."""
-        nodes = self.nodes
-        ids = nodes["node_id"].to_numpy()
-        order = np.argsort(ids, kind="stable")
-        q = np.asarray(node_ids, dtype=np.float64)
-        ok = np.isfinite(q)
-        qi = np.where(ok, q, 0).astype(ids.dtype)
-        pos = np.clip(np.searchsorted(ids[order], qi), 0, max(len(ids) - 1, 0))
-        hit = ok & (ids[order][pos] == qi) if len(ids) else np.zeros(q.shape, bool)
-        row = order[pos]
-        lon = np.where(hit, nodes["lon"].to_numpy()[row], np.nan)
-        lat = np.where(hit, nodes["lat"].to_numpy()[row], np.nan)
-        return lon, lat
+        rows = self.node_rows(node_ids)
+        hit = rows >= 0
+        out = np.full(rows.shape + (2,), np.nan)
+        out[hit] = self.nodes[["lon", "lat"]].to_numpy(np.float64)[rows[hit]]
+        return out[..., 0], out[..., 1]
+
+    def street_pairs(self) -> np.ndarray:
+        """The streets as node-row pairs ``(k, 2)``, lower row first: each two-way street once, no
+        self-loops, sorted."""
+        a = self.node_rows(self.edges["source"].to_numpy())
+        b = self.node_rows(self.edges["target"].to_numpy())
+        ok = (a >= 0) & (b >= 0) & (a != b)
+        n = max(len(self.nodes), 1)
+        codes = np.unique(np.minimum(a, b)[ok] * n + np.maximum(a, b)[ok])
+        return np.c_[codes // n, codes % n]
 
     def street_segments(self) -> np.ndarray:
         """The street network as segments ``(k, 2, 2)`` of (lon, lat), each two-way street once."""
-        e = self.edges
-        a = e["source"].to_numpy()
-        b = e["target"].to_numpy()
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        keep = ~pd.DataFrame({"lo": lo, "hi": hi}).duplicated().to_numpy()
-        lon_a, lat_a = self.lonlat(lo[keep])
-        lon_b, lat_b = self.lonlat(hi[keep])
-        return np.stack([np.c_[lon_a, lat_a], np.c_[lon_b, lat_b]], axis=1)
+        pairs = self.street_pairs()
+        xy = self.nodes[["lon", "lat"]].to_numpy(np.float64)
+        return np.stack([xy[pairs[:, 0]], xy[pairs[:, 1]]], axis=1)
 
 
 def load_runs(paths: list[Path | str], labels: list[str] | None = None) -> list[RunDir]:
