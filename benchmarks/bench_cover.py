@@ -23,12 +23,13 @@ import numpy as np
 from numba import njit
 from scipy.sparse.csgraph import dijkstra
 
-from starsplus.clip import clip_network, read_polygons
-from starsplus.cover.build import reversed_graph
-from starsplus.cover.oracle import build_cover_oracle
-from starsplus.data import data_dir
-from starsplus.network import load_network
-from starsplus.oracle import fits, shortest_path, travel_times, tt
+from starsplus.datadir import data_dir
+from starsplus.inputs.clip import clip_network, read_polygons
+from starsplus.inputs.network import load_network
+from starsplus.oracle.cover.build import reversed_graph
+from starsplus.oracle.cover.store import build_cover_oracle
+from starsplus.oracle.matrix import fits
+from starsplus.oracle.query import shortest_path, travel_times, tt
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -113,7 +114,7 @@ def main() -> None:
     truth = rev_dist[np.searchsorted(targets, qb), qa]
     matrix_ns = None
     if fits(n, 4.0):
-        from starsplus.oracle import build_oracle
+        from starsplus.oracle.matrix import build_oracle
 
         m = build_oracle(net)
         matrix_ns = timed_lookups(m.time_to, a, b)

@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_sssp.py [CONFIG] [--trees 40]     # default: examples/dimacs_ny.toml
 
 Times ``--trees`` shortest-path trees on the reversed graph (as the build does) from evenly spread
-nodes, with :func:`starsplus.cover.sssp.bucket_sssp` (after one warm-up call) and with
+nodes, with :func:`starsplus.oracle.cover.sssp.bucket_sssp` (after one warm-up call) and with
 ``scipy.sparse.csgraph.dijkstra`` (with predecessors, as the build needs), checks the distances
 agree, and prints milliseconds per tree.
 """
@@ -20,9 +20,9 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from starsplus.config import load_config
-from starsplus.cover.build import reversed_graph
-from starsplus.cover.sssp import scratch, shortest_tree
-from starsplus.run import load_network_of
+from starsplus.oracle.cover.build import reversed_graph
+from starsplus.oracle.cover.sssp import scratch, shortest_tree
+from starsplus.sim.pipeline import load_network_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,7 @@ Usage (two run directories of the real Manhattan Sunday, RP and RPMP)::
     python docs/make_screenshots.py runs/rp runs/rpmp
 
 Writes ``docs/img/report.png``, ``compare.png`` and ``animate.png`` with headless Chromium
-(:mod:`starsplus.report.browser`), offline.
+(:mod:`starsplus.analysis.report.browser`), offline.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from starsplus.report import browser
-from starsplus.report.animate import parse_clock, write_animation
-from starsplus.report.html import write_comparison, write_report
-from starsplus.report.rundir import RunDir
+from starsplus.analysis.report import browser
+from starsplus.analysis.report.animate import parse_clock, write_animation
+from starsplus.analysis.report.html import write_comparison, write_report
+from starsplus.rundir.read import RunDir
 
 IMG = Path(__file__).parent / "img"
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from starsplus.data import data_dir
+from starsplus.datadir import data_dir
 
 
 @pytest.fixture(scope="session")

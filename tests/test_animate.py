@@ -12,19 +12,19 @@ import pandas as pd
 import pytest
 from conftest import require
 
-from starsplus.audit.read import REQUEST_COLUMNS, VEHICLE_COLUMNS
-from starsplus.config import load_config, parse_config
-from starsplus.errors import StarsError
-from starsplus.report import browser
-from starsplus.report.animate import (
+from starsplus.analysis.report import browser
+from starsplus.analysis.report.animate import (
     build_animation_data,
     busiest_hour_start,
     parse_clock,
     vehicle_track,
     write_animation,
 )
-from starsplus.report.series import FOR_HIRE, FOR_SHARE, HOLD, OFFLINE
-from starsplus.run import run_scenario
+from starsplus.analysis.report.series import FOR_HIRE, FOR_SHARE, HOLD, OFFLINE
+from starsplus.config import load_config, parse_config
+from starsplus.errors import StarsError
+from starsplus.rundir.schema import REQUEST_COLUMNS, VEHICLE_COLUMNS
+from starsplus.sim.pipeline import run_scenario
 
 READY = "document.body.dataset.ready === '1'"
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"

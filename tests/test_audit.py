@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from starsplus.audit import (
+from starsplus.audit.report import (
     ACCOUNTING,
     CAPACITY,
     CHECK_NAMES,
@@ -20,8 +20,8 @@ from starsplus.audit import (
     STOPS,
     TIME_WINDOWS,
     WALKING,
-    audit_run,
 )
+from starsplus.audit.runner import audit_run
 from starsplus.errors import StarsError
 
 # --------------------------------------------------------------------------------------------
@@ -31,7 +31,7 @@ from starsplus.errors import StarsError
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     from starsplus.config import load_config
-    from starsplus.run import run_scenario
+    from starsplus.sim.pipeline import run_scenario
 
     cfg, base = load_config(None, ["demand.n_requests=3000", "fleet.size=60", "demand.duration_s=3600"])
     _, out = run_scenario(cfg, base, tmp_path_factory.mktemp("audit") / "run")

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from starsplus.audit import audit_run
+from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.batch import match
-from starsplus.run import run_scenario
+from starsplus.sim.pipeline import run_scenario
 
 
 def _brute(req, veh, cost):

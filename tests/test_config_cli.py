@@ -237,7 +237,7 @@ def test_run_json_and_seed(cli_run):
 
 
 def test_audit_of_a_run_directory(cli_run):
-    pytest.importorskip("starsplus.audit")
+    import starsplus.audit.runner  # noqa: F401  (an import error must fail, not skip)
     r, out, tmp = cli_run
     assert r.returncode == 0
     a = cli("audit", str(out), cwd=tmp)

@@ -1,4 +1,4 @@
-"""The shortest-path cover cache (:mod:`starsplus.cover`): exact distances, paths, the hitting set, the oracle.
+"""The shortest-path cover cache (:mod:`starsplus.oracle.cover`): exact distances, paths, the hitting set, the oracle.
 
 * Exactness: every pair ``cover_tt(c, a, b)`` equals the all-pairs matrix on synthetic grids (unique
   shortest paths, and a variant with rounded times, full of ties), for ``L`` = 1, 2, 3 and several
@@ -27,32 +27,42 @@ from conftest import require
 from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
-from starsplus.audit import audit_run
+from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.cover.build import build_partition, destination_trees, forest, reversed_graph
-from starsplus.cover.cache import CoverArrays, CoverHops, SourceCover, assemble, kernel_view, mean_cover_size, nbytes
-from starsplus.cover.fork import greedy_hitting_set
-from starsplus.cover.oracle import CoverOracle
-from starsplus.cover.partition import groups, spatial_partition
-from starsplus.oracle import (
+from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.oracle.cover.build import (
+    build_partition,
+    destination_trees,
+    forest,
+    reversed_graph,
+)
+from starsplus.oracle.cover.cache import (
+    CoverArrays,
+    CoverHops,
+    SourceCover,
+    assemble,
+    kernel_view,
+    mean_cover_size,
+    nbytes,
+)
+from starsplus.oracle.cover.fork import greedy_hitting_set
+from starsplus.oracle.cover.partition import groups, spatial_partition
+from starsplus.oracle.cover.store import CoverOracle
+from starsplus.oracle.matrix import (
     MatrixOracle,
     compute_matrices,
-    make_oracle,
     matrix_bytes,
     network_key,
-    next_hop,
-    path_length,
-    shortest_path,
-    travel_times,
 )
-from starsplus.run import load_inputs, run_scenario
-from starsplus.synthetic import manhattan_grid
+from starsplus.oracle.query import next_hop, path_length, shortest_path, travel_times
+from starsplus.oracle.select import make_oracle
+from starsplus.sim.pipeline import load_inputs, run_scenario
 from starsplus.types import Network
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
 ATOL, RTOL = 1e-3, 1e-5
 
-# numba's pedantic IR check on the inlined cover lookup (see starsplus.oracle), raised while compiling
+# numba's pedantic IR check on the inlined cover lookup (see starsplus.oracle.matrix), raised while compiling
 pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaIRAssumptionWarning")
 
 

@@ -1,4 +1,4 @@
-"""Tests for starsplus.demand: TLC schemas, cleaning counts, snapping, time windows, node trips, tables."""
+"""Tests for starsplus.inputs.demand: TLC schemas, cleaning counts, snapping, time windows, node trips, tables."""
 
 from __future__ import annotations
 
@@ -11,16 +11,16 @@ import pandas as pd
 import pytest
 from conftest import require
 
-from starsplus import demand, tlc
-from starsplus.demand import (
+from starsplus.inputs import demand, tlc
+from starsplus.errors import StarsError
+from starsplus.geo import haversine_m
+from starsplus.inputs.demand import (
     REASONS,
     load_demand,
     load_node_trips,
     load_request_table,
     load_tlc,
 )
-from starsplus.errors import StarsError
-from starsplus.geo import haversine_m
 from starsplus.types import Network
 
 # ---------------------------------------------------------------------------------------------

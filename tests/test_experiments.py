@@ -6,8 +6,13 @@ from pathlib import Path
 
 import pytest
 
+from starsplus.analysis.experiments import (
+    builtin_grids,
+    cells_of,
+    load_grid,
+    run_experiment,
+)
 from starsplus.errors import StarsError
-from starsplus.experiments import builtin_grids, cells_of, load_grid, run_experiment
 
 SCENARIO = """
 name = "tiny"
@@ -68,7 +73,7 @@ def test_grid_on_a_dask_local_cluster(tmp_path: Path):
 
 
 def test_grid_fixed_settings_and_axis_values_with_their_own_settings():
-    from starsplus.experiments import cells_of
+    from starsplus.analysis.experiments import cells_of
 
     grid = {"name": "g", "base": "x.toml", "set": {"demand.start": "00:00"},
             "axes": {"constraints.max_walk_m": [0, 400],

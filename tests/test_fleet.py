@@ -10,9 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from starsplus.dispatch.greedy import apply_insertion
-from starsplus.fleet import (
-    ASSIGNED,
-    DELIVERED,
+from starsplus.dispatch.insertion import best_insertion
+from starsplus.model.fleet import (
     FOR_HIRE,
     FOR_SHARE,
     K_DEACTIVATE,
@@ -23,7 +22,6 @@ from starsplus.fleet import (
     K_START,
     K_WAIT_STOP,
     K_WAYPOINT,
-    ONBOARD,
     TRANSITION_HOLD,
     advance,
     assign_deactivate,
@@ -33,8 +31,9 @@ from starsplus.fleet import (
     new_requests,
     transition,
 )
-from starsplus.insertion import best_insertion
-from starsplus.oracle import compute_matrices, shortest_path
+from starsplus.model.layouts import ASSIGNED, DELIVERED, ONBOARD
+from starsplus.oracle.matrix import compute_matrices
+from starsplus.oracle.query import shortest_path
 from starsplus.types import Network, StopKind, VehicleState
 
 INF = math.inf

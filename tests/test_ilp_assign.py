@@ -1,4 +1,4 @@
-"""RTV assignment ILP, greedy warm start and rebalancing LP (starsplus.ilp.assign)."""
+"""RTV assignment ILP, greedy warm start and rebalancing LP (starsplus.dispatch.ilp.assign)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
-from starsplus.ilp.assign import greedy_assignment, rebalance_lp, solve_assignment
+from starsplus.dispatch.ilp.assign import (
+    greedy_assignment,
+    rebalance_lp,
+    solve_assignment,
+)
 
 PENALTY = 1e5
 

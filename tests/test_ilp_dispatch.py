@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from starsplus.audit import audit_run
+from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.run import run_scenario
+from starsplus.sim.pipeline import run_scenario
 
 SMALL = ["demand.n_requests=1200", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="ilp"']
 

@@ -1,4 +1,4 @@
-"""``travel(v, T)`` (:func:`starsplus.ilp.travel.trip_route`) against an independent brute force.
+"""``travel(v, T)`` (:func:`starsplus.dispatch.ilp.travel.trip_route`) against an independent brute force.
 
 The reference enumerates every order of the vehicle's stops plus a pickup and a dropoff per
 request of ``T`` (precedence, capacity, a held first stop, insertion mode's fixed relative order)
@@ -32,11 +32,11 @@ from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
-from starsplus.fleet import K_DROPOFF, K_PICKUP
-from starsplus.ilp.travel import trip_route, workspace
-from starsplus.oracle import compute_matrices
-from starsplus.synthetic import manhattan_grid
-from starsplus.walking import meeting_points
+from starsplus.dispatch.ilp.travel import trip_route, workspace
+from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.model.fleet import K_DROPOFF, K_PICKUP
+from starsplus.oracle.matrix import compute_matrices
+from starsplus.oracle.walking import meeting_points
 
 INF = math.inf
 TOL = 1e-6
@@ -625,7 +625,7 @@ def test_budget_one_is_cut():
 @given(k=st.integers(1, 3), seed=st.integers(0, 2**32 - 1), arrived=st.booleans())
 def test_roaming_vehicle_is_empty(k, seed, arrived):
     """A rebalancing trip as the only stop is dropped: the vehicle is empty, leaves at max(t_loc, t_dec)."""
-    from starsplus.fleet import K_ROAM
+    from starsplus.model.fleet import K_ROAM
 
     inst = make_instance(seed, n_exist=0, k=k, cap=4, insertion=0, arrived=False, max_walk=0.0, t_total=None)
     ref, plan, _ = brute_force(inst)
@@ -669,10 +669,10 @@ def test_route_longer_than_the_stop_slots_is_refused():
     run into the next vehicle's row of the fleet arrays."""
     import numpy as np
 
-    from starsplus.ilp.travel import trip_route, workspace
-    from starsplus.oracle import compute_matrices
-    from starsplus.synthetic import manhattan_grid
-    from starsplus.walking import meeting_points
+    from starsplus.dispatch.ilp.travel import trip_route, workspace
+    from starsplus.inputs.synthetic import manhattan_grid
+    from starsplus.oracle.matrix import compute_matrices
+    from starsplus.oracle.walking import meeting_points
 
     net = manhattan_grid(5, 5)
     time_to, _ = compute_matrices(net)

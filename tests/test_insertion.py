@@ -20,21 +20,18 @@ from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
 from starsplus.dispatch.greedy import apply_insertion
-from starsplus.fleet import (
-    ASSIGNED,
-    DELIVERED,
+from starsplus.dispatch.insertion import best_insertion, best_insertion_reference
+from starsplus.model.fleet import (
     FOR_HIRE,
     K_DROPOFF,
     K_PICKUP,
-    ONBOARD,
-    REJECTED,
     advance,
     assign_roam,
     new_fleet,
     new_requests,
 )
-from starsplus.insertion import best_insertion, best_insertion_reference
-from starsplus.oracle import compute_matrices
+from starsplus.model.layouts import ASSIGNED, DELIVERED, ONBOARD, REJECTED
+from starsplus.oracle.matrix import compute_matrices
 from starsplus.types import Network
 
 INF = math.inf

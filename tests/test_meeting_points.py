@@ -29,25 +29,11 @@ from hypothesis import strategies as st
 from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
 from test_insertion import schedule, stop_list  # the independent re-simulation, shared
 
-from starsplus.audit import audit_run
+from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.greedy import apply_insertion
-from starsplus.fleet import (
-    DELIVERED,
-    FOR_HIRE,
-    K_DROPOFF,
-    K_PICKUP,
-    K_ROAM,
-    ONBOARD,
-    REJECTED,
-    TRANSITION_HOLD,
-    advance,
-    assign_roam,
-    new_fleet,
-    new_requests,
-)
-from starsplus.insertion import best_insertion
-from starsplus.meeting import (
+from starsplus.dispatch.insertion import best_insertion
+from starsplus.dispatch.meeting import (
     A_C1,
     A_C2,
     A_DROPOFF_BASE,
@@ -60,10 +46,22 @@ from starsplus.meeting import (
     mp_insertion,
     mp_insertion_reference,
 )
-from starsplus.oracle import compute_matrices
-from starsplus.run import run_scenario
+from starsplus.model.fleet import (
+    FOR_HIRE,
+    K_DROPOFF,
+    K_PICKUP,
+    K_ROAM,
+    TRANSITION_HOLD,
+    advance,
+    assign_roam,
+    new_fleet,
+    new_requests,
+)
+from starsplus.model.layouts import DELIVERED, ONBOARD, REJECTED
+from starsplus.oracle.matrix import compute_matrices
+from starsplus.oracle.walking import meeting_points, walking_graph
+from starsplus.sim.pipeline import run_scenario
 from starsplus.types import Network
-from starsplus.walking import meeting_points, walking_graph
 
 INF = math.inf
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
@@ -300,7 +298,7 @@ def test_meeting_points_of_a_network_without_edges():
 
 @pytest.mark.realdata
 def test_manhattan_meeting_points_at_400_m(shared_data):
-    from starsplus.network import load_network
+    from starsplus.inputs.network import load_network
 
     path = require(shared_data, "network/manhattan_wallar")
     require(shared_data, "network/manhattan_wallar/points.csv.gz")

@@ -9,16 +9,15 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from starsplus.errors import StarsError
-from starsplus.metrics import compute_metrics
-from starsplus.oracle import (
+from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.oracle.matrix import (
     build_oracle,
     check_fits,
     compute_matrices,
     matrix_bytes,
-    path_length,
-    shortest_path,
 )
-from starsplus.synthetic import manhattan_grid
+from starsplus.oracle.query import path_length, shortest_path
+from starsplus.rundir.metrics import compute_metrics
 
 
 def _requests() -> pd.DataFrame:

@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m, mph_to_mps
-from starsplus.network import (
+from starsplus.inputs.network import (
     build_network,
     detect_format,
     edge_index,
@@ -23,8 +23,8 @@ from starsplus.network import (
     load_graphml,
     load_network,
     load_wallar,
-    max_speed_mps,
 )
+from starsplus.types import max_speed_mps
 
 # A 4-node square near Midtown: 1 <-> 2 <-> 3 <-> 4 <-> 1, about 100 m sides.
 LAT = [40.7500, 40.7500, 40.7509, 40.7509]

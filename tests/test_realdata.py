@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 from conftest import require
 
-from starsplus.audit import audit_run
+from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.run import run_scenario
+from starsplus.sim.pipeline import run_scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
 

@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from starsplus.clip import inside, read_named_polygons, read_polygons
 from starsplus.errors import StarsError
-from starsplus.metrics import ALL, OUTSIDE, metrics_by_region, region_of
+from starsplus.inputs.clip import inside, read_named_polygons, read_polygons
+from starsplus.rundir.metrics import ALL, OUTSIDE, metrics_by_region, region_of
 
 # the synthetic city spans lon -74.013..-73.967, lat 40.732..40.768: a west and an east half
 WEST = [[-74.02, 40.72], [-73.99, 40.72], [-73.99, 40.78], [-74.02, 40.78], [-74.02, 40.72]]
@@ -111,8 +111,8 @@ size = 12
 
 
 def test_report_and_experiment_split_by_region(halves, tmp_path):
-    from starsplus.experiments import run_experiment
-    from starsplus.report.html import write_report
+    from starsplus.analysis.experiments import run_experiment
+    from starsplus.analysis.report.html import write_report
 
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     (tmp_path / "grid.toml").write_text(f'name = "g"\nbase = "tiny.toml"\nregions = "{halves}"\n'

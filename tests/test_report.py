@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from starsplus.analysis.report import series as S
+from starsplus.analysis.report.html import METRICS, write_comparison, write_report
 from starsplus.cli import app
-from starsplus.report import series as S
-from starsplus.report.html import METRICS, write_comparison, write_report
-from starsplus.report.rundir import RunDir, load_runs
+from starsplus.rundir.read import RunDir, load_runs
 
 # --------------------------------------------------------------------------------------------
 # time series on a hand-made stop log
@@ -77,7 +77,7 @@ def test_requests_per_period_counts_every_request():
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     from starsplus.config import load_config
-    from starsplus.run import run_scenario
+    from starsplus.sim.pipeline import run_scenario
 
     base_tmp = tmp_path_factory.mktemp("report")
     out = {}
@@ -169,7 +169,7 @@ def test_bad_run_directory_is_a_clear_error(runs, tmp_path):
 
 
 def test_report_renders_in_chromium(runs, tmp_path):
-    from starsplus.report import browser
+    from starsplus.analysis.report import browser
 
     if browser.unavailable():
         pytest.skip(browser.unavailable())
@@ -188,7 +188,7 @@ def test_report_renders_in_chromium(runs, tmp_path):
 @pytest.mark.realdata
 def test_report_of_a_real_manhattan_run(shared_data, tmp_path):
     from starsplus.config import load_config
-    from starsplus.run import run_scenario
+    from starsplus.sim.pipeline import run_scenario
 
     cfg, base = load_config(Path(__file__).parents[1] / "examples" / "manhattan_sunday.toml",
                             ["demand.start=08:00", "demand.end=08:30", "fleet.size=300",

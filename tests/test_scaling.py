@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from starsplus.errors import StarsError
-from starsplus.scaling import MAX_FACTOR, scale_demand
-from starsplus.synthetic import default_scenario
+from starsplus.inputs.scaling import MAX_FACTOR, scale_demand
+from starsplus.inputs.synthetic import default_scenario
 
 
 def test_scale_factor_size_ids_and_determinism():

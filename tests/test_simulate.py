@@ -13,8 +13,8 @@ import pytest
 
 from starsplus.config import load_config, parse_config
 from starsplus.errors import StarsError
-from starsplus.oracle import compute_matrices
-from starsplus.run import load_inputs, run_scenario
+from starsplus.oracle.matrix import compute_matrices
+from starsplus.sim.pipeline import load_inputs, run_scenario
 
 SMALL = ["demand.n_requests=2000", "fleet.size=40", "demand.duration_s=3600"]
 LIGHT = ["demand.n_requests=300", "fleet.size=40", "demand.duration_s=1800"]

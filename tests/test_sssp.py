@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from starsplus.cover.sssp import _pool, scratch, shortest_tree
-from starsplus.synthetic import manhattan_grid
+from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.oracle.cover.sssp import _pool, scratch, shortest_tree
 
 
 def csr(n: int, edges: list[tuple[int, int, float]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -9,7 +9,7 @@ from scipy.sparse.csgraph import connected_components
 
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m, mph_to_mps, project_local
-from starsplus.synthetic import (
+from starsplus.inputs.synthetic import (
     default_scenario,
     gravity_demand,
     gravity_zones,

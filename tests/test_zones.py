@@ -7,9 +7,14 @@ import pytest
 from conftest import require
 from matplotlib.path import Path as MplPath
 
-from starsplus.cover.zones import read_taxi_zones, state_plane_to_lonlat, zone_partition
-from starsplus.network import load_network
-from starsplus.oracle import build_oracle, make_oracle
+from starsplus.inputs.network import load_network
+from starsplus.inputs.zones import (
+    read_taxi_zones,
+    state_plane_to_lonlat,
+    zone_partition,
+)
+from starsplus.oracle.matrix import build_oracle
+from starsplus.oracle.select import make_oracle
 
 
 def test_state_plane_origin_and_scale():

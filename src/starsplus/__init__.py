@@ -1,6 +1,6 @@
 """STaRS+: fleet simulation and dispatch for ride-pooling (RP) and ride-pooling with meeting points (RPMP)."""
 
-from ._jitcache import ensure_consistent as _ensure_jit_cache
+from starsplus._jitcache import ensure_consistent as _ensure_jit_cache
 
 __version__ = "0.1.0"
 

@@ -25,9 +25,9 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from .config import ScenarioConfig, load_config
-from .errors import StarsError
-from .metrics import COLUMNS
+from starsplus.config import ScenarioConfig, load_config
+from starsplus.errors import StarsError
+from starsplus.rundir.metrics import COLUMNS
 
 
 def _config_reference() -> str:
@@ -79,7 +79,7 @@ def run(
     if data_dir is not None:
         overrides.append(f"data_dir={json.dumps(str(data_dir))}")
     cfg, base = load_config(config, overrides)
-    from .run import run_scenario
+    from starsplus.sim.pipeline import run_scenario
 
     bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(),
                    TextColumn("sim {task.fields[sim]}"), TextColumn("{task.fields[rate]} req/s"),
@@ -119,8 +119,9 @@ def oracle(
 ) -> None:
     """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
     cfg, base = load_config(config, list(set_ or []))
-    from .oracle import MatrixOracle, make_oracle
-    from .run import load_network_of, zones_of
+    from starsplus.oracle.matrix import MatrixOracle
+    from starsplus.oracle.select import make_oracle
+    from starsplus.sim.pipeline import load_network_of, zones_of
 
     net = load_network_of(cfg, base)
     nc = cfg.network
@@ -154,7 +155,7 @@ def audit(
     max_show: Annotated[int, typer.Option(help="violations to print per check")] = 5,
 ) -> None:
     """Re-check a run directory independently of the simulator; exit 1 on any violation."""
-    from .audit import audit_run
+    from starsplus.audit.runner import audit_run
 
     report = audit_run(run_dir)
     for check in report.checks:
@@ -176,7 +177,7 @@ def report(
                                                       "region of origin (default: the network's clip polygons)")] = None,
 ) -> None:
     """Write a self-contained HTML report of one run (metrics, distributions, fleet over the day, maps)."""
-    from .report.html import write_report
+    from starsplus.analysis.report.html import write_report
 
     path = write_report(run_dir, out, regions)
     out_console.print(f"report: {path} (figures in {path.with_name(path.stem + '_files')})")
@@ -190,7 +191,7 @@ def compare(
     regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons: metrics by region of origin")] = None,
 ) -> None:
     """Write one HTML page with several runs side by side, differences from the first highlighted."""
-    from .report.html import write_comparison
+    from starsplus.analysis.report.html import write_comparison
 
     if len(run_dirs) < 2:
         raise StarsError("give at least two run directories to compare", source="compare")
@@ -209,8 +210,8 @@ def animate(
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/animation.html)")] = None,
 ) -> None:
     """Write an interactive map animation of a time window of a run: one HTML file that opens offline."""
-    from .report.animate import parse_clock, write_animation
-    from .report.rundir import RunDir
+    from starsplus.analysis.report.animate import parse_clock, write_animation
+    from starsplus.rundir.read import RunDir
 
     start_s = None
     if start is not None:
@@ -233,7 +234,7 @@ def experiment(
                                                      "cells there instead of on local processes")] = None,
 ) -> None:
     """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
-    from .experiments import run_experiment
+    from starsplus.analysis.experiments import run_experiment
 
     path = run_experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs, extra=set_ or [],
                           say=console.print, cluster=cluster)

@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import StarsError
+from starsplus.errors import StarsError
 
 if sys.version_info >= (3, 11):
     import tomllib

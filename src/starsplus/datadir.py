@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import StarsError
+from starsplus.errors import StarsError
 
 ENV_VAR = "STARSPLUS_DATA"
 

@@ -11,7 +11,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .geo import project_local
+from starsplus.geo import haversine_m, project_local
 
 
 class StopKind(IntEnum):
@@ -149,3 +149,17 @@ class Requests:
 
     def __len__(self) -> int:
         return int(self.request_time_s.shape[0])
+
+
+def max_speed_mps(net: Network) -> float:
+    """Largest great-circle speed over the edges, haversine(u, v) / travel time, in m/s.
+
+    No path covers straight-line distance faster, so ``distance / max_speed_mps(net)`` is a
+    sound lower bound on travel time (for pruning). ``inf`` if an edge of non-zero extent
+    has zero travel time; 0.0 for a network without edges.
+    """
+    u, v, t = net.edge_sources, net.indices, net.travel_time_s
+    d = haversine_m(net.lat[u], net.lon[u], net.lat[v], net.lon[v])
+    if ((t <= 0) & (d > 0)).any():
+        return float("inf")
+    return float((d[t > 0] / t[t > 0]).max()) if (t > 0).any() else 0.0

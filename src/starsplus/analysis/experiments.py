@@ -19,7 +19,7 @@ skipped, so an interrupted experiment resumes. Cells run in parallel on the loca
 (processes). The result is ``OUT/<name>.md``: one row per cell, the chosen metrics, and the
 paper's values beside ours where the paper has that cell (``../shared/paper/tables.json``).
 Cells run on a Dask cluster instead with ``cluster=ADDRESS`` (``--cluster``). Each metric
-column also becomes a PNG figure (:mod:`starsplus.figures`). Built-in grids live in
+column also becomes a PNG figure (:mod:`starsplus.analysis.figures`). Built-in grids live in
 ``starsplus/grids/`` (see :func:`builtin_grids`).
 """
 
@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .config import load_config, read_toml
-from .data import data_dir, resolve_path
-from .errors import StarsError
-from .figures import plot_experiment
+from starsplus.analysis.figures import plot_experiment
+from starsplus.config import load_config, read_toml
+from starsplus.datadir import data_dir, resolve_path
+from starsplus.errors import StarsError
 
 DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
 
@@ -100,8 +100,8 @@ def cells_of(grid: dict) -> list[Cell]:
 
 def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     """One cell: run it, then audit it (a cell that fails its audit fails the experiment)."""
-    from .audit import audit_run
-    from .run import run_scenario
+    from starsplus.audit.runner import audit_run
+    from starsplus.sim.pipeline import run_scenario
 
     cfg, folder = load_config(base, overrides)
     metrics, out = run_scenario(cfg, folder, Path(out_dir) / "partial")
@@ -207,9 +207,9 @@ def cell_values(cell: Path) -> dict:
 
 def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
     """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
-    from .clip import read_named_polygons
-    from .metrics import metrics_by_region, region_of
-    from .report.rundir import RunDir
+    from starsplus.inputs.clip import read_named_polygons
+    from starsplus.rundir.metrics import metrics_by_region, region_of
+    from starsplus.rundir.read import RunDir
 
     regions = read_named_polygons(regions_file)
     keys = list(grid["axes"])

@@ -30,58 +30,8 @@ Checks (each one :class:`Check`, in this order):
 Tolerances: times 1e-3 s + 1e-6 relative (the simulator's matrix is float32), constraint limits
 1e-6 s (wait) and 1e-3 s (delays), distances 0.5 % or 1 m. Each kind of violation is listed at
 most :data:`MAX_LISTED` times per check; the rest are counted in :attr:`Check.not_listed`.
+
+The entry point is :func:`starsplus.audit.runner.audit_run`; the check names and the report types live in
+:mod:`starsplus.audit.report`, the tolerances in :mod:`starsplus.audit.compare`, the columns read in
+:mod:`starsplus.audit.read`.
 """
-
-from __future__ import annotations
-
-from .compare import DIST_ABS, DIST_REL, METRES_PER_MILE, TIME_ABS, TIME_REL
-from .read import (
-    EDGE_COLUMNS,
-    NODE_COLUMNS,
-    REQUEST_COLUMNS,
-    STOP_COLUMNS,
-    STOP_KINDS,
-    VEHICLE_COLUMNS,
-)
-from .report import (
-    ACCOUNTING,
-    CAPACITY,
-    CHECK_NAMES,
-    CONTINUITY,
-    DISTANCES,
-    MAX_LISTED,
-    METRICS,
-    STOPS,
-    TIME_WINDOWS,
-    WALKING,
-    AuditReport,
-    Check,
-)
-from .runner import audit_run
-
-__all__ = [
-    "ACCOUNTING",
-    "CAPACITY",
-    "CHECK_NAMES",
-    "CONTINUITY",
-    "DISTANCES",
-    "DIST_ABS",
-    "DIST_REL",
-    "EDGE_COLUMNS",
-    "MAX_LISTED",
-    "METRES_PER_MILE",
-    "METRICS",
-    "NODE_COLUMNS",
-    "REQUEST_COLUMNS",
-    "STOPS",
-    "STOP_COLUMNS",
-    "STOP_KINDS",
-    "TIME_ABS",
-    "TIME_REL",
-    "TIME_WINDOWS",
-    "VEHICLE_COLUMNS",
-    "WALKING",
-    "AuditReport",
-    "Check",
-    "audit_run",
-]

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .compare import TIME_ABS, TIME_REL
-from .paths import _Graph, _pair_query
-from .read import VEHICLE_COLUMNS, _floats, _ints, _strings
+from starsplus.audit.compare import TIME_ABS, TIME_REL
+from starsplus.audit.paths import _Graph, _pair_query
+from starsplus.audit.read import VEHICLE_COLUMNS, _floats, _ints, _strings
 
 
 class _RunArrays:

@@ -11,11 +11,19 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from .arrays import _RunArrays
-from .compare import DIST_ABS, DIST_REL, METRES_PER_MILE, TIME_ABS, TIME_REL, _close, _g
-from .paths import _pair_query
-from .read import STOP_KINDS
-from .report import (
+from starsplus.audit.arrays import _RunArrays
+from starsplus.audit.compare import (
+    DIST_ABS,
+    DIST_REL,
+    METRES_PER_MILE,
+    TIME_ABS,
+    TIME_REL,
+    _close,
+    _g,
+)
+from starsplus.audit.paths import _pair_query
+from starsplus.audit.read import STOP_KINDS
+from starsplus.audit.report import (
     ACCOUNTING,
     CAPACITY,
     CHECK_NAMES,

@@ -16,8 +16,8 @@ import pandas as pd
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import StarsError
-from .read import _floats, _ints
+from starsplus.audit.read import _floats, _ints
+from starsplus.errors import StarsError
 
 _BUDGET = 8_000_000  #: Dijkstra rows x nodes held at once (~100 MB with predecessors)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import StarsError
+from starsplus.errors import StarsError
 
 REQUEST_COLUMNS = ("request_id", "request_time", "origin_node", "destination_node", "passengers", "status",
                    "reject_reason", "vehicle_id", "pickup_node", "dropoff_node", "pickup_time", "dropoff_time",

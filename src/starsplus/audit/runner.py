@@ -5,10 +5,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..errors import StarsError
-from .checks import _Audit
-from .paths import _build_graph
-from .read import (
+from starsplus.audit.checks import _Audit
+from starsplus.audit.paths import _build_graph
+from starsplus.audit.read import (
     EDGE_COLUMNS,
     NODE_COLUMNS,
     REQUEST_COLUMNS,
@@ -18,7 +17,8 @@ from .read import (
     read_json,
     read_table,
 )
-from .report import AuditReport
+from starsplus.audit.report import AuditReport
+from starsplus.errors import StarsError
 
 
 def audit_run(run_dir: str | Path) -> AuditReport:

@@ -1,30 +1,7 @@
-"""Dispatchers behind one interface.
+"""Dispatch: who serves each request, behind one interface (:mod:`starsplus.dispatch.registry`).
 
-A dispatcher has ``dispatch_window(sim, lo, hi, t_grid)``: assign (or reject) requests ``lo..hi-1``
-of the simulation ``sim``, whose decision times fall in the current rebalancing interval that
-started at ``t_grid``. Adding one means writing a module and registering it here; the simulation
-loop does not change.
+The greedy STaRS+ heuristic (:mod:`~starsplus.dispatch.greedy`), its batch variants USTaRS+ / WSTaRS+
+(:mod:`~starsplus.dispatch.batch`) and the ILP baseline (:mod:`~starsplus.dispatch.ilp`) share the
+candidate search (:mod:`~starsplus.dispatch.candidates`), the insertion kernels
+(:mod:`~starsplus.dispatch.insertion`) and the meeting-point search (:mod:`~starsplus.dispatch.meeting`).
 """
-
-from __future__ import annotations
-
-from .batch import BatchDispatcher
-from .greedy import GreedyDispatcher
-
-DISPATCHERS = {
-    "stars+": GreedyDispatcher,
-    "ustars+": lambda cfg: BatchDispatcher(cfg, weighted=False),
-    "wstars+": lambda cfg: BatchDispatcher(cfg, weighted=True),
-    "ilp": lambda cfg: _ilp(cfg),
-}
-
-
-def _ilp(cfg):
-    from ..ilp.dispatcher import IlpDispatcher  # imported on use: it pulls in HiGHS
-
-    return IlpDispatcher(cfg)
-
-
-def make_dispatcher(cfg):
-    """The dispatcher named by ``cfg.dispatch.strategy``."""
-    return DISPATCHERS[cfg.dispatch.strategy](cfg)

@@ -29,8 +29,15 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
-from ..fleet import K_ROAM, PENDING, REJECTED
-from ..meeting import (
+from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.greedy import (
+    R_CAPACITY,
+    R_INFEASIBLE,
+    R_NO_RANGE,
+    apply_insertion,
+    reject,
+)
+from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,
     A_T_NOW,
@@ -38,17 +45,8 @@ from ..meeting import (
     mp_insertion,
     search_buffers,
 )
-from ..oracle import tt
-from ..types import RejectReason
-from .candidates import (
-    ST_EVALUATED,
-    ST_INFEASIBLE,
-    ST_NO_RANGE,
-    ST_REQUESTS,
-    ST_SERVED,
-    find_candidates,
-)
-from .greedy import (
+from starsplus.model.fleet import K_ROAM
+from starsplus.model.layouts import (
     P_C1,
     P_C2,
     P_MAX_EXTRA,
@@ -56,12 +54,16 @@ from .greedy import (
     P_VMAX,
     P_WALK,
     P_WALK_SPEED,
-    R_CAPACITY,
-    R_INFEASIBLE,
-    R_NO_RANGE,
-    apply_insertion,
-    reject,
+    PENDING,
+    REJECTED,
+    ST_EVALUATED,
+    ST_INFEASIBLE,
+    ST_NO_RANGE,
+    ST_REQUESTS,
+    ST_SERVED,
 )
+from starsplus.oracle.query import tt
+from starsplus.types import RejectReason
 
 R_NOT_MATCHED = int(RejectReason.NOT_MATCHED)
 

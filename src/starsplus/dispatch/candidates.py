@@ -17,12 +17,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..fleet import K_ROAM, advance
-from ..oracle import tt
-
-# stats counters (int64 array), reported in run.json
-ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE, ST_UPDATED = range(9)
-N_STATS = 9
+from starsplus.model.fleet import K_ROAM, advance
+from starsplus.model.layouts import ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
+from starsplus.oracle.query import tt
 
 
 class Grid(NamedTuple):

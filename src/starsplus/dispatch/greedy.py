@@ -3,7 +3,7 @@
 For request ``r`` issued at ``t`` the decision is taken at ``t + C_run`` (the paper's computation
 delay, which therefore counts in the rider's wait). Candidates come from
 :mod:`starsplus.dispatch.candidates`; each is evaluated with
-:func:`starsplus.insertion.best_insertion`; ties go to the lowest vehicle id, so runs are
+:func:`starsplus.dispatch.insertion.best_insertion`; ties go to the lowest vehicle id, so runs are
 deterministic. A request nobody can serve is rejected at once, with the reason.
 """
 
@@ -12,18 +12,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..fleet import (
-    ASSIGNED,
-    K_DROPOFF,
-    K_PICKUP,
-    K_ROAM,
-    REJECTED,
-    depart,
-    insert_stop,
-    pop_stop,
-)
-from ..insertion import insert_pairs, timetable
-from ..meeting import (
+from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.insertion import insert_pairs, timetable
+from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,
     A_T_NOW,
@@ -31,20 +22,33 @@ from ..meeting import (
     mp_insertion,
     search_buffers,
 )
-from ..oracle import tt
-from ..types import RejectReason
-from .candidates import (
+from starsplus.model.fleet import (
+    K_DROPOFF,
+    K_PICKUP,
+    K_ROAM,
+    depart,
+    insert_stop,
+    pop_stop,
+)
+from starsplus.model.layouts import (
+    ASSIGNED,
+    P_C1,
+    P_C2,
+    P_CRUN,
+    P_MAX_EXTRA,
+    P_MAX_TOTAL,
+    P_VMAX,
+    P_WALK,
+    P_WALK_SPEED,
+    REJECTED,
     ST_EVALUATED,
     ST_INFEASIBLE,
     ST_NO_RANGE,
     ST_REQUESTS,
     ST_SERVED,
-    find_candidates,
 )
-
-# params (float64 array) layout shared by the dispatchers
-P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL = range(8)
-N_PARAMS = 8
+from starsplus.oracle.query import tt
+from starsplus.types import RejectReason
 
 R_NO_RANGE = int(RejectReason.NO_VEHICLE_IN_RANGE)
 R_INFEASIBLE = int(RejectReason.NO_FEASIBLE_INSERTION)

@@ -32,8 +32,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .fleet import K_DROPOFF, K_PICKUP, K_ROAM
-from .oracle import tt
+from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
+from starsplus.oracle.query import tt
 
 INF = np.inf
 

@@ -1,7 +1,7 @@
 """Insertion with meeting points (RPMP): where the rider is picked up and dropped off.
 
 The rider of a request from ``o`` to ``d`` may walk to a pickup point ``m_p`` in ``M_o`` and from
-a dropoff point ``m_d`` in ``M_d`` (:mod:`starsplus.walking`). The rider starts walking when the
+a dropoff point ``m_d`` in ``M_d`` (:mod:`starsplus.oracle.walking`). The rider starts walking when the
 decision is taken (request time + C_run) and is ready at ``m_p`` after ``walk / S_p``; a vehicle
 that arrives earlier holds there (Transition-hold), and that hold is part of the cost
 ``C = c1·δ + c2·t_hold``. The constraints are the RP ones on the vehicle's times: boarding by
@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .insertion import insert_pairs, timetable
-from .oracle import tt
+from starsplus.dispatch.insertion import insert_pairs, timetable
+from starsplus.oracle.query import tt
 
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
 A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(8)
@@ -117,7 +117,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
 def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p, dropoff_base, p,
                            max_extra, c1, c2, board_time, direct, exhaustive):
     """Plain-Python twin of :func:`mp_insertion` on top of the brute-force insertion reference."""
-    from .insertion import best_insertion_reference
+    from starsplus.dispatch.insertion import best_insertion_reference
 
     nodes_p, dist_p = mp.of(o)
     nodes_d, dist_d = mp.of(d)

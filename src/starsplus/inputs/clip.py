@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.path import Path as MplPath
 
-from .errors import StarsError
-from .netbuild import build_network
-from .types import Network
+from starsplus.errors import StarsError
+from starsplus.inputs.netbuild import build_network
+from starsplus.types import Network
 
 
 def _features(path: str | Path) -> list[tuple[str, set[str], list[list[np.ndarray]]]]:

@@ -19,8 +19,8 @@ Snapping. Points go to the nearest node by Euclidean distance in the network's l
 projection (:meth:`Network.projected`, metres), with :class:`scipy.spatial.cKDTree`.
 
 Modules: the loaders are here; the drop reasons and their counts are in
-:mod:`starsplus.cleaning`, the snapping in :mod:`starsplus.snapping`, the time-window bounds
-and the final windowing step in :mod:`starsplus.timewindow`. :data:`REASONS`,
+:mod:`starsplus.inputs.cleaning`, the snapping in :mod:`starsplus.inputs.snapping`, the time-window bounds
+and the final windowing step in :mod:`starsplus.inputs.timewindow`. :data:`REASONS`,
 :data:`TimeBound` and :func:`snap_points` are importable from here.
 """
 
@@ -36,12 +36,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import tlc
-from .cleaning import REASONS, _Cleaning
-from .errors import StarsError
-from .snapping import _snap_pairs, snap_points
-from .timewindow import TimeBound, _finish
-from .types import Network, Requests
+from starsplus.errors import StarsError
+from starsplus.inputs import tlc
+from starsplus.inputs.cleaning import REASONS, _Cleaning
+from starsplus.inputs.snapping import _snap_pairs, snap_points
+from starsplus.inputs.timewindow import TimeBound, _finish
+from starsplus.types import Network, Requests
 
 __all__ = [
     "REASONS",
@@ -84,7 +84,7 @@ def load_tlc(
     ----------
     path : str or path
         CSV (optionally compressed, e.g. ``.csv.gz``) or Parquet file in any schema of
-        :mod:`starsplus.tlc`. Only the needed columns are read.
+        :mod:`starsplus.inputs.tlc`. Only the needed columns are read.
     net : Network
         Pickups and dropoffs are snapped onto its nodes.
     start, end : TimeBound

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import StarsError
-from .geo import haversine_m, mph_to_mps
-from .netbuild import build_network
-from .netfiles import (
+from starsplus.errors import StarsError
+from starsplus.geo import haversine_m, mph_to_mps
+from starsplus.inputs.netbuild import build_network
+from starsplus.inputs.netfiles import (
     _READ_ERRORS,
     PathLike,
     _check_unique,
@@ -28,7 +28,7 @@ from .netfiles import (
     _is_gz,
     _map_edges,
 )
-from .types import Network
+from starsplus.types import Network
 
 
 def _dimacs_read(path: Path, tag: bytes) -> tuple[list[bytes], Callable[[int], int], np.ndarray]:

@@ -4,7 +4,7 @@
 names. Coordinates: node ``lat``/``lon``, else ``y``/``x`` when they look like degrees. Edge
 ``length`` (m) is required; ``travel_time`` or ``time_mean`` (s) is used for
 ``weights="network"``. Parallel MultiDiGraph edges are reduced by
-:func:`~starsplus.netbuild.build_network`.
+:func:`~starsplus.inputs.netbuild.build_network`.
 """
 
 from __future__ import annotations
@@ -16,10 +16,16 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from .errors import StarsError
-from .netbuild import build_network
-from .netfiles import _READ_ERRORS, PathLike, _check_unique, _existing, _is_gz
-from .types import Network
+from starsplus.errors import StarsError
+from starsplus.inputs.netbuild import build_network
+from starsplus.inputs.netfiles import (
+    _READ_ERRORS,
+    PathLike,
+    _check_unique,
+    _existing,
+    _is_gz,
+)
+from starsplus.types import Network
 
 
 def load_graphml(path: PathLike, *, name: str | None = None, **kw) -> Network:

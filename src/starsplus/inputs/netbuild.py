@@ -13,9 +13,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import StarsError
-from .geo import mph_to_mps
-from .types import Network
+from starsplus.errors import StarsError
+from starsplus.geo import mph_to_mps
+from starsplus.types import Network
 
 
 def build_network(name: str, node_ids, lat, lon, src, dst, length_m, edge_time_s=None, *,

@@ -30,8 +30,8 @@ Keyword arguments ``**kw`` of the loaders go to :func:`build_network` (``speed_m
 
 Modules: this one holds the Wallar and CSV loaders, format detection and dispatch
 (:func:`load_network`) and the network queries; the GraphML and DIMACS parsers are in
-:mod:`starsplus.graphml` and :mod:`starsplus.dimacs`, the cleaning (:func:`build_network`) in
-:mod:`starsplus.netbuild`, the shared file helpers in :mod:`starsplus.netfiles`. Every loader
+:mod:`starsplus.inputs.graphml` and :mod:`starsplus.inputs.dimacs`, the cleaning (:func:`build_network`) in
+:mod:`starsplus.inputs.netbuild`, the shared file helpers in :mod:`starsplus.inputs.netfiles`. Every loader
 is importable from here.
 """
 
@@ -39,12 +39,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dimacs import load_dimacs
-from .errors import StarsError
-from .geo import haversine_m
-from .graphml import load_graphml
-from .netbuild import build_network
-from .netfiles import (
+from starsplus.errors import StarsError
+from starsplus.geo import haversine_m
+from starsplus.inputs.dimacs import load_dimacs
+from starsplus.inputs.graphml import load_graphml
+from starsplus.inputs.netbuild import build_network
+from starsplus.inputs.netfiles import (
     PathLike,
     _check_unique,
     _column,
@@ -55,7 +55,7 @@ from .netfiles import (
     _positions,
     _read_csv,
 )
-from .types import Network
+from starsplus.types import Network
 
 FORMATS = ("auto", "graphml", "wallar", "dimacs", "csv")
 WALLAR_DAYS = ("week", "sat", "sun")
@@ -72,7 +72,6 @@ __all__ = [
     "load_graphml",
     "load_network",
     "load_wallar",
-    "max_speed_mps",
 ]
 
 
@@ -222,20 +221,6 @@ def load_network(path: PathLike, format: str = "auto", *, speed_mph: float = 17.
     if fmt == "wallar":
         return load_wallar(path, day=day, hour=hour, **kw)
     return {"graphml": load_graphml, "dimacs": load_dimacs, "csv": load_csv_network}[fmt](path, **kw)
-
-
-def max_speed_mps(net: Network) -> float:
-    """Largest great-circle speed over the edges, haversine(u, v) / travel time, in m/s.
-
-    No path covers straight-line distance faster, so ``distance / max_speed_mps(net)`` is a
-    sound lower bound on travel time (for pruning). ``inf`` if an edge of non-zero extent
-    has zero travel time; 0.0 for a network without edges.
-    """
-    u, v, t = net.edge_sources, net.indices, net.travel_time_s
-    d = haversine_m(net.lat[u], net.lon[u], net.lat[v], net.lon[v])
-    if ((t <= 0) & (d > 0)).any():
-        return float("inf")
-    return float((d[t > 0] / t[t > 0]).max()) if (t > 0).any() else 0.0
 
 
 def edge_index(net: Network, u: int, v: int) -> int:

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import StarsError
-from .types import Requests
+from starsplus.errors import StarsError
+from starsplus.types import Requests
 
 MAX_FACTOR = 16
 

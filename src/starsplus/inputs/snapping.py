@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import StarsError
-from .geo import project_local
-from .types import Network
+from starsplus.errors import StarsError
+from starsplus.geo import project_local
+from starsplus.types import Network
 
 
 def snap_points(net: Network, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,9 +13,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import StarsError
-from .geo import EARTH_RADIUS_M, haversine_m, mph_to_mps
-from .types import Network, Requests
+from starsplus.errors import StarsError
+from starsplus.geo import EARTH_RADIUS_M, haversine_m, mph_to_mps
+from starsplus.types import Network, Requests
 
 #: Group-size distribution when ``passengers="file"`` (sizes 1..4; NYC-taxi-like shares).
 PASSENGER_SHARES = np.array([0.72, 0.17, 0.06, 0.05])

@@ -16,9 +16,9 @@ import re
 import numpy as np
 import pandas as pd
 
-from .cleaning import _Cleaning
-from .errors import StarsError
-from .types import Requests
+from starsplus.errors import StarsError
+from starsplus.inputs.cleaning import _Cleaning
+from starsplus.types import Requests
 
 #: A time-window bound: ISO date-time, clock time, seconds after the reference midnight, or None.
 TimeBound = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None

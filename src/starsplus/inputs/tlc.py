@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import StarsError
-from .geo import haversine_m
+from starsplus.errors import StarsError
+from starsplus.geo import haversine_m
 
 #: Canonical field -> accepted normalised header names, in order of preference.
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -304,7 +304,7 @@ def lookup(
 class TlcRows:
     """Parsed TLC rows and the cleaning checks on them.
 
-    ``checks`` lists ``(reason, bad_mask)`` in the order of :data:`starsplus.demand.REASONS`
+    ``checks`` lists ``(reason, bad_mask)`` in the order of :data:`starsplus.inputs.demand.REASONS`
     (all but ``outside_network``); the masks may overlap, the caller counts each row once.
     """
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import StarsError
+from starsplus.errors import StarsError
 
 # EPSG:2263 (NAD83 / New York Long Island, ftUS)
 _A, _F = 6378137.0, 1 / 298.257222101

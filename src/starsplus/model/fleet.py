@@ -21,8 +21,16 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .oracle import next_hop, tt
-from .types import StopKind, VehicleState
+from starsplus.model.layouts import (
+    C_INVALID_TRANSITIONS,
+    C_LOG_OVERFLOW,
+    C_LOG_ROWS,
+    DELIVERED,
+    N_COUNTERS,
+    ONBOARD,
+)
+from starsplus.oracle.query import next_hop, tt
+from starsplus.types import StopKind, VehicleState
 
 # Integer constants for the kernels (numba reads module globals as compile-time constants).
 K_START = int(StopKind.START)
@@ -38,8 +46,6 @@ FOR_HIRE = int(VehicleState.FOR_HIRE)
 TRANSITION_HOLD = int(VehicleState.TRANSITION_HOLD)
 FOR_SHARE = int(VehicleState.FOR_SHARE)
 
-# Request status codes.
-PENDING, ASSIGNED, ONBOARD, DELIVERED, REJECTED = 0, 1, 2, 3, 4
 
 # The paper's transition table (Fig. 'transition table'); rows: state 1..3, columns: input kind.
 # -1 marks the paper's '-' (impossible). Two completions the paper implies but does not print:
@@ -79,7 +85,7 @@ class Fleet(NamedTuple):
     log_kind: np.ndarray  # int8 (L,)
     log_req: np.ndarray  # int32 (L,)
     log_pass: np.ndarray  # int32 (L,)
-    counters: np.ndarray  # int64 (4,): [log rows used, state-machine errors, log overflows, -]
+    counters: np.ndarray  # int64 (N_COUNTERS,), layout COUNTER_NAMES (model.layouts)
 
 
 class RequestState(NamedTuple):
@@ -118,18 +124,18 @@ def new_fleet(capacity: np.ndarray, initial_node: np.ndarray, max_stops: int, lo
         log_veh=np.zeros(log_rows, np.int32), log_node=np.zeros(log_rows, np.int32),
         log_arr=np.zeros(log_rows), log_dep=np.full(log_rows, np.nan), log_kind=np.zeros(log_rows, np.int8),
         log_req=np.full(log_rows, -1, np.int32), log_pass=np.zeros(log_rows, np.int32),
-        counters=np.zeros(4, np.int64),
+        counters=np.zeros(N_COUNTERS, np.int64),
     )
     f.log_veh[:v] = np.arange(v)
     f.log_node[:v] = f.loc
     f.log_kind[:v] = K_START
-    f.counters[0] = v
+    f.counters[C_LOG_ROWS] = v
     return f
 
 
 def ensure_log_space(f: Fleet, rows_needed: int) -> Fleet:
     """Grow the log arrays (doubling) so that ``rows_needed`` more rows fit; returns the fleet."""
-    used = int(f.counters[0])
+    used = int(f.counters[C_LOG_ROWS])
     size = f.log_veh.shape[0]
     if used + rows_needed <= size:
         return f
@@ -175,7 +181,7 @@ def transition(state, stop_input, onboard_after):
 def _set_state(f, v, stop_input):
     nxt = transition(f.state[v], stop_input, f.onboard[v])
     if nxt < 0:
-        f.counters[1] += 1  # counted, asserted zero by the tests
+        f.counters[C_INVALID_TRANSITIONS] += 1  # counted, asserted zero by the tests
     else:
         f.state[v] = nxt
 
@@ -183,9 +189,9 @@ def _set_state(f, v, stop_input):
 @njit(cache=True)
 def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
     """Append a row to the stop log and make it the vehicle's latest."""
-    k = f.counters[0]
+    k = f.counters[C_LOG_ROWS]
     if k >= f.log_veh.shape[0]:
-        f.counters[2] += 1  # never silently write past the log; the simulation raises on this
+        f.counters[C_LOG_OVERFLOW] += 1  # never silently write past the log; the simulation raises on this
         return
     f.log_veh[k] = v
     f.log_node[k] = node
@@ -195,7 +201,7 @@ def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
     f.log_arr[k] = t_arr
     f.log_dep[k] = t_dep
     f.last_log[v] = k
-    f.counters[0] = k + 1
+    f.counters[C_LOG_ROWS] = k + 1
 
 
 @njit(cache=True)

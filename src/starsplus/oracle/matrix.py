@@ -21,23 +21,15 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit, types
-from numba.core.errors import NumbaIRAssumptionWarning
-from numba.extending import overload
 from scipy.sparse.csgraph import dijkstra
 
-from .cover.cache import cover_lookup, cover_next_hop
-from .errors import StarsError
-from .types import Network
-
-# numba's pedantic IR check flags the loop variables of the cover lookup once it is inlined into
-# a kernel's loops (a false alarm: the cover tests check the compiled results)
-warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
+from starsplus.errors import StarsError
+from starsplus.oracle.query import shortest_path
+from starsplus.types import Network
 
 CACHE_ENV = "STARSPLUS_CACHE"
 _FORMAT_VERSION = "matrix-v1"
@@ -68,92 +60,6 @@ class MatrixOracle:
     def path(self, s: int, t: int) -> np.ndarray:
         """Node sequence of the shortest path from ``s`` to ``t`` (both included)."""
         return shortest_path(self.next_hop_to, int(s), int(t))
-
-
-def tt(time_to, a, b) -> float:
-    """Travel time (s) from node ``a`` to node ``b``, as float64, from either oracle.
-
-    ``time_to`` is the full matrix (``time_to[b, a]``) or the cover cache
-    (:class:`starsplus.cover.cache.CoverArrays`); in numba kernels the choice is made at compile
-    time from the argument's type, so the same kernel serves both.
-    """
-    if isinstance(time_to, np.ndarray):
-        return float(time_to[b, a])
-    return cover_lookup(time_to, a, b)
-
-
-@overload(tt, inline="always")
-def _tt_kernel(time_to, a, b):
-    if isinstance(time_to, types.Array):
-        def matrix_tt(time_to, a, b):
-            return np.float64(time_to[b, a])
-        return matrix_tt
-
-    def cache_tt(time_to, a, b):
-        return cover_lookup(time_to, a, b)
-    return cache_tt
-
-
-def next_hop(next_hop_to, t, s) -> int:
-    """The node after ``s`` on a shortest path to ``t``, from either oracle (see :func:`tt`)."""
-    if isinstance(next_hop_to, np.ndarray):
-        return int(next_hop_to[t, s])
-    return int(cover_next_hop(next_hop_to, t, s))
-
-
-@overload(next_hop, inline="always")
-def _next_hop_kernel(next_hop_to, t, s):
-    if isinstance(next_hop_to, types.Array):
-        def matrix_hop(next_hop_to, t, s):
-            return next_hop_to[t, s]
-        return matrix_hop
-
-    def cache_hop(next_hop_to, t, s):
-        return cover_next_hop(next_hop_to, t, s)
-    return cache_hop
-
-
-@njit(cache=True)
-def travel_times(time_to, a, b):
-    """``tt(a[i], b[i])`` for arrays of nodes (s, float64)."""
-    out = np.empty(a.shape[0])
-    for i in range(a.shape[0]):
-        out[i] = tt(time_to, a[i], b[i])
-    return out
-
-
-@njit(cache=True)
-def shortest_path(next_hop_to, s, t) -> np.ndarray:
-    """Nodes of the shortest path ``s -> t`` by following next hops (linear in its length)."""
-    k = 0
-    u = s
-    out = np.empty(64, dtype=np.int64)
-    out[k] = u
-    while u != t:
-        u = next_hop(next_hop_to, t, u)
-        if k + 1 >= out.shape[0]:
-            bigger = np.empty(out.shape[0] * 2, dtype=np.int64)
-            bigger[: k + 1] = out[: k + 1]
-            out = bigger
-        k += 1
-        out[k] = u
-    return out[: k + 1].copy()
-
-
-@njit(cache=True)
-def path_length(next_hop_to, indptr, indices, length_m, s, t) -> float:
-    """Length in metres of the shortest-time path ``s -> t`` (sum of its edge lengths)."""
-    total = 0.0
-    u = s
-    while u != t:
-        v = next_hop(next_hop_to, t, u)
-        best = np.inf
-        for e in range(indptr[u], indptr[u + 1]):
-            if indices[e] == v and length_m[e] < best:
-                best = length_m[e]
-        total += best
-        u = v
-    return total
 
 
 def network_key(net: Network) -> str:
@@ -210,7 +116,9 @@ def cache_dir(explicit: str | os.PathLike | None = None) -> Path:
 def compute_matrices(net: Network, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs shortest travel times and next hops by Dijkstra on the reversed graph."""
     n = net.n_nodes
-    from .cover.build import reversed_graph  # keeps the fastest of parallel edges (scipy would add them)
+    from starsplus.oracle.cover.build import (
+        reversed_graph,  # keeps the fastest of parallel edges (scipy would add them)
+    )
 
     # Reversed graph: an edge u->v becomes v->u, so the tree rooted at t gives next hops to t.
     rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, n)
@@ -275,31 +183,3 @@ def fits(n: int, max_memory_gb: float | None = None) -> bool:
     except StarsError:
         return False
     return True
-
-
-def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
-                max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
-                progress=None, zones: str | os.PathLike | None = None, direction: str = "destination"):
-    """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits).
-
-    ``zones``: partition the cover cache by the taxi zones of this shapefile (zip) instead of
-    k-means regions of ``partition_size`` nodes. ``direction``: partition the cache's
-    destinations (the paper's scheme) or its sources (the symmetrical version).
-    """
-    if kind == "auto":
-        kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
-    if kind == "matrix":
-        return build_oracle(net, cache=cache, max_memory_gb=max_memory_gb)
-    from .cover.oracle import build_cover_oracle
-
-    labels, part = None, f"s{partition_size}"
-    if zones is not None:
-        from .cover.zones import read_taxi_zones, zone_partition
-
-        x, y = net.projected()
-        labels = zone_partition(net.lon, net.lat, read_taxi_zones(zones), x, y)
-        part = "zones"
-    name = f"{network_key(net)}-{part}-L{min_len}" + ("-src" if direction == "source" else "")
-    return build_cover_oracle(net, cache_dir(cache) / "cover" / name, partition_size=partition_size,
-                              min_len=min_len, jobs=jobs, progress=progress, key=name, labels=labels,
-                              direction=direction)

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .oracle import cache_dir
-from .types import Network
+from starsplus.oracle.matrix import cache_dir
+from starsplus.types import Network
 
 _FORMAT = "mp-v1"
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .geo import METRES_PER_MILE
+from starsplus.geo import METRES_PER_MILE
 
 
 def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
@@ -82,9 +82,9 @@ ALL = "(all)"  #: the row of every request in :func:`metrics_by_region`
 
 
 def region_of(lon: np.ndarray, lat: np.ndarray, regions: dict[str, list]) -> np.ndarray:
-    """The name of the region (``{name: polygons}``, :func:`starsplus.clip.read_named_polygons`) each
+    """The name of the region (``{name: polygons}``, :func:`starsplus.inputs.clip.read_named_polygons`) each
     point lies in, the first in file order when they overlap; :data:`OUTSIDE` for none."""
-    from .clip import inside
+    from starsplus.inputs.clip import inside
 
     out = np.full(np.asarray(lon).shape, OUTSIDE, dtype=object)
     todo = np.isfinite(lon) & np.isfinite(lat)

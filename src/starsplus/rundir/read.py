@@ -1,6 +1,6 @@
 """A run directory, loaded for reading: its tables, its JSON files and the node coordinates.
 
-Everything in :mod:`starsplus.report` works from run directories alone (the seam of the
+Everything in :mod:`starsplus.analysis.report` works from run directories alone (the seam of the
 design): a run made today can be reported or compared next year. Missing or damaged files
 raise :class:`~starsplus.errors.StarsError` naming the file (the audit's readers).
 """
@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..audit.read import EDGE_COLUMNS, REQUEST_COLUMNS, STOP_COLUMNS, VEHICLE_COLUMNS, read_json, read_table
+from starsplus.rundir.schema import (
+    EDGE_COLUMNS,
+    REQUEST_COLUMNS,
+    STOP_COLUMNS,
+    VEHICLE_COLUMNS,
+    read_json,
+    read_table,
+)
 
 
 @dataclass
@@ -37,7 +44,7 @@ class RunDir:
     def __post_init__(self) -> None:
         self.path = Path(self.path)
         if not self.path.is_dir():
-            from ..errors import StarsError
+            from starsplus.errors import StarsError
 
             raise StarsError("not a run directory (no such folder)", source=str(self.path))
         if not self.label:
@@ -79,8 +86,6 @@ class RunDir:
     def horizon_s(self) -> float:
         """The end of the run (seconds): the demand horizon of ``run.json``, or the last stop after it
         (vehicles deliver their riders after the last request)."""
-        from .series import end_of_run
-
         return end_of_run(float(self.run.get("horizon_s") or 0.0), self.stops)
 
     @property
@@ -139,7 +144,7 @@ class RunDir:
 def load_runs(paths: list[Path | str], labels: list[str] | None = None) -> list[RunDir]:
     """Run directories with unique labels: given ones, else the scenario names, else the folder names."""
     if labels is not None and len(labels) != len(paths):
-        from ..errors import StarsError
+        from starsplus.errors import StarsError
 
         raise StarsError(f"{len(labels)} labels for {len(paths)} run directories", source="--label")
     runs = [RunDir(Path(p), labels[i] if labels else "") for i, p in enumerate(paths)]
@@ -149,3 +154,11 @@ def load_runs(paths: list[Path | str], labels: list[str] | None = None) -> list[
         for r in runs:
             r.label = naming(r)
     return runs
+
+
+def end_of_run(horizon_s: float, stops: pd.DataFrame) -> float:
+    """The end of the timeline (seconds): the horizon, or the last arrival or departure after it
+    (the simulation goes on past the last request until every rider is delivered)."""
+    last = np.nanmax(np.r_[stops["arrival_time"].to_numpy(np.float64), stops["departure_time"].to_numpy(np.float64),
+                           horizon_s])
+    return float(last)

@@ -16,11 +16,12 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from .fleet import DELIVERED, K_DROPOFF, K_PICKUP, K_ROAM
-from .metrics import compute_metrics
-from .oracle import path_length
-from .simulate import Simulation
-from .types import REJECT_REASON_NAMES, STOP_KIND_NAMES, Network, Requests
+from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
+from starsplus.model.layouts import C_LOG_ROWS, DELIVERED
+from starsplus.oracle.query import path_length
+from starsplus.rundir.metrics import compute_metrics
+from starsplus.sim.simulate import Simulation
+from starsplus.types import REJECT_REASON_NAMES, STOP_KIND_NAMES, Network, Requests
 
 
 @njit(cache=True)
@@ -91,7 +92,7 @@ def request_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataF
 
 def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFrame:
     f = sim.fleet
-    n = int(f.counters[0])
+    n = int(f.counters[C_LOG_ROWS])
     order = np.argsort(f.log_veh[:n], kind="stable")  # rows of one vehicle are logged in driving order
     veh = f.log_veh[:n][order]
     req = f.log_req[:n][order]
@@ -118,7 +119,7 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFram
 
 def vehicle_table(sim: Simulation, net: Network, order: np.ndarray) -> pd.DataFrame:
     f = sim.fleet
-    n = int(f.counters[0])
+    n = int(f.counters[C_LOG_ROWS])
     sel = lambda a: a[:n][order]
     legs = leg_lengths(sim.next_hop_to, net.indptr, net.indices, net.length_m, sel(f.log_veh), sel(f.log_node),
                        sel(f.log_kind), sel(f.log_pass), sel(f.log_arr), sel(f.log_dep), f.cap.shape[0])

@@ -10,19 +10,21 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .config import ScenarioConfig
-from .data import resolve_path
-from .demand import load_demand
-from .errors import StarsError
-from .network import load_network
-from .oracle import MatrixOracle, make_oracle
-from .output import file_sha256, write_run
-from .scaling import scale_demand
-from .simulate import STAT_NAMES, check_fleet_fits, simulate
-from .synthetic import gravity_demand, manhattan_grid
-from .types import Network, Requests
-from .walking import meeting_points
+from starsplus import __version__
+from starsplus.config import ScenarioConfig
+from starsplus.datadir import resolve_path
+from starsplus.errors import StarsError
+from starsplus.inputs.demand import load_demand
+from starsplus.inputs.network import load_network
+from starsplus.inputs.scaling import scale_demand
+from starsplus.inputs.synthetic import gravity_demand, manhattan_grid
+from starsplus.model.layouts import P_VMAX, STAT_NAMES
+from starsplus.oracle.matrix import MatrixOracle
+from starsplus.oracle.select import make_oracle
+from starsplus.oracle.walking import meeting_points
+from starsplus.rundir.write import file_sha256, write_run
+from starsplus.sim.simulate import check_fleet_fits, simulate
+from starsplus.types import Network, Requests
 
 
 def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
@@ -43,7 +45,7 @@ def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = 
         files.append(p)
         net = load_network(p, nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day, hour=nc.hour)
     if nc.clip:
-        from .clip import clip_network, read_polygons
+        from starsplus.inputs.clip import clip_network, read_polygons
 
         poly = _path(nc.clip, base, cfg, "network.clip")
         files.append(poly)
@@ -149,7 +151,7 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
                      "max_walk_m": cfg.constraints.max_walk_m, "walk_speed_mps": cfg.constraints.walk_speed_mps,
                      "compute_delay_s": cfg.constraints.compute_delay_s, "seed": cfg.seed,
                      "fleet_seed": cfg.fleet_seed, "speed_mph": cfg.network.speed_mph,
-                     "vmax_bound_mps": float(sim.params[4])},
+                     "vmax_bound_mps": float(sim.params[P_VMAX])},
         "horizon_s": horizon_seconds(cfg, req),
         "start_datetime": req.start_datetime,
         "input_files": _hashes(files),

@@ -7,7 +7,7 @@ Run every ``interval_s`` (the paper's Δ), after the interval's requests were di
   random node (seeded).
 * ``lp``: the ILP baseline's rebalancing LP (paper, 'Rebalancing' of the ILP section): idle
   vehicles go to the origins of the requests left unserved, at most one each, as many as can be
-  matched, least total travel time (HiGHS; see :func:`starsplus.ilp.assign.rebalance_lp`).
+  matched, least total travel time (HiGHS; see :func:`starsplus.dispatch.ilp.assign.rebalance_lp`).
 * ``stars+``: STaRS+; P is the origins of the requests rejected in the last interval. Each point
   of P, in request order, gets the nearest idle vehicle (by travel time) not already sent, so one
   unserved request attracts one vehicle rather than the whole idle fleet.
@@ -20,8 +20,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .fleet import PENDING, REJECTED, assign_roam
-from .oracle import tt
+from starsplus.model.fleet import assign_roam
+from starsplus.model.layouts import PENDING, REJECTED
+from starsplus.oracle.query import tt
 
 
 @njit(cache=True)
@@ -130,7 +131,9 @@ class LpRebalancer(UnservedRebalancer):
     name = "lp"
 
     def rebalance(self, sim, t_now: float, lo: int, hi: int) -> None:
-        from .ilp.assign import rebalance_lp  # HiGHS is imported on use
+        from starsplus.dispatch.ilp.assign import (
+            rebalance_lp,  # HiGHS is imported on use
+        )
 
         rq = sim.rq
         st = rq.status[lo:hi]

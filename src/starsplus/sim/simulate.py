@@ -5,7 +5,7 @@ whose decision time (request time + C_run) falls in the interval to the dispatch
 vehicle up to ``(k+1)Δ``; run the rebalancer on what was left unserved; rebuild the candidate
 grid. After the last request every vehicle finishes its stop list. The loop itself knows no
 strategy: dispatchers and rebalancers are plug-ins (:mod:`starsplus.dispatch`,
-:mod:`starsplus.rebalance`).
+:mod:`starsplus.sim.rebalance`).
 """
 
 from __future__ import annotations
@@ -17,22 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ScenarioConfig
-from .dispatch import make_dispatcher
-from .dispatch.candidates import N_STATS, Grid, build_grid, grid_geometry
-from .dispatch.greedy import (
-    N_PARAMS,
-    P_C1,
-    P_C2,
-    P_CRUN,
-    P_MAX_EXTRA,
-    P_MAX_TOTAL,
-    P_VMAX,
-    P_WALK,
-    P_WALK_SPEED,
-)
-from .errors import StarsError
-from .fleet import (
+from starsplus.config import ScenarioConfig
+from starsplus.dispatch.candidates import Grid, build_grid, grid_geometry
+from starsplus.dispatch.registry import make_dispatcher
+from starsplus.errors import StarsError
+from starsplus.model.fleet import (
     Fleet,
     RequestState,
     advance_all,
@@ -42,14 +31,24 @@ from .fleet import (
     new_fleet,
     new_requests,
 )
-from .network import max_speed_mps
-from .oracle import MatrixOracle
-from .rebalance import make_rebalancer
-from .types import Network, Requests
-from .walking import MeetingPoints, meeting_points
-
-STAT_NAMES = ["requests", "grid_candidates", "within_radius", "within_bound", "insertions_evaluated",
-              "served", "rejected_no_vehicle", "rejected_infeasible", "state_updates"]
+from starsplus.model.layouts import (
+    C_INVALID_TRANSITIONS,
+    C_LOG_OVERFLOW,
+    N_PARAMS,
+    N_STATS,
+    P_C1,
+    P_C2,
+    P_CRUN,
+    P_MAX_EXTRA,
+    P_MAX_TOTAL,
+    P_VMAX,
+    P_WALK,
+    P_WALK_SPEED,
+)
+from starsplus.oracle.matrix import MatrixOracle
+from starsplus.oracle.walking import MeetingPoints, meeting_points
+from starsplus.sim.rebalance import make_rebalancer
+from starsplus.types import Network, Requests, max_speed_mps
 
 
 @dataclass
@@ -99,7 +98,7 @@ def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
 def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: Requests,
              progress: Callable[[int, int, float], None] | None = None,
              mp: MeetingPoints | None = None) -> Simulation:
-    """Run the scenario; returns the final state (see :mod:`starsplus.output` for the files).
+    """Run the scenario; returns the final state (see :mod:`starsplus.rundir.write` for the files).
 
     ``mp``: the meeting-point sets for ``constraints.max_walk_m`` (computed when not given).
     """
@@ -171,10 +170,10 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
         close(sim)
     sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
     finish(sim.fleet, rq, time_to, next_hop_to)
-    if sim.fleet.counters[2]:
-        raise StarsError(f"internal error: the stop log overflowed by {int(sim.fleet.counters[2])} rows")
-    if sim.fleet.counters[1]:
-        raise StarsError(f"internal error: {int(sim.fleet.counters[1])} invalid vehicle state transitions")
+    if sim.fleet.counters[C_LOG_OVERFLOW]:
+        raise StarsError(f"internal error: the stop log overflowed by {int(sim.fleet.counters[C_LOG_OVERFLOW])} rows")
+    if sim.fleet.counters[C_INVALID_TRANSITIONS]:
+        raise StarsError(f"internal error: {int(sim.fleet.counters[C_INVALID_TRANSITIONS])} invalid vehicle state transitions")
     sim.rebalanced = rebalancer.moved
     sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
                    "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}

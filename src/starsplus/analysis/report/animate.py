@@ -29,9 +29,9 @@ import pandas as pd
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import StarsError
-from .rundir import RunDir
-from .series import STATES, stop_states
+from starsplus.analysis.report.series import STATES, stop_states
+from starsplus.errors import StarsError
+from starsplus.rundir.read import RunDir
 
 SCALE = 100_000  #: coordinate quantum: 1e-5 degree
 _CHUNK_CELLS = 4_000_000  #: Dijkstra rows per chunk x nodes: about 48 MB of distances + predecessors
@@ -353,7 +353,7 @@ def vehicle_track(data: dict, k: int) -> pd.DataFrame:
 
 def render_html(data: dict, basemap: bool = True) -> str:
     """The page: the template with ``data`` embedded as JSON (``<`` escaped so it cannot end the script)."""
-    template = resources.files("starsplus.report").joinpath("animate_page.html").read_text(encoding="utf-8")
+    template = resources.files("starsplus.analysis.report").joinpath("animate_page.html").read_text(encoding="utf-8")
     payload = json.dumps({**data, "basemap": bool(basemap)}, separators=(",", ":"), ensure_ascii=False,
                          allow_nan=False).replace("<", "\\u003c")
     head, tail = template.split(_DATA_TOKEN)  # split first: neither the title nor the data is ever searched

@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import StarsError
+from starsplus.errors import StarsError
 
 if TYPE_CHECKING:
     from playwright.sync_api import ConsoleMessage, Page

@@ -19,10 +19,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from ..metrics import metrics_by_region, region_of
-from . import maps, plots
-from .rundir import RunDir, load_runs
+from starsplus import __version__
+from starsplus.analysis.report import maps, plots
+from starsplus.rundir.metrics import metrics_by_region, region_of
+from starsplus.rundir.read import RunDir, load_runs
 
 # (metric key, label, digits, better): +1 higher is better, -1 lower is better, 0 neither
 METRICS: list[tuple[str, str, int, int]] = [
@@ -153,9 +153,9 @@ REGION_COLUMNS = [("n_requests", "requests", 0), ("service_rate_pct", "served %"
 def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
     """The regions to split the metrics by: the given polygon file, else the polygons the first
     run's network was clipped to (``network.clip``, e.g. the NYC boroughs), else None."""
-    from ..clip import read_named_polygons
-    from ..data import resolve_path
-    from ..errors import StarsError
+    from starsplus.datadir import resolve_path
+    from starsplus.errors import StarsError
+    from starsplus.inputs.clip import read_named_polygons
 
     if regions is not None:
         return read_named_polygons(regions)

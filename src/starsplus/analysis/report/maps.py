@@ -14,8 +14,8 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from .plots import label
-from .rundir import RunDir
+from starsplus.analysis.report.plots import label
+from starsplus.rundir.read import RunDir
 
 
 def _panels(runs: list[RunDir], kinds: int = 2, height: float = 5.6) -> tuple[Figure, np.ndarray]:

@@ -15,9 +15,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..geo import METRES_PER_MILE
-from . import series as S
-from .rundir import RunDir
+from starsplus.analysis.report import series as S
+from starsplus.geo import METRES_PER_MILE
+from starsplus.rundir.read import RunDir
 
 STATE_COLOURS = {"For-hire": "#4C72B0", "For-share": "#55A868", "Transition-hold": "#DD8452", "offline": "#8C8C8C"}
 RUN_COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]

@@ -71,14 +71,6 @@ def state_intervals(stops: pd.DataFrame, horizon_s: float) -> pd.DataFrame:
     return out[out["t1"] > out["t0"]].sort_values(["vehicle_id", "t0"], kind="stable").reset_index(drop=True)
 
 
-def end_of_run(horizon_s: float, stops: pd.DataFrame) -> float:
-    """The end of the timeline (seconds): the horizon, or the last arrival or departure after it
-    (the simulation goes on past the last request until every rider is delivered)."""
-    last = np.nanmax(np.r_[stops["arrival_time"].to_numpy(np.float64), stops["departure_time"].to_numpy(np.float64),
-                           horizon_s])
-    return float(last)
-
-
 def sample_times(horizon_s: float, step_s: float = 300.0) -> np.ndarray:
     """Regular sample times ``0, step, ...`` before the horizon (seconds)."""
     return np.arange(0.0, max(horizon_s, 0.0), step_s)

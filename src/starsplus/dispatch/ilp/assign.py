@@ -327,7 +327,7 @@ def rebalance_lp(vehicle_nodes, request_nodes, time_to) -> tuple[np.ndarray, np.
         Origin node of each unserved request.
     time_to : oracle
         The full matrix (float32 seconds, ``time_to[b, a]`` from ``a`` to ``b``) or the cover
-        cache; read through :func:`starsplus.oracle.tt`.
+        cache; read through :func:`starsplus.oracle.matrix.tt`.
 
     Returns
     -------
@@ -341,7 +341,7 @@ def rebalance_lp(vehicle_nodes, request_nodes, time_to) -> tuple[np.ndarray, np.
     m = min(n_v, n_r)
     if m == 0:
         return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-    from ..oracle import travel_times  # either oracle: the matrix or the cover cache
+    from starsplus.oracle.query import travel_times
 
     cost = travel_times(time_to, np.repeat(vn, n_r), np.tile(rn, n_v))  # [i * n_r + j]
     if not np.isfinite(cost).all():

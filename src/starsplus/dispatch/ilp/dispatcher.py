@@ -22,13 +22,25 @@ import time
 import numpy as np
 from numba import njit
 
-from ..dispatch.batch import R_NOT_MATCHED, BatchDispatcher
-from ..dispatch.candidates import ST_EVALUATED, ST_INFEASIBLE, ST_NO_RANGE, ST_REQUESTS, ST_SERVED, find_candidates
-from ..dispatch.greedy import P_MAX_TOTAL, P_VMAX, P_WALK, P_WALK_SPEED, R_CAPACITY, R_INFEASIBLE, R_NO_RANGE
-from ..fleet import PENDING, REJECTED
-from .assign import solve_assignment
-from .rtv import MAX_TRIP, rr_edges, rtv_trips, rv_costs, unpack
-from .travel import apply_route, trip_route, workspace
+from starsplus.dispatch.batch import R_NOT_MATCHED, BatchDispatcher
+from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.greedy import R_CAPACITY, R_INFEASIBLE, R_NO_RANGE
+from starsplus.dispatch.ilp.assign import solve_assignment
+from starsplus.dispatch.ilp.rtv import MAX_TRIP, rr_edges, rtv_trips, rv_costs, unpack
+from starsplus.dispatch.ilp.travel import apply_route, trip_route, workspace
+from starsplus.model.layouts import (
+    P_MAX_TOTAL,
+    P_VMAX,
+    P_WALK,
+    P_WALK_SPEED,
+    PENDING,
+    REJECTED,
+    ST_EVALUATED,
+    ST_INFEASIBLE,
+    ST_NO_RANGE,
+    ST_REQUESTS,
+    ST_SERVED,
+)
 
 
 @njit(cache=True)

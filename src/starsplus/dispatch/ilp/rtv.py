@@ -24,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..fleet import K_ROAM
-from ..oracle import tt
-from .travel import trip_route, workspace, write_route
+from starsplus.dispatch.ilp.travel import trip_route, workspace, write_route
+from starsplus.model.fleet import K_ROAM
+from starsplus.oracle.query import tt
 
 MAX_TRIP = 4  # requests per trip the packed keys hold
 
@@ -73,7 +73,7 @@ def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_re
     next one (with its meeting points) into the route so far, the earlier stops kept in order.
 
     The route of ``T`` is thus built from the route of ``T`` minus its last member, the order in
-    which the RTV graph grows trips, and :func:`starsplus.ilp.dispatcher.apply_trips` replays the
+    which the RTV graph grows trips, and :func:`starsplus.dispatch.ilp.dispatcher.apply_trips` replays the
     same steps on the vehicle. Returns ``(duration_s, added_s, truncated)`` like :func:`trip_route`.
     """
     one = np.empty(1, np.int64)

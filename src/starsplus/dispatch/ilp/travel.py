@@ -40,8 +40,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..fleet import ASSIGNED, K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
-from ..oracle import tt
+from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
+from starsplus.model.layouts import ASSIGNED
+from starsplus.oracle.query import tt
 
 INF = np.inf
 # stop kinds in the stop table

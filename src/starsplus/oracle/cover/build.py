@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix
 
-from .sssp import scratch, shortest_tree
+from starsplus.oracle.cover.sssp import scratch, shortest_tree
 
 
 def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
@@ -58,7 +58,7 @@ def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np
     """Travel times to (float32) and next hops towards (int32) each destination, ``(|D|, n)``.
 
     One bucket-queue shortest-path tree per destination on the reversed graph
-    (:func:`starsplus.cover.sssp.bucket_sssp`, about twice as fast as scipy's Dijkstra here).
+    (:func:`starsplus.oracle.cover.sssp.bucket_sssp`, about twice as fast as scipy's Dijkstra here).
     The tables are views of per-process buffers, valid until the next call.
     """
     n = rev.shape[0]
@@ -131,7 +131,7 @@ def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict
         cov_d = (dist[0] - dist[0, root]).astype(np.float32)
         ov = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.float32))
     else:
-        from .fork import fork_covers
+        from starsplus.oracle.cover.fork import fork_covers
 
         cover, cov_row, cov_d, ov = fork_covers(dist, hop, parent, root, depth, min_len)
     matrix = np.ascontiguousarray(dist[:, cover].T)

@@ -13,7 +13,7 @@ few lookups, exact (up to float32 rounding). Path queries follow the paper's pru
 the next node towards ``t`` is the neighbour ``w`` minimising ``time(s, w) + dist(w, t)``, which
 lies on a shortest path, so a path costs its length times the degree in lookups.
 
-:func:`starsplus.oracle.tt` and :func:`starsplus.oracle.next_hop` dispatch on the oracle's
+:func:`starsplus.oracle.matrix.tt` and :func:`starsplus.oracle.matrix.next_hop` dispatch on the oracle's
 type, so every kernel runs on either oracle without change.
 """
 
@@ -160,7 +160,7 @@ def cover_next_hop(h, t, s):
 
 
 def assemble(parts: list[dict], n: int) -> CoverArrays:
-    """Flatten the partitions (:func:`starsplus.cover.build.build_partition`) into one cache."""
+    """Flatten the partitions (:func:`starsplus.oracle.cover.build.build_partition`) into one cache."""
     k = len(parts)
     part = np.full(n, -1, np.int32)
     col = np.zeros(n, np.int32)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.cluster.vq import kmeans2
 
-from ..types import Network
+from starsplus.types import Network
 
 
 def spatial_partition(net: Network, size: int, seed: int = 0) -> np.ndarray:

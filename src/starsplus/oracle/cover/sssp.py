@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-
 OK, OUT_OF_ENTRIES, ALIASED = 0, 1, 2  #: what :func:`bucket_sssp` returns
 
 

@@ -20,10 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-from ..types import Network
-from .build import build_partition, reversed_graph
-from .cache import CoverArrays, CoverHops, CoverKernel, SourceCover, assemble, kernel_view, mean_cover_size, nbytes
-from .partition import groups, spatial_partition
+from starsplus.oracle.cover.build import build_partition, reversed_graph
+from starsplus.oracle.cover.cache import (
+    CoverArrays,
+    CoverHops,
+    CoverKernel,
+    SourceCover,
+    assemble,
+    kernel_view,
+    mean_cover_size,
+    nbytes,
+)
+from starsplus.oracle.cover.partition import groups, spatial_partition
+from starsplus.types import Network
 
 FORMAT = "cover-v1"
 _REV = None  # the reversed graph, per worker process
@@ -31,7 +40,7 @@ _REV = None  # the reversed graph, per worker process
 
 @dataclass
 class CoverOracle:
-    """Distance oracle backed by the cover cache (same interface as :class:`starsplus.oracle.MatrixOracle`)."""
+    """Distance oracle backed by the cover cache (same interface as :class:`starsplus.oracle.matrix.MatrixOracle`)."""
 
     time_to: CoverKernel | SourceCover
     next_hop_to: CoverHops
@@ -52,13 +61,13 @@ class CoverOracle:
 
     def travel_time(self, s, t) -> np.ndarray:
         """Travel time in seconds from ``s`` to ``t`` (scalars or arrays), float64."""
-        from ..oracle import travel_times
+        from starsplus.oracle.query import travel_times
 
         a, b = np.broadcast_arrays(np.asarray(s, np.int64), np.asarray(t, np.int64))
         return travel_times(self.time_to, a.ravel(), b.ravel()).reshape(a.shape)
 
     def path(self, s: int, t: int) -> np.ndarray:
-        from ..oracle import shortest_path
+        from starsplus.oracle.query import shortest_path
 
         return shortest_path(self.next_hop_to, int(s), int(t))
 
@@ -110,11 +119,11 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
         Worker processes building partitions.
     progress : callable(done, total), optional
     labels : array (n,), optional
-        The partition of each node (e.g. :func:`starsplus.cover.zones.zone_partition`); default
+        The partition of each node (e.g. :func:`starsplus.inputs.zones.zone_partition`); default
         k-means regions of ``partition_size`` nodes.
     direction : {"destination", "source"}
         Partition the destinations (the paper's main scheme) or the sources (its symmetrical
-        version, :class:`~starsplus.cover.cache.SourceCover`).
+        version, :class:`~starsplus.oracle.cover.cache.SourceCover`).
     """
     if direction not in ("destination", "source"):
         raise ValueError(f"direction must be 'destination' or 'source', not {direction!r}")

@@ -1,0 +1,42 @@
+"""Pick the oracle a scenario asks for: the full matrix, the cover cache, or ``auto``."""
+
+from __future__ import annotations
+
+import os
+
+from starsplus.oracle.cover.store import CoverOracle, build_cover_oracle
+from starsplus.oracle.matrix import (
+    MatrixOracle,
+    build_oracle,
+    cache_dir,
+    fits,
+    network_key,
+)
+from starsplus.types import Network
+
+
+def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
+                max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
+                progress=None, zones: str | os.PathLike | None = None,
+                direction: str = "destination") -> MatrixOracle | CoverOracle:
+    """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits).
+
+    ``zones``: partition the cover cache by the taxi zones of this shapefile (zip) instead of
+    k-means regions of ``partition_size`` nodes. ``direction``: partition the cache's
+    destinations (the paper's scheme) or its sources (the symmetrical version).
+    """
+    if kind == "auto":
+        kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
+    if kind == "matrix":
+        return build_oracle(net, cache=cache, max_memory_gb=max_memory_gb)
+    labels, part = None, f"s{partition_size}"
+    if zones is not None:
+        from starsplus.inputs.zones import read_taxi_zones, zone_partition
+
+        x, y = net.projected()
+        labels = zone_partition(net.lon, net.lat, read_taxi_zones(zones), x, y)
+        part = "zones"
+    name = f"{network_key(net)}-{part}-L{min_len}" + ("-src" if direction == "source" else "")
+    return build_cover_oracle(net, cache_dir(cache) / "cover" / name, partition_size=partition_size,
+                              min_len=min_len, jobs=jobs, progress=progress, key=name, labels=labels,
+                              direction=direction)
