@@ -56,10 +56,11 @@ from starsplus.oracle.matrix import (
 )
 from starsplus.oracle.query import next_hop, path_length, shortest_path, travel_times
 from starsplus.oracle.select import make_oracle
-from starsplus.sim.pipeline import load_inputs, run_scenario
+from starsplus.rundir.write import run_scenario
+from starsplus.sim.pipeline import load_inputs
 from starsplus.types import Network
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
+EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
 ATOL, RTOL = 1e-3, 1e-5
 
 # numba's pedantic IR check on the inlined cover lookup (see starsplus.oracle.matrix), raised while compiling
@@ -216,11 +217,12 @@ def test_paths_on_grids(grids):
 
 
 def test_mean_cover_size_by_min_len():
-    """L >= 2 uses cover sets: more lookups per query than L = 1, never fewer than one."""
+    """L >= 2 uses cover sets: more lookups per query than L = 1 (exactly one), and more as L grows."""
     net = tied(manhattan_grid(8, 20))
     labels = spatial_partition(net, 40)
     sizes = [mean_cover_size(build_cache(net, labels, L)) for L in (1, 2, 3, 4)]
-    assert sizes[0] == 1.0 and all(s >= 1.0 for s in sizes)
+    assert sizes[0] == 1.0, sizes
+    assert all(a < b for a, b in itertools.pairwise(sizes)), sizes  # 1.0, 1.14, 1.24, 1.39 today
 
 
 # ------------------------------------------------------------------------- random multigraphs (hypothesis)
@@ -452,7 +454,8 @@ def test_cover_oracle_builds_saves_and_reloads_memory_mapped(tmp_path):
     assert meta["partitions"] == first.storage.m_off.size and meta["bytes"] == first.nbytes == nbytes(first.storage)
     for name in ("part", "col", "cov_row", "cov_d", "m_off", "m_cols", "matrix", "ov_ptr", "ov_row", "ov_d"):
         assert (folder / f"{name}.npy").exists()
-    assert not (folder / "parts").exists()
+    assert (folder / "manifest.json").exists()  # the disk cache's completion marker, written last
+    assert not (folder / "parts").exists() and not folder.with_name(folder.name + ".work").exists()
     second = make_oracle(net, "cache", cache=tmp_path, partition_size=20, min_len=2, jobs=1)
     assert second.cache_hit and second.key == first.key
     # the stored arrays are memory-mapped; the kernels read a compact copy of the per-source covers
@@ -470,6 +473,18 @@ def test_cover_oracle_builds_saves_and_reloads_memory_mapped(tmp_path):
     assert not other.cache_hit and other.key != first.key
 
 
+def test_cover_oracle_on_an_unwritable_cache_location(tmp_path):
+    """A cache location that cannot be written: built in a private temporary folder, nothing stored."""
+    net = manhattan_grid(4, 6)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("no folder can be made under a file, even by root")
+    oracle = make_oracle(net, "cache", cache=blocker / "cache", partition_size=10, jobs=1)
+    assert isinstance(oracle, CoverOracle) and not oracle.cache_hit
+    np.testing.assert_allclose(all_pairs(oracle.time_to, net.n_nodes), compute_matrices(net)[0].T,
+                               rtol=RTOL, atol=ATOL)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
 def test_auto_picks_the_matrix_when_it_fits(tmp_path):
     net = manhattan_grid(4, 6)
     assert isinstance(make_oracle(net, "auto", cache=tmp_path), MatrixOracle)
@@ -482,7 +497,7 @@ def test_interrupted_build_resumes(tmp_path):
     net = manhattan_grid(6, 15)
     size, min_len = 15, 3
     folder = oracle_folder(tmp_path, net, size, min_len)
-    parts = folder / "parts"
+    parts = folder.with_name(folder.name + ".work")  # the entry's scratch: partition files while building
     parts.mkdir(parents=True)
     # what an interrupted build leaves: two finished partitions and a half-written temporary file
     dests = groups(spatial_partition(net, size))

@@ -1,7 +1,8 @@
-"""STaRS+: fleet simulation and dispatch for ride-pooling (RP) and ride-pooling with meeting points (RPMP)."""
+"""STaRS+: fleet simulation and dispatch for ride-pooling (RP) and ride-pooling with meeting points (RPMP).
 
-from starsplus._jitcache import ensure_consistent as _ensure_jit_cache
+Importing the package does nothing but define its version: each stage lives in its sub-package
+(see ``docs/architecture.md``), and numba's cache is set up by the modules that define kernels
+(:mod:`starsplus._jitcache`).
+"""
 
 __version__ = "0.1.0"
-
-_ensure_jit_cache()

@@ -11,33 +11,34 @@ pruning bound for one request origin reads a single row, both cache-friendly. Us
 
 This first implementation is the full all-pairs matrix (scipy.sparse.csgraph Dijkstra on the
 reversed graph, so the predecessor tree of target ``t`` *is* the next-hop table towards ``t``).
-It is cached on disk under a hash of the network and its weights, and refuses to start, before
-allocating anything, when the matrices would not fit in memory. The paper's cover cache for city
-scale will be a second implementation of the same interface.
+It is cached on disk (:mod:`starsplus.diskcache`) under a hash of the network and its weights,
+and refuses to start, before allocating anything, when the matrices would not fit in memory. The
+paper's cover cache for city scale will be a second implementation of the same interface.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.sparse.csgraph import dijkstra
 
+from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.errors import StarsError
 from starsplus.oracle.query import shortest_path
 from starsplus.types import Network
 
-CACHE_ENV = "STARSPLUS_CACHE"
-_FORMAT_VERSION = "matrix-v1"
+_FORMAT_VERSION = "matrix-v1"  # the key's version; entries without a diskcache manifest are rebuilt once
 
 
 @dataclass
 class MatrixOracle:
-    """All-pairs travel times and next hops (see module docstring for the layout)."""
+    """All-pairs travel times and next hops (see module docstring for the layout); an
+    :class:`~starsplus.oracle.protocol.Oracle`."""
 
     time_to: np.ndarray
     next_hop_to: np.ndarray
@@ -47,13 +48,15 @@ class MatrixOracle:
 
     @property
     def n_nodes(self) -> int:
+        """Number of nodes (the side of the matrices)."""
         return int(self.time_to.shape[0])
 
     @property
     def nbytes(self) -> int:
+        """Memory held by the two matrices, in bytes."""
         return int(self.time_to.nbytes + self.next_hop_to.nbytes)
 
-    def travel_time(self, s, t) -> np.ndarray:
+    def travel_time(self, s: ArrayLike, t: ArrayLike) -> np.ndarray:
         """Travel time in seconds from ``s`` to ``t`` (scalars or arrays), float64."""
         return self.time_to[np.asarray(t), np.asarray(s)].astype(np.float64)
 
@@ -63,11 +66,8 @@ class MatrixOracle:
 
 
 def network_key(net: Network) -> str:
-    """Hash of the network topology and travel times (the oracle's cache key)."""
-    h = hashlib.sha256(_FORMAT_VERSION.encode())
-    for a in (net.indptr, net.indices, net.travel_time_s):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:32]
+    """Hash of the network topology and travel times: the oracle's cache key, ``network.oracle_key`` in ``run.json``."""
+    return make_key(_FORMAT_VERSION, net.indptr, net.indices, net.travel_time_s)
 
 
 def _available_bytes() -> int:
@@ -105,14 +105,6 @@ def check_fits(n: int, max_memory_gb: float | None = None) -> None:
         )
 
 
-def cache_dir(explicit: str | os.PathLike | None = None) -> Path:
-    """Directory for oracle caches: ``explicit``, ``$STARSPLUS_CACHE`` or ``~/.cache/starsplus``."""
-    if explicit:
-        return Path(explicit)
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path.home() / ".cache" / "starsplus"
-
-
 def compute_matrices(net: Network, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs shortest travel times and next hops by Dijkstra on the reversed graph."""
     n = net.n_nodes
@@ -145,7 +137,8 @@ def build_oracle(
     ----------
     net : Network
     cache : path, optional
-        Cache directory (default: ``$STARSPLUS_CACHE`` or ``~/.cache/starsplus``).
+        Cache root (default: ``$STARSPLUS_CACHE`` or ``~/.cache/starsplus``); the entry is
+        ``<root>/oracle/<network_key>/``. A read-only root only costs the computation.
     use_cache : bool
         Read and write the cache (False: always compute, write nothing).
     max_memory_gb : float, optional
@@ -153,27 +146,22 @@ def build_oracle(
     """
     check_fits(net.n_nodes, max_memory_gb)
     key = network_key(net)
-    folder = cache_dir(cache) / "oracle" / key
+    n = net.n_nodes
     t0 = time.perf_counter()
-    if use_cache and (folder / "next_hop_to.npy").exists():
-        try:
-            time_to = np.load(folder / "time_to.npy")
-            next_hop_to = np.load(folder / "next_hop_to.npy")
-            if time_to.shape == (net.n_nodes, net.n_nodes):
-                return MatrixOracle(time_to, next_hop_to, key, True, time.perf_counter() - t0)
-        except (OSError, ValueError):
-            pass  # a damaged cache entry is recomputed below
-    time_to, next_hop_to = compute_matrices(net)
-    if use_cache:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            for name, arr in (("time_to", time_to), ("next_hop_to", next_hop_to)):
-                tmp = folder / f"{name}.{os.getpid()}.tmp.npy"
-                np.save(tmp, arr)
-                os.replace(tmp, folder / f"{name}.npy")  # atomic: readers never see half a file
-        except OSError:
-            pass  # a read-only cache only costs the recomputation next time
-    return MatrixOracle(time_to, next_hop_to, key, False, time.perf_counter() - t0)
+
+    def save(value: tuple[np.ndarray, np.ndarray], folder: Path) -> None:
+        np.save(folder / "time_to.npy", value[0])
+        np.save(folder / "next_hop_to.npy", value[1])
+
+    def load(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+        time_to, next_hop_to = np.load(folder / "time_to.npy"), np.load(folder / "next_hop_to.npy")
+        if time_to.shape != (n, n) or next_hop_to.shape != (n, n):
+            raise ValueError(f"{folder}: matrices of shape {time_to.shape}, expected {(n, n)}")
+        return time_to, next_hop_to
+
+    (time_to, next_hop_to), hit = get_or_build(entry("oracle", key, cache), lambda: compute_matrices(net), save, load,
+                                               use_cache=use_cache, meta={"nodes": n})
+    return MatrixOracle(time_to, next_hop_to, key, hit, time.perf_counter() - t0)
 
 
 def fits(n: int, max_memory_gb: float | None = None) -> bool:

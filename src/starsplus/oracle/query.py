@@ -11,10 +11,11 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import overload
 
+from starsplus._jitcache import njit
 from starsplus.oracle.cover.cache import cover_lookup, cover_next_hop
 
 # numba's pedantic IR check flags the loop variables of the cover lookup once it is inlined into

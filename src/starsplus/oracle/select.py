@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from pathlib import Path
 
+from starsplus.diskcache import entry
 from starsplus.oracle.cover.store import CoverOracle, build_cover_oracle
 from starsplus.oracle.matrix import (
     MatrixOracle,
     build_oracle,
-    cache_dir,
     fits,
     network_key,
 )
@@ -17,13 +19,36 @@ from starsplus.types import Network
 
 def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
                 max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
-                progress=None, zones: str | os.PathLike | None = None,
+                progress: Callable[[int, int], None] | None = None, zones: str | os.PathLike | None = None,
                 direction: str = "destination") -> MatrixOracle | CoverOracle:
     """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits).
 
-    ``zones``: partition the cover cache by the taxi zones of this shapefile (zip) instead of
-    k-means regions of ``partition_size`` nodes. ``direction``: partition the cache's
-    destinations (the paper's scheme) or its sources (the symmetrical version).
+    Parameters
+    ----------
+    net
+        The road network.
+    kind
+        ``matrix`` (all pairs), ``cache`` (the paper's cover cache) or ``auto``.
+    cache
+        Cache root (default: ``$STARSPLUS_CACHE`` or ``~/.cache/starsplus``).
+    max_memory_gb
+        Memory budget of the matrix, in GB (default: 80% of the memory available now); ``auto``
+        takes the cover cache when the matrix does not fit it.
+    partition_size, min_len, jobs, progress
+        Cover cache only (see :func:`starsplus.oracle.cover.store.build_cover_oracle`): nodes per
+        k-means region, ``L`` (sub-paths shorter than this many nodes are forked), worker
+        processes, and a ``progress(done, total)`` callback.
+    zones
+        Partition the cover cache by the taxi zones of this shapefile (zip) instead of k-means
+        regions of ``partition_size`` nodes.
+    direction
+        ``"destination"``: partition the cache's destinations (the paper's scheme); ``"source"``:
+        its sources (the symmetrical version).
+
+    Returns
+    -------
+    MatrixOracle or CoverOracle
+        The oracle, loaded from the disk cache when it holds one for this network and settings.
     """
     if kind == "auto":
         kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
@@ -34,9 +59,9 @@ def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike 
         from starsplus.inputs.zones import read_taxi_zones, zone_partition
 
         x, y = net.projected()
-        labels = zone_partition(net.lon, net.lat, read_taxi_zones(zones), x, y)
+        labels = zone_partition(net.lon, net.lat, read_taxi_zones(Path(zones)), x, y)
         part = "zones"
     name = f"{network_key(net)}-{part}-L{min_len}" + ("-src" if direction == "source" else "")
-    return build_cover_oracle(net, cache_dir(cache) / "cover" / name, partition_size=partition_size,
+    return build_cover_oracle(net, entry("cover", name, cache).folder, partition_size=partition_size,
                               min_len=min_len, jobs=jobs, progress=progress, key=name, labels=labels,
                               direction=direction)

@@ -9,20 +9,20 @@ path as RPMP.
 The sets are computed with one bounded Dijkstra per node in a compiled kernel (binary heap; a
 search stops as soon as the next node is farther than ``D_w``), stored compactly as CSR
 (``indptr``, ``nodes``, ``dist_m``; each row sorted by distance, then node id) and cached on disk
-under a hash of the network and ``D_w``.
+(:mod:`starsplus.diskcache`) under a hash of the network and ``D_w``.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-from numba import njit
 
-from starsplus.oracle.matrix import cache_dir
+from starsplus._jitcache import njit
+from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.types import Network
 
 _FORMAT = "mp-v1"
@@ -41,6 +41,7 @@ class MeetingPoints:
 
     @property
     def mean_size(self) -> float:
+        """Mean size of the meeting-point sets ``M_v`` (nodes per set)."""
         return float(np.diff(self.indptr).mean())
 
     def of(self, v: int) -> tuple[np.ndarray, np.ndarray]:
@@ -159,11 +160,7 @@ def bounded_dijkstra_all(indptr, indices, length, max_m):
 
 
 def _key(net: Network, max_walk_m: float) -> str:
-    h = hashlib.sha256(_FORMAT.encode())
-    for a in (net.indptr, net.indices, net.length_m):
-        h.update(np.ascontiguousarray(a).tobytes())
-    h.update(np.float64(max_walk_m).tobytes())
-    return h.hexdigest()[:32]
+    return make_key(_FORMAT, net.indptr, net.indices, net.length_m, float(max_walk_m))
 
 
 def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike | None = None,
@@ -174,22 +171,22 @@ def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike 
     if max_walk_m <= 0:
         return MeetingPoints(np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n),
                              0.0, time.perf_counter() - t0, False)
-    path = cache_dir(cache) / "meeting_points" / f"{_key(net, max_walk_m)}.npz"
-    if use_cache and path.exists():
-        try:
-            with np.load(path) as z:
-                return MeetingPoints(z["indptr"], z["nodes"], z["dist_m"], max_walk_m, time.perf_counter() - t0, True)
-        except (OSError, ValueError, KeyError):
-            pass  # damaged: recomputed below
-    indptr, indices, length = walking_graph(net)
-    ptr, nodes, dist = bounded_dijkstra_all(indptr, indices, length, float(max_walk_m))
-    mp = MeetingPoints(ptr, nodes, dist, max_walk_m, time.perf_counter() - t0, False)
-    if use_cache:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-            np.savez(tmp, indptr=ptr, nodes=nodes, dist_m=dist)
-            os.replace(tmp, path)
-        except OSError:
-            pass
-    return mp
+    names = ("indptr", "nodes", "dist_m")
+
+    def build() -> tuple[np.ndarray, ...]:
+        indptr, indices, length = walking_graph(net)
+        return bounded_dijkstra_all(indptr, indices, length, float(max_walk_m))
+
+    def save(value: tuple[np.ndarray, ...], folder: Path) -> None:
+        for name, arr in zip(names, value):
+            np.save(folder / f"{name}.npy", arr)
+
+    def load(folder: Path) -> tuple[np.ndarray, ...]:
+        value = tuple(np.load(folder / f"{name}.npy") for name in names)
+        if value[0].shape != (n + 1,):
+            raise ValueError(f"{folder}: indptr of shape {value[0].shape}, expected {(n + 1,)}")
+        return value
+
+    (ptr, nodes, dist), hit = get_or_build(entry("meeting_points", _key(net, max_walk_m), cache), build, save, load,
+                                           use_cache=use_cache, meta={"nodes": n, "max_walk_m": float(max_walk_m)})
+    return MeetingPoints(ptr, nodes, dist, max_walk_m, time.perf_counter() - t0, hit)

@@ -24,9 +24,9 @@ the ``|C| x |D|`` matrix of distances from the cover nodes to the destinations.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from scipy.sparse import csr_matrix
 
+from starsplus._jitcache import njit
 from starsplus.oracle.cover.sssp import scratch, shortest_tree
 
 

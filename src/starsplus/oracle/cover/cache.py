@@ -13,7 +13,7 @@ few lookups, exact (up to float32 rounding). Path queries follow the paper's pru
 the next node towards ``t`` is the neighbour ``w`` minimising ``time(s, w) + dist(w, t)``, which
 lies on a shortest path, so a path costs its length times the degree in lookups.
 
-:func:`starsplus.oracle.matrix.tt` and :func:`starsplus.oracle.matrix.next_hop` dispatch on the oracle's
+:func:`starsplus.oracle.query.tt` and :func:`starsplus.oracle.query.next_hop` dispatch on the oracle's
 type, so every kernel runs on either oracle without change.
 """
 
@@ -22,11 +22,14 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 from numba.extending import overload
+
+from starsplus._jitcache import njit
 
 
 class CoverArrays(NamedTuple):
+    """The cover cache as stored on disk (the layout of the module docstring; ``n`` nodes)."""
+
     part: np.ndarray  # int32 (n,)
     col: np.ndarray  # int32 (n,)
     cov_row: np.ndarray  # int32 (k * n,)
@@ -80,7 +83,7 @@ class SourceCover(NamedTuple):
 class CoverHops(NamedTuple):
     """What path queries need: the cache and the graph (CSR with edge travel times)."""
 
-    cache: CoverKernel
+    cache: CoverKernel | SourceCover
     indptr: np.ndarray
     indices: np.ndarray
     weight: np.ndarray
@@ -195,8 +198,10 @@ def assemble(parts: list[dict], n: int) -> CoverArrays:
                        np.concatenate(ov_d).astype(np.float32) if ov_d else np.zeros(0, np.float32), n)
 
 
-def nbytes(c: CoverArrays) -> int:
-    """Size of the cache in bytes."""
+def nbytes(c: CoverArrays | CoverKernel | SourceCover) -> int:
+    """Size of the cache in bytes (of its arrays, in any layout)."""
+    if isinstance(c, SourceCover):
+        return nbytes(c.inner)
     return int(sum(a.nbytes for a in c if isinstance(a, np.ndarray)))
 
 

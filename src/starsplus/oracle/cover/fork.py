@@ -12,7 +12,8 @@ sets first, frequencies kept in a bucket queue, ``O(sum of set sizes)``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from starsplus._jitcache import njit
 
 
 @njit(cache=True)
@@ -274,7 +275,7 @@ def _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes, leaf_
     cov_row = np.empty(n, np.int32)
     cov_d = np.empty(n, np.float32)
     ov_ptr = [0]
-    ov_row = []
+    ov_row: list[int] = []  # a local annotation is never evaluated: numba compiles the same code
     ov_d = []
     for u in range(n):
         x = u

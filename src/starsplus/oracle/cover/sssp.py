@@ -19,7 +19,8 @@ graphs: the kernel then says so and :func:`shortest_tree` retries with twice the
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from starsplus._jitcache import njit
 
 OK, OUT_OF_ENTRIES, ALIASED = 0, 1, 2  #: what :func:`bucket_sssp` returns
 

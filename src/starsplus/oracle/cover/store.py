@@ -4,14 +4,18 @@
 builds each partition in a worker process (both cores by default; a progress callback reports
 partitions done), keeps each finished partition as a file so an interrupted build resumes where
 it stopped, then assembles the flat arrays, saves them (``.npy``) and opens them memory-mapped.
-The folder is keyed by the network's hash, the partition size and ``L``.
+The folder is keyed by the network's hash, the partition size and ``L``. It is a
+:mod:`starsplus.diskcache` entry: one process builds it while the others wait for it, the
+partition files live in the entry's scratch folder (``<folder>.work``) until the flat arrays are
+complete, and the folder appears complete or not at all. A read-only cache location builds in a
+temporary folder of the process instead.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -19,7 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from starsplus.diskcache import DAMAGED, Entry, write_atomic
 from starsplus.oracle.cover.build import build_partition, reversed_graph
 from starsplus.oracle.cover.cache import (
     CoverArrays,
@@ -40,7 +46,8 @@ _REV = None  # the reversed graph, per worker process
 
 @dataclass
 class CoverOracle:
-    """Distance oracle backed by the cover cache (same interface as :class:`starsplus.oracle.matrix.MatrixOracle`)."""
+    """Distance oracle backed by the cover cache: an :class:`~starsplus.oracle.protocol.Oracle`, like
+    :class:`starsplus.oracle.matrix.MatrixOracle`."""
 
     time_to: CoverKernel | SourceCover
     next_hop_to: CoverHops
@@ -51,15 +58,17 @@ class CoverOracle:
 
     @property
     def n_nodes(self) -> int:
+        """Number of nodes the oracle answers for."""
         return int(self.time_to.n)
 
     storage: CoverArrays | None = None
 
     @property
     def nbytes(self) -> int:
+        """Memory held by the cache's arrays, in bytes (the stored layout when kept, else the kernels')."""
         return nbytes(self.storage) if self.storage is not None else nbytes(self.time_to)
 
-    def travel_time(self, s, t) -> np.ndarray:
+    def travel_time(self, s: ArrayLike, t: ArrayLike) -> np.ndarray:
         """Travel time in seconds from ``s`` to ``t`` (scalars or arrays), float64."""
         from starsplus.oracle.query import travel_times
 
@@ -67,6 +76,7 @@ class CoverOracle:
         return travel_times(self.time_to, a.ravel(), b.ravel()).reshape(a.shape)
 
     def path(self, s: int, t: int) -> np.ndarray:
+        """Nodes of a shortest path from ``s`` to ``t`` (both included), by the cache's pruned search."""
         from starsplus.oracle.query import shortest_path
 
         return shortest_path(self.next_hop_to, int(s), int(t))
@@ -81,9 +91,9 @@ def _init(indptr, indices, weight, n, direction="destination") -> None:
 
 def _build_one(dest: np.ndarray, min_len: int, path: str) -> str:
     part = build_partition(_REV, dest, min_len)
-    tmp = f"{path}.{os.getpid()}.tmp.npz"
-    np.savez(tmp, **part)
-    os.replace(tmp, path)  # atomic: a partition file is complete or absent
+    # a partition file is complete or absent; ignored: numpy's stub reads a key of `part` as perhaps
+    # `allow_pickle` (its keys are the partition's array names)
+    write_atomic(path, lambda tmp: np.savez(tmp, **part))  # type: ignore[arg-type]
     return path
 
 
@@ -94,9 +104,9 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
     meta = json.loads((folder / "cache.json").read_text())
     arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
     cache = CoverArrays(**arrays, n=net.n_nodes)
-    kernel = kernel_view(cache)
-    if meta.get("direction", "destination") == "source":
-        kernel = SourceCover(kernel, net.n_nodes)
+    view = kernel_view(cache)
+    source = meta.get("direction", "destination") == "source"
+    kernel: CoverKernel | SourceCover = SourceCover(view, net.n_nodes) if source else view
     hops = CoverHops(kernel, net.indptr, net.indices, net.travel_time_s.astype(np.float64))
     return CoverOracle(kernel, hops, key, hit, time.perf_counter() - t0, meta, cache)
 
@@ -110,7 +120,8 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     ----------
     net : Network
     folder : Path
-        Where the cache lives (partition files while building, then the flat arrays).
+        The cache entry's folder (``<root>/cover/<name>``, see :func:`starsplus.oracle.select.make_oracle`);
+        the partition files are kept beside it in ``<folder>.work`` while building.
     partition_size : int
         Destinations per partition (nodes per k-means region).
     min_len : int
@@ -128,9 +139,30 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     if direction not in ("destination", "source"):
         raise ValueError(f"direction must be 'destination' or 'source', not {direction!r}")
     t0 = time.perf_counter()
-    if (folder / "cache.json").exists():
-        return _load(folder, net, key, t0, True)
-    parts_dir = folder / "parts"
+    where = Entry(Path(folder))
+    if where.is_complete():
+        try:
+            return _load(where.folder, net, key, t0, True)
+        except DAMAGED:
+            pass  # rebuilt below, under the lock
+    with where.lock() as writable:
+        if writable and where.is_complete():
+            try:
+                return _load(where.folder, net, key, t0, True)  # another process built it while we waited
+            except DAMAGED:
+                pass
+        if not writable:  # read-only cache location: build in a folder of our own (mmaps outlive its removal)
+            with tempfile.TemporaryDirectory(prefix="starsplus-cover-", ignore_cleanup_errors=True) as tmp:
+                return _build(net, Entry(Path(tmp) / where.key), partition_size, min_len, jobs, progress, key,
+                              labels, direction, t0)
+        return _build(net, where, partition_size, min_len, jobs, progress, key, labels, direction, t0)
+
+
+def _build(net: Network, where: Entry, partition_size: int, min_len: int, jobs: int,
+           progress: Callable[[int, int], None] | None, key: str, labels: np.ndarray | None, direction: str,
+           t0: float) -> CoverOracle:
+    """Build the partitions missing from ``where.work``, then the entry itself (call it holding the lock)."""
+    parts_dir = where.work
     parts_dir.mkdir(parents=True, exist_ok=True)
     if labels is None:
         labels = spatial_partition(net, partition_size)
@@ -154,12 +186,13 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
         with np.load(p) as z:
             parts.append({k: z[k] for k in z.files})
     cache = assemble(parts, net.n_nodes)
-    for name in _ARRAYS:
-        np.save(folder / f"{name}.npy", getattr(cache, name))
     meta = {"format": FORMAT, "direction": direction, "partitions": len(dests), "partition_size": partition_size, "min_len": min_len,
             "largest_partition": int(max(d.size for d in dests)),
             "bytes": nbytes(cache), "mean_cover_size": mean_cover_size(cache),
             "cover_nodes": int(sum(p["cover"].size for p in parts)), "build_s": time.perf_counter() - t0}
-    (folder / "cache.json").write_text(json.dumps(meta, indent=2) + "\n")
+    with where.building({"format": FORMAT}) as tmp:
+        for name in _ARRAYS:
+            np.save(tmp / f"{name}.npy", getattr(cache, name))
+        (tmp / "cache.json").write_text(json.dumps(meta, indent=2) + "\n")
     shutil.rmtree(parts_dir, ignore_errors=True)
-    return _load(folder, net, key, t0, False)
+    return _load(where.folder, net, key, t0, False)
