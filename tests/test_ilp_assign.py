@@ -1,4 +1,5 @@
-"""RTV assignment ILP, greedy warm start and rebalancing LP (starsplus.dispatch.ilp.assign)."""
+"""RTV assignment ILP and greedy warm start (starsplus.dispatch.ilp.assign); the rebalancing LP is
+tested in test_rebalance_lp.py."""
 
 from __future__ import annotations
 
@@ -8,11 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.optimize import linear_sum_assignment
 
 from starsplus.dispatch.ilp.assign import (
     greedy_assignment,
-    rebalance_lp,
     solve_assignment,
 )
 
@@ -137,30 +136,3 @@ def test_invalid_inputs():
         solve_assignment(np.array([[0, 2]]), veh, cost, 2, 1)
     with pytest.raises(ValueError, match="n_veh"):
         solve_assignment(trips, np.array([1]), cost, 2, 1)
-
-
-@settings(max_examples=60, deadline=None)
-@given(
-    n_nodes=st.integers(1, 12),
-    n_v=st.integers(0, 9),
-    n_r=st.integers(0, 9),
-    integer_costs=st.booleans(),
-    seed=st.integers(0, 2**31 - 1),
-)
-def test_rebalance_lp_matches_linear_sum_assignment(n_nodes, n_v, n_r, integer_costs, seed):
-    rng = np.random.default_rng(seed)
-    time_to = rng.uniform(1, 900, (n_nodes, n_nodes))
-    if integer_costs:  # many ties: the LP vertex must still be integral
-        time_to = rng.integers(0, 4, (n_nodes, n_nodes)).astype(float)
-    time_to = time_to.astype(np.float32)
-    np.fill_diagonal(time_to, 0.0)
-    vn, rn = rng.integers(0, n_nodes, n_v), rng.integers(0, n_nodes, n_r)
-    vi, rj = rebalance_lp(vn, rn, time_to)
-    m = min(n_v, n_r)
-    assert len(vi) == len(rj) == m
-    assert len(set(vi.tolist())) == m and len(set(rj.tolist())) == m
-    if m == 0:
-        return
-    c = time_to[rn[None, :], vn[:, None]].astype(np.float64)  # c[i, j] = tt(vehicle i -> request j)
-    r, k = linear_sum_assignment(c)
-    assert c[vi, rj].sum() == pytest.approx(c[r, k].sum(), rel=1e-9, abs=1e-6)

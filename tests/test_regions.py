@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 
 from starsplus.errors import StarsError
-from starsplus.inputs.clip import inside, read_named_polygons, read_polygons
+from starsplus.inputs.clip import read_named_polygons, read_polygons
+from starsplus.inputs.polygons import points_in_polygons
 from starsplus.rundir.metrics import ALL, OUTSIDE, metrics_by_region, region_of
 
 # the synthetic city spans lon -74.013..-73.967, lat 40.732..40.768: a west and an east half
@@ -48,7 +49,7 @@ def test_named_polygons_and_holes(halves):
     assert list(named) == ["West", "East"]
     lon = np.array([-74.015, -74.005, -73.97, -73.90, np.nan])
     lat = np.array([40.745, 40.745, 40.745, 40.745, 40.745])
-    assert inside(lon[:4], lat[:4], named["West"]).tolist() == [True, False, False, False]  # the hole is out
+    assert points_in_polygons(lon[:4], lat[:4], named["West"]).tolist() == [True, False, False, False]  # the hole is out
     assert region_of(lon, lat, named).tolist() == ["West", OUTSIDE, "East", OUTSIDE, OUTSIDE]
     # picking by name or borough property, case-insensitive
     assert len(read_polygons(halves, ["west side"])) == 1 and len(read_polygons(halves)) == 2

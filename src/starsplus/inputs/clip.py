@@ -2,9 +2,10 @@
 
 Polygons come from a GeoJSON file (optionally gzipped) of Polygon / MultiPolygon features in
 lon/lat; ``names`` picks features by their ``name`` (or ``borough``) property, case-insensitive.
-A node is kept when it lies inside any picked polygon (holes excluded; matplotlib's
-point-in-polygon test); an edge is kept when both its ends are. The clipped graph is then
-restricted to its largest strongly connected component, as every network is.
+A node is kept when it lies inside any picked polygon, outside its holes
+(:func:`starsplus.inputs.polygons.points_in_polygons`); an edge is kept when both its ends are.
+The clipped graph is then restricted to its largest strongly connected component, as every
+network is.
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-from matplotlib.path import Path as MplPath
 
 from starsplus.errors import StarsError
 from starsplus.inputs.netbuild import build_network
+from starsplus.inputs.polygons import points_in_polygons
 from starsplus.types import Network
 
 
@@ -84,24 +85,6 @@ def read_polygons(path: str | Path, names: list[str] | None = None) -> list[list
     return polys
 
 
-def inside(lon: np.ndarray, lat: np.ndarray, polygons: list[list[np.ndarray]]) -> np.ndarray:
-    """Mask of the points inside any polygon (outside its holes)."""
-    pts = np.column_stack([lon, lat])
-    mask = np.zeros(lon.shape[0], dtype=bool)
-    for rings in polygons:
-        outer = rings[0]
-        box = ((lon >= outer[:, 0].min()) & (lon <= outer[:, 0].max()) & (lat >= outer[:, 1].min())
-               & (lat <= outer[:, 1].max()) & ~mask)
-        idx = np.flatnonzero(box)
-        if idx.size == 0:
-            continue
-        hit = MplPath(outer).contains_points(pts[idx])
-        for hole in rings[1:]:
-            hit &= ~MplPath(hole).contains_points(pts[idx])
-        mask[idx[hit]] = True
-    return mask
-
-
 def clip_network(net: Network, polygons: list[list[np.ndarray]], name: str | None = None,
                  buffer_m: float = 0.0) -> Network:
     """The sub-network inside the polygons, restricted to its largest strongly connected component.
@@ -111,7 +94,7 @@ def clip_network(net: Network, polygons: list[list[np.ndarray]], name: str | Non
     (Staten Island, with the DIMACS graph); nodes beyond the water stay out when the buffer is
     narrower than it.
     """
-    keep = inside(net.lon, net.lat, polygons)
+    keep = points_in_polygons(net.lon, net.lat, polygons)
     if not keep.any():
         raise StarsError("no node of the network lies inside the clipping polygons", source=net.name)
     if buffer_m > 0:

@@ -1,119 +1,129 @@
-"""NYC taxi zones as cover-cache partitions (the paper's choice), read without GIS libraries.
+"""NYC taxi zones as cover-cache partitions (the paper's choice).
 
-The TLC zones come as an ESRI shapefile (``taxi_zones.zip``: ``.shp`` polygons, ``.dbf``
-attributes) in NAD83 / New York Long Island, US survey feet (EPSG:2263): a Lambert conformal conic
-projection, inverted here with Snyder's formulas (GRS80 ellipsoid). A node takes the zone that
-contains it; nodes outside every zone (New Jersey, Long Island in the DIMACS box) are split by
+The TLC zones come as a zipped ESRI shapefile (``taxi_zones.zip``: ``.shp`` polygons, ``.shx``
+index, ``.dbf`` attributes, ``.prj`` coordinate system), read with pyshp; the ``.prj`` names the
+projection (NAD83 / New York Long Island, US survey feet: EPSG:2263), which pyproj inverts.
+Records whose DBF deletion flag is set are skipped. A node takes the zone that contains it
+(:func:`starsplus.inputs.polygons.first_region`: holes honoured, the first zone where two
+overlap); nodes outside every zone (New Jersey, Long Island in the DIMACS box) are split by
 k-means into regions of about the median zone size.
+
+Coordinates are converted to longitude / latitude on the ``.prj``'s own datum (NAD83 for the
+TLC file), by the inverse projection alone. NAD83 and WGS84 (the networks' lon/lat) differ by
+about a metre in New York, the accuracy EPSG gives its null "NAD83 to WGS 84 (1)" step; a datum
+shift is not applied because pyproj picks it from the PROJ grids installed on the machine (a
+HARN grid when present), and the partition, hence the cover cache, must be the same everywhere.
 """
 
 from __future__ import annotations
 
 import io
 import math
-import struct
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from starsplus.errors import StarsError
-
-# EPSG:2263 (NAD83 / New York Long Island, ftUS)
-_A, _F = 6378137.0, 1 / 298.257222101
-_LAT1, _LAT2, _LAT0, _LON0 = 41 + 2 / 60, 40 + 40 / 60, 40 + 10 / 60, -74.0
-_X0_M = 300000.0
-_FT_US = 1200 / 3937  # metres per US survey foot
+from starsplus.inputs.polygons import first_region
 
 
-def _lcc_constants():
-    e = math.sqrt(2 * _F - _F * _F)
-
-    def m(phi):
-        return math.cos(phi) / math.sqrt(1 - (e * math.sin(phi)) ** 2)
-
-    def t(phi):
-        s = e * math.sin(phi)
-        return math.tan(math.pi / 4 - phi / 2) / ((1 - s) / (1 + s)) ** (e / 2)
-
-    p1, p2, p0 = (math.radians(x) for x in (_LAT1, _LAT2, _LAT0))
-    n = (math.log(m(p1)) - math.log(m(p2))) / (math.log(t(p1)) - math.log(t(p2)))
-    big_f = m(p1) / (n * t(p1) ** n)
-    rho0 = _A * big_f * t(p0) ** n
-    return e, n, big_f, rho0
+def _member(z: zipfile.ZipFile, ext: str, path: Path) -> str:
+    """The name in the zip of its single ``ext`` file; StarsError when there is none."""
+    names = [n for n in z.namelist() if n.lower().endswith(ext)]
+    if not names:
+        hint = " (it gives the shapefile's coordinate system)" if ext == ".prj" else ""
+        raise StarsError(f"the zip holds no {ext} file{hint}", source=str(path))
+    return names[0]
 
 
-def state_plane_to_lonlat(x_ft: np.ndarray, y_ft: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """EPSG:2263 coordinates (US survey feet) to WGS84-compatible lon/lat degrees (NAD83)."""
-    e, n, big_f, rho0 = _lcc_constants()
-    x = np.asarray(x_ft, np.float64) * _FT_US - _X0_M
-    y = np.asarray(y_ft, np.float64) * _FT_US
-    rho = np.sign(n) * np.hypot(x, rho0 - y)
-    theta = np.arctan2(x, rho0 - y)
-    t = (rho / (_A * big_f)) ** (1 / n)
-    lon = np.degrees(theta / n) + _LON0
-    phi = np.pi / 2 - 2 * np.arctan(t)
-    for _ in range(8):  # converges to 1e-12 rad in about five rounds
-        s = e * np.sin(phi)
-        phi = np.pi / 2 - 2 * np.arctan(t * ((1 - s) / (1 + s)) ** (e / 2))
-    return lon, np.degrees(phi)
+def lonlat_transformer(prj_wkt: str, source: str) -> Any:
+    """A pyproj transformer from the ``.prj``'s coordinate system to lon/lat degrees on its datum.
 
+    Parameters
+    ----------
+    prj_wkt : str
+        The ``.prj`` file's text (ESRI or OGC WKT).
+    source : str
+        The file named in the error when pyproj cannot read it.
 
-def _dbf_records(data: bytes) -> list[dict]:
-    n_rec, header_len, rec_len = struct.unpack("<IHH", data[4:12])
-    fields, pos = [], 32
-    while data[pos] != 0x0D:
-        name = data[pos:pos + 11].split(b"\0")[0].decode("ascii")
-        fields.append((name, data[pos + 16]))
-        pos += 32
-    out = []
-    for r in range(n_rec):
-        rec = data[header_len + r * rec_len: header_len + (r + 1) * rec_len]
-        row, off = {}, 1  # byte 0: deletion flag
-        for name, size in fields:
-            row[name] = rec[off:off + size].decode("latin-1").strip()
-            off += size
-        out.append(row)
-    return out
+    Returns
+    -------
+    pyproj.Transformer
+        ``transform(x, y) -> (lon, lat)`` (``always_xy``), degrees.
+    """
+    from pyproj import CRS, Transformer
+    from pyproj.exceptions import CRSError
 
-
-def _shp_polygons(data: bytes) -> list[list[np.ndarray]]:
-    polys, pos = [], 100
-    while pos + 8 <= len(data):
-        _, words = struct.unpack(">ii", data[pos:pos + 8])
-        content = data[pos + 8: pos + 8 + 2 * words]
-        pos += 8 + 2 * words
-        (shape_type,) = struct.unpack("<i", content[:4])
-        if shape_type == 0:
-            polys.append([])
-            continue
-        if shape_type not in (5, 15, 25):
-            raise ValueError(f"shape type {shape_type} is not a polygon")
-        n_parts, n_points = struct.unpack("<ii", content[36:44])
-        parts = list(struct.unpack(f"<{n_parts}i", content[44:44 + 4 * n_parts])) + [n_points]
-        pts = np.frombuffer(content, dtype="<f8", count=2 * n_points, offset=44 + 4 * n_parts).reshape(-1, 2)
-        polys.append([pts[parts[i]:parts[i + 1]] for i in range(n_parts)])
-    return polys
+    try:
+        crs = CRS.from_wkt(prj_wkt)
+    except CRSError as e:
+        raise StarsError(f"the .prj is not a coordinate system pyproj reads ({e})", source=source) from None
+    geo = crs.geodetic_crs
+    if geo is None:
+        raise StarsError(f"the .prj's coordinate system ({crs.name}) has no geodetic datum", source=source)
+    return Transformer.from_crs(crs, geo, always_xy=True)
 
 
 def read_taxi_zones(path: str | Path) -> list[dict]:
-    """The zones of ``taxi_zones.zip``: ``LocationID``, ``zone``, ``borough`` and ``rings`` in lon/lat."""
+    """The zones of a zipped polygon shapefile such as the TLC's ``taxi_zones.zip``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The zip, holding one ``.shp``, its ``.shx``, ``.dbf`` and ``.prj``.
+
+    Returns
+    -------
+    list of dict
+        One per record not marked deleted, in file order: ``LocationID`` (int, 0 when blank),
+        ``zone``, ``borough`` (str) and ``polygons``: the record's rings grouped into polygons
+        (outer ring, then its holes, as pyshp's ``__geo_interface__`` groups them by
+        orientation), each ring a ``(k, 2)`` array of lon/lat degrees.
+
+    Raises
+    ------
+    StarsError
+        Naming the zip: not a readable zip or shapefile, no ``.prj`` (or one pyproj cannot
+        read), or a shape that is not a polygon.
+    """
+    import shapefile
+
     p = Path(path)
     try:
         with zipfile.ZipFile(p) as z:
-            names = z.namelist()
-            shp = next(n for n in names if n.lower().endswith(".shp"))
-            dbf = next(n for n in names if n.lower().endswith(".dbf"))
-            polys, recs = _shp_polygons(z.read(shp)), _dbf_records(z.read(dbf))
-    except (OSError, zipfile.BadZipFile, StopIteration, ValueError, struct.error, io.UnsupportedOperation) as e:
-        raise StarsError(f"not a readable zipped shapefile of polygons ({e!r})", source=str(p)) from None
-    if len(polys) != len(recs):
-        raise StarsError(f"{len(polys)} shapes but {len(recs)} attribute rows", source=str(p))
+            shp, shx, dbf, prj = (_member(z, ext, p) for ext in (".shp", ".shx", ".dbf", ".prj"))
+            blobs = {k: io.BytesIO(z.read(n)) for k, n in (("shp", shp), ("shx", shx), ("dbf", dbf))}
+            prj_text = z.read(prj).decode("latin-1")
+    except (OSError, zipfile.BadZipFile) as e:
+        raise StarsError(f"not a readable zip ({e!r})", source=str(p)) from None
+    to_lonlat = lonlat_transformer(prj_text, f"{p}: {prj}")
     zones = []
-    for rings, rec in zip(polys, recs):
-        ll = [np.column_stack(state_plane_to_lonlat(r[:, 0], r[:, 1])) for r in rings]
-        zones.append({"LocationID": int(rec.get("LocationID") or 0), "zone": rec.get("zone", ""),
-                      "borough": rec.get("borough", ""), "rings": ll})
+    try:
+        reader = shapefile.Reader(**blobs)
+        if reader.shapeType not in (shapefile.POLYGON, shapefile.POLYGONZ, shapefile.POLYGONM):
+            raise StarsError(f"shape type {reader.shapeTypeName} is not a polygon", source=str(p))
+        for i in range(len(reader)):
+            rec = reader.record(i)  # None where the DBF deletion flag is set ("*")
+            if rec is None:
+                continue
+            rec = rec.as_dict()
+            shape = reader.shape(i)
+            polygons = []
+            if shape.shapeType != shapefile.NULL:
+                geo = shape.__geo_interface__
+                coords = [geo["coordinates"]] if geo["type"] == "Polygon" else geo["coordinates"]
+                for poly in coords:
+                    rings = []
+                    for ring in poly:
+                        xy = np.asarray(ring, dtype=np.float64)[:, :2]
+                        rings.append(np.column_stack(to_lonlat.transform(xy[:, 0], xy[:, 1])))
+                    polygons.append(rings)
+            zones.append({"LocationID": int(rec.get("LocationID") or 0), "zone": str(rec.get("zone", "")),
+                          "borough": str(rec.get("borough", "")), "polygons": polygons})
+    except shapefile.ShapefileException as e:
+        raise StarsError(f"not a readable shapefile ({e})", source=str(p)) from None
     return zones
 
 
@@ -121,25 +131,26 @@ def zone_partition(lon: np.ndarray, lat: np.ndarray, zones: list[dict], x: np.nd
                    seed: int = 0) -> np.ndarray:
     """A partition label per node: its taxi zone, or a k-means region for nodes outside every zone.
 
-    A zone's rings are treated as separate outer rings (islands); a point inside several (a hole
-    drawn as a ring) takes the first zone, so every node gets exactly one label.
+    Parameters
+    ----------
+    lon, lat : np.ndarray, shape (n,)
+        Node coordinates, degrees.
+    zones : list of dict
+        As :func:`read_taxi_zones` gives them; a node in two zones takes the first.
+    x, y : np.ndarray, shape (n,)
+        Projected node coordinates, metres (``Network.projected``), for the k-means.
+    seed : int
+        Seed of the k-means.
+
+    Returns
+    -------
+    np.ndarray of int32, shape (n,)
+        Labels ``0 .. k-1``: zones that hold a node, in zone order, then the k-means regions.
     """
-    from matplotlib.path import Path as MplPath
     from scipy.cluster.vq import kmeans2
 
-    labels = np.full(lon.shape[0], -1, np.int64)
-    pts = np.column_stack([lon, lat])
-    sizes = []
-    for k, zone in enumerate(zones):
-        hit = np.zeros(lon.shape[0], bool)
-        for ring in zone["rings"]:
-            box = ((lon >= ring[:, 0].min()) & (lon <= ring[:, 0].max()) & (lat >= ring[:, 1].min())
-                   & (lat <= ring[:, 1].max()) & (labels < 0))
-            idx = np.flatnonzero(box)
-            if idx.size:
-                hit[idx[MplPath(ring).contains_points(pts[idx])]] = True
-        labels[hit & (labels < 0)] = k
-        sizes.append(int(hit.sum()))
+    labels = first_region(lon, lat, [z["polygons"] for z in zones])
+    sizes = np.bincount(labels[labels >= 0], minlength=len(zones))
     rest = np.flatnonzero(labels < 0)
     if rest.size:
         size = max(1, int(np.median([s for s in sizes if s > 0] or [500])))

@@ -36,7 +36,26 @@ def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
 
 def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.DataFrame | None,
                     horizon_s: float, t_exe_s: float | None = None, speed_mps: float = 7.8232) -> dict:
-    """Metrics of one run from its ``requests``, ``vehicles`` (and ``stops``) tables."""
+    """Metrics of one run from its ``requests``, ``vehicles`` (and ``stops``) tables.
+
+    Parameters
+    ----------
+    requests, vehicles, stops
+        The run directory's tables (:mod:`starsplus.rundir.write`); ``stops`` may be None.
+    horizon_s
+        Length of the run in seconds (the denominator of ``bph``, boardings per vehicle-hour).
+    t_exe_s
+        Wall time of the simulation loop in seconds, reported as ``t_exe_s`` when given.
+    speed_mps
+        Vehicle speed in m/s that turns the mean hold time into the paper's ``d_hold`` distance.
+
+    Returns
+    -------
+    dict
+        The paper's metrics by name: times in seconds (``*_s``), walks in metres (``*_m``),
+        distances in miles (``*_mi``, per vehicle unless ``_total``), plus counts, occupancy and
+        ``rejected_by_reason``.
+    """
     served = requests[requests["status"] == "served"]
     n = len(requests)
     out: dict = {"n_requests": n, "n_served": len(served), "n_rejected": n - len(served)}
@@ -84,16 +103,11 @@ ALL = "(all)"  #: the row of every request in :func:`metrics_by_region`
 def region_of(lon: np.ndarray, lat: np.ndarray, regions: dict[str, list]) -> np.ndarray:
     """The name of the region (``{name: polygons}``, :func:`starsplus.inputs.clip.read_named_polygons`) each
     point lies in, the first in file order when they overlap; :data:`OUTSIDE` for none."""
-    from starsplus.inputs.clip import inside
+    from starsplus.inputs.polygons import first_region
 
-    out = np.full(np.asarray(lon).shape, OUTSIDE, dtype=object)
-    todo = np.isfinite(lon) & np.isfinite(lat)
-    for name, polys in regions.items():
-        idx = np.flatnonzero(todo)
-        hit = inside(np.asarray(lon)[idx], np.asarray(lat)[idx], polys)
-        out[idx[hit]] = name
-        todo[idx[hit]] = False
-    return out
+    names = np.array([*regions, OUTSIDE], dtype=object)  # index -1 (in none) picks OUTSIDE
+    k = first_region(lon, lat, list(regions.values()))
+    return names[k].reshape(np.asarray(lon).shape)
 
 
 def metrics_by_region(requests: pd.DataFrame, region: np.ndarray) -> pd.DataFrame:

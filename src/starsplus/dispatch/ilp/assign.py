@@ -20,20 +20,21 @@ assignment of Alonso-Mora et al. (HiGHS checks the start and keeps it as incumbe
 time-out returns a solution at least as good as greedy), single-threaded with a fixed seed so the
 result is reproducible when the solve ends on the gap rather than on the clock.
 
-:func:`rebalance_lp` is the paper's rebalancing step: a transportation LP, exact because its
-constraint matrix is totally unimodular.
+The paper's rebalancing step, a transportation LP also solved with HiGHS, is
+:func:`starsplus.sim.rebalance.rebalance_lp`; both use the HiGHS set-up of
+:mod:`starsplus.dispatch.highs`.
 """
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from dataclasses import dataclass
 
 import highspy
 import numpy as np
-from numba import njit
+
+from starsplus._jitcache import njit
+from starsplus.dispatch import highs
 
 _STATUS = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time_limit"}
 
@@ -166,57 +167,6 @@ def _objective(chosen, tr, ec, n_req, penalty) -> float:
     return float(ec[chosen].sum()) + penalty * (n_req - served)
 
 
-def _run(h: highspy.Highs) -> None:
-    """``h.run()``; HiGHS fixes its thread pool at the first run of the process, so on a thread count
-    change the run fails: reset the global scheduler once and retry."""
-    if h.run() == highspy.HighsStatus.kError and h.getModelStatus() == highspy.HighsModelStatus.kNotset:
-        highspy.Highs.resetGlobalScheduler(True)
-        if h.run() == highspy.HighsStatus.kError:
-            raise RuntimeError(f"HiGHS failed: {h.modelStatusToString(h.getModelStatus())}")
-
-
-def _new_highs() -> highspy.Highs:
-    """``highspy.Highs()`` without the banner it prints on stdout (from C++, so at the fd level):
-    a run's console output stays the simulator's own."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # a captured stream without a file descriptor
-        return highspy.Highs()
-    sys.stdout.flush()
-    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, fd)
-        return highspy.Highs()
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-        os.close(devnull)
-
-
-def _highs(threads: int, **options) -> highspy.Highs:
-    h = _new_highs()
-    for k, v in dict(output_flag=False, threads=int(threads), random_seed=0, **options).items():
-        if h.setOptionValue(k, v) == highspy.HighsStatus.kError:
-            raise ValueError(f"HiGHS rejects option {k}={v!r}")
-    return h
-
-
-def _lp(cost, row_index, col_start, row_lower, row_upper, integer: bool) -> highspy.HighsLp:
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = len(cost), len(row_lower)
-    lp.col_cost_ = np.asarray(cost, dtype=np.float64)
-    lp.col_lower_, lp.col_upper_ = np.zeros(len(cost)), np.ones(len(cost))
-    lp.row_lower_, lp.row_upper_ = np.asarray(row_lower, np.float64), np.asarray(row_upper, np.float64)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = lp.num_col_, lp.num_row_
-    lp.a_matrix_.start_ = np.asarray(col_start, dtype=np.int32)
-    lp.a_matrix_.index_ = np.asarray(row_index, dtype=np.int32)
-    lp.a_matrix_.value_ = np.ones(len(row_index))
-    if integer:
-        lp.integrality_ = [highspy.HighsVarType.kInteger] * len(cost)
-    return lp
-
-
 # Measured on RTV instances of the busiest Manhattan hours at the paper's demand (50k-100k edges):
 # presolve and the sub-MIP / reduced-cost / feasibility-jump heuristics took 70-85% of HiGHS's
 # time without improving the (proven optimal) result; without them a batch solves 3-8x faster.
@@ -278,8 +228,9 @@ def solve_assignment(
     col_start = np.concatenate([[0], np.cumsum(mask.sum(axis=1)), rows.shape[0] - n_req + np.arange(1, n_req + 1)])
     lower = np.concatenate([np.full(n_veh, -highspy.kHighsInf), np.ones(n_req)])
     cost = np.concatenate([ec, np.full(n_req, float(ignore_penalty))])
-    h = _highs(threads, time_limit=float(time_limit_s), mip_rel_gap=float(mip_rel_gap), **TUNED)
-    if h.passModel(_lp(cost, rows, col_start, lower, np.ones(n_veh + n_req), True)) == highspy.HighsStatus.kError:
+    h = highs.solver(threads, time_limit=float(time_limit_s), mip_rel_gap=float(mip_rel_gap), **TUNED)
+    model = highs.column_lp(cost, rows, col_start, lower, np.ones(n_veh + n_req), True)
+    if h.passModel(model) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment model")
     if warm_start:
         start = np.zeros(n_e + n_req)
@@ -291,7 +242,7 @@ def solve_assignment(
         sol.value_valid = True
         if h.setSolution(sol) != highspy.HighsStatus.kOk:
             raise RuntimeError("HiGHS did not accept the greedy start")
-    _run(h)
+    highs.run(h)
     info, ms = h.getInfo(), h.getModelStatus()
     status = _STATUS.get(ms, h.modelStatusToString(ms).lower().replace(" ", "_"))
     found = info.primal_solution_status == highspy.kSolutionStatusFeasible
@@ -307,56 +258,3 @@ def solve_assignment(
         if not (found and ms == highspy.HighsModelStatus.kOptimal):
             status = "greedy"
     return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req)
-
-
-def rebalance_lp(vehicle_nodes, request_nodes, time_to) -> tuple[np.ndarray, np.ndarray]:
-    """Send idle vehicles to unserved requests' origins, minimising total travel time (paper's step).
-
-    The transportation LP over ``y_ij in [0, 1]`` (vehicle i to request j): ``sum_j y_ij <= 1``,
-    ``sum_i y_ij <= 1``, ``sum_ij y_ij = min(|V|, |R|)``, minimise ``sum tt(v_i, r_j) y_ij``. It is
-    an LP, not a MIP, and still exact: its matrix (bipartite incidence plus an all-ones row) is
-    totally unimodular (Ghouila-Houri: a row subset holding the all-ones row is signed +1 there and
-    -1 elsewhere, any other subset +1 on vehicles and -1 on requests), so with integral bounds
-    every vertex is integral, and HiGHS's simplex returns an optimal vertex (checked on return).
-
-    Parameters
-    ----------
-    vehicle_nodes : array_like of int, shape (nV,)
-        Current node of each idle vehicle.
-    request_nodes : array_like of int, shape (nR,)
-        Origin node of each unserved request.
-    time_to : oracle
-        The full matrix (float32 seconds, ``time_to[b, a]`` from ``a`` to ``b``) or the cover
-        cache; read through :func:`starsplus.oracle.matrix.tt`.
-
-    Returns
-    -------
-    tuple of np.ndarray
-        ``(vehicle_index, request_index)``, int64 positions into the two inputs, sorted by
-        vehicle; exactly ``min(nV, nR)`` pairs, each vehicle and request at most once.
-    """
-    vn = np.asarray(vehicle_nodes, dtype=np.int64).reshape(-1)
-    rn = np.asarray(request_nodes, dtype=np.int64).reshape(-1)
-    n_v, n_r = vn.shape[0], rn.shape[0]
-    m = min(n_v, n_r)
-    if m == 0:
-        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-    from starsplus.oracle.query import travel_times
-
-    cost = travel_times(time_to, np.repeat(vn, n_r), np.tile(rn, n_v))  # [i * n_r + j]
-    if not np.isfinite(cost).all():
-        raise ValueError("a vehicle cannot reach a request origin (non-finite travel time)")
-    i, j = np.divmod(np.arange(n_v * n_r), n_r)
-    rows = np.stack([i, n_v + j, np.full_like(i, n_v + n_r)], axis=1).reshape(-1)
-    lower = np.concatenate([np.full(n_v + n_r, -highspy.kHighsInf), [m]])
-    upper = np.concatenate([np.ones(n_v + n_r), [m]])
-    h = _highs(1, solver="simplex")
-    h.passModel(_lp(cost, rows, np.arange(0, 3 * n_v * n_r + 1, 3), lower, upper, False))
-    _run(h)
-    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-        raise RuntimeError(f"rebalancing LP: {h.modelStatusToString(h.getModelStatus())}")
-    y = np.asarray(h.getSolution().col_value)
-    pick = y > 0.5
-    if np.abs(y - pick).max() > 1e-6 or pick.sum() != m:
-        raise RuntimeError("rebalancing LP returned a fractional vertex")
-    return i[pick], j[pick]
