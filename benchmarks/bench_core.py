@@ -1,6 +1,6 @@
 """End-to-end benchmark of the core (issue 2): the real Manhattan Sunday, 1000 vehicles.
 
-Runs ``starsplus run examples/manhattan_sunday.toml`` in a fresh process (so the figure includes
+Runs ``starsplus run manhattan_sunday`` in a fresh process (so the figure includes
 start-up, network load, the oracle from its disk cache, the simulation and the outputs), once to
 warm numba's and the oracle's caches and then ``--repeat`` times, and prints requests per second
 (end to end and simulation only), peak RSS and the time split from ``run.json``.
@@ -20,11 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def one_run(out: Path, extra: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "starsplus.cli", "run", str(ROOT / "examples" / "manhattan_sunday.toml"),
+    cmd = [sys.executable, "-m", "starsplus.cli", "run", "manhattan_sunday",
            "--out", str(out), "--no-progress", "--json", *extra]
     t0 = time.perf_counter()
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss

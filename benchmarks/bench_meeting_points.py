@@ -1,7 +1,7 @@
 """Meeting points (issue 3): the real Manhattan Sunday with D_w = 0, 200, 400, 600 m.
 
 For each walking limit: service rate, VMT, walks, delays, holds and runtime of
-``starsplus run examples/manhattan_sunday.toml --set constraints.max_walk_m=D`` (a fresh process
+``starsplus run manhattan_sunday --set constraints.max_walk_m=D`` (a fresh process
 each, warm caches), printed as a Markdown table. ``--window 17:00 19:00`` limits the demand;
 ``--extra`` adds the heuristic-loss and pruning comparisons (two-stage vs exhaustive, pruning
 on vs off) on that window.
@@ -21,11 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def run(out: Path, sets: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "starsplus.cli", "run", str(ROOT / "examples" / "manhattan_sunday.toml"),
+    cmd = [sys.executable, "-m", "starsplus.cli", "run", "manhattan_sunday",
            "--out", str(out), "--no-progress", "--json"] + [x for s in sets for x in ("--set", s)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=True)

@@ -2,19 +2,18 @@
 
 Usage::
 
-    python benchmarks/bench_sssp.py [CONFIG] [--trees 40]     # default: examples/dimacs_ny.toml
+    python benchmarks/bench_sssp.py [CONFIG] [--trees 40]     # default: dimacs_ny
 
 Times ``--trees`` shortest-path trees on the reversed graph (as the build does) from evenly spread
 nodes, with :func:`starsplus.oracle.cover.sssp.bucket_sssp` (after one warm-up call) and with
 ``scipy.sparse.csgraph.dijkstra`` (with predecessors, as the build needs), checks the distances
-agree, and prints milliseconds per tree.
+agree, and prints milliseconds per tree (and the time the network took to load).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
@@ -24,16 +23,16 @@ from starsplus.oracle.cover.build import reversed_graph
 from starsplus.oracle.cover.sssp import scratch, shortest_tree
 from starsplus.sim.pipeline import load_network_of
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("config", nargs="?", default=str(ROOT / "examples" / "dimacs_ny.toml"))
+    ap.add_argument("config", nargs="?", default="dimacs_ny")
     ap.add_argument("--trees", type=int, default=40)
     args = ap.parse_args()
     cfg, base = load_config(args.config)
+    t0 = time.perf_counter()
     net = load_network_of(cfg, base)
+    load_s = time.perf_counter() - t0  # the network load (parse, clean, CSR), once a unit test's time limit
     rev = reversed_graph(net.indptr, net.indices, net.travel_time_s.astype(np.float64), net.n_nodes)
     n = net.n_nodes
     indptr, indices, weight = rev.indptr.astype(np.int64), rev.indices.astype(np.int32), rev.data.astype(np.float64)
@@ -50,7 +49,8 @@ def main() -> None:
     ref, _ = dijkstra(rev, directed=True, indices=sources, return_predecessors=True)
     scipy_ms = (time.perf_counter() - t0) / sources.size * 1e3
     err = float(np.max(np.abs(dist - ref) / np.maximum(ref, 1.0)))
-    print(f"{net.name}: {n:,} nodes, {rev.nnz:,} arcs; bucket width {delta:.2f} s, {work[2].size} buckets")
+    print(f"{net.name}: {n:,} nodes, {rev.nnz:,} arcs, loaded in {load_s:.1f} s; bucket width {delta:.2f} s, "
+          f"{work[2].size} buckets")
     print(f"| method | ms per tree |\n|---|---|\n| bucket queue (numba) | {bucket_ms:.1f} |\n"
           f"| scipy Dijkstra | {scipy_ms:.1f} |\nmax relative difference {err:.1e}")
 

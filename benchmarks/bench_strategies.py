@@ -22,7 +22,7 @@ NAMES = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+"}
 
 
 def run(out: Path, sets: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "starsplus.cli", "run", str(ROOT / "examples" / "manhattan_sunday.toml"),
+    cmd = [sys.executable, "-m", "starsplus.cli", "run", "manhattan_sunday",
            "--out", str(out), "--no-progress", "--json"] + [x for s in sets for x in ("--set", s)]
     return json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
 

@@ -2,8 +2,8 @@
 
 Usage (two run directories of the real Manhattan Sunday, RP and RPMP)::
 
-    starsplus run examples/manhattan_sunday.toml --out runs/rp
-    starsplus run examples/manhattan_sunday.toml --set constraints.max_walk_m=400 --out runs/rpmp
+    starsplus run manhattan_sunday --out runs/rp
+    starsplus run manhattan_sunday --set constraints.max_walk_m=400 --out runs/rpmp
     python docs/make_screenshots.py runs/rp runs/rpmp
 
 Writes ``docs/img/report.png``, ``compare.png`` and ``animate.png`` with headless Chromium

@@ -1,6 +1,7 @@
 """Command line: ``starsplus run``, ``audit``, ``report``, ``compare``, ``animate``, ``experiment``, ``oracle``.
 
-Thin: parse, call one function, print.
+Thin: parse, call one function of the Python API (:mod:`starsplus.api`), print. Each command
+imports the API itself: the simulator's imports take seconds that ``--help`` need not wait for.
 
 Every user error is printed on one line (``error: <file or key>: <what was expected>``) and
 exits with status 2; a failed audit exits with status 1.
@@ -16,16 +17,9 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    Progress,
-    TaskProgressColumn,
-    TextColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
-from starsplus.config import ScenarioConfig, load_config
+from starsplus.config import ScenarioConfig
 from starsplus.errors import StarsError
 from starsplus.rundir.metrics import COLUMNS
 
@@ -60,8 +54,9 @@ def _metrics_table(metrics: dict, t_exe: float | None, title: str) -> Table:
 
 @app.command(epilog=_config_reference())
 def run(
-    config: Annotated[Path | None, typer.Argument(help="scenario TOML file; omitted: the embedded default "
-                                                          "scenario (a synthetic city)")] = None,
+    config: Annotated[str | None, typer.Argument(help="scenario TOML file or built-in scenario name (e.g. "
+                                                         "manhattan_sunday); omitted: the embedded default "
+                                                         "scenario (a synthetic city)")] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="run directory to write "
                                                 "(default: [output] dir of the config)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key, e.g. "
@@ -73,30 +68,16 @@ def run(
     json_out: Annotated[bool, typer.Option("--json", help="print the metrics as JSON instead of a table")] = False,
 ) -> None:
     """Simulate a scenario and write its run directory (requests, stops, vehicles, metrics, run.json)."""
+    from starsplus import api
+
     overrides = list(set_ or [])
     if seed is not None:
         overrides.append(f"seed={seed}")
-    if data_dir is not None:
-        overrides.append(f"data_dir={json.dumps(str(data_dir))}")
-    cfg, base = load_config(config, overrides)
-    from starsplus.sim.pipeline import run_scenario
-
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(),
-                   TextColumn("sim {task.fields[sim]}"), TextColumn("{task.fields[rate]} req/s"),
-                   TimeRemainingColumn(), console=console, disable=not progress, transient=False)
-    state = {"task": None, "t0": 0.0}
-
-    def on_progress(done: int, total: int, t_sim: float) -> None:
-        if state["task"] is None:
-            state["task"] = bar.add_task("simulating", total=total, sim="", rate="")
-            state["t0"] = time.perf_counter()
-        rate = done / max(time.perf_counter() - state["t0"], 1e-9)
-        h, m = divmod(int(t_sim) // 60, 60)
-        bar.update(state["task"], completed=done, sim=f"{h:02d}:{m:02d}", rate=f"{rate:,.0f}")
-
-    with bar:
-        metrics, out_dir = run_scenario(cfg, base, out, on_progress, log=console.print)
-    timings = json.loads((out_dir / "run.json").read_text())["timings_s"]
+    scenario = api.Scenario.load(config, overrides, data_dir=data_dir)
+    result = api.simulate(scenario, progress=progress, log=console.print)
+    out_dir = result.save(out)
+    cfg, metrics = result.config, result.metrics
+    timings = result.run_info["timings_s"]
     t_exe = timings["simulate_s"]
     extra = {"t_exe_s": t_exe}
     if "t_iteration_mean_s" in timings:
@@ -113,38 +94,24 @@ def run(
 
 @app.command()
 def oracle(
-    config: Annotated[Path | None, typer.Argument(help="scenario TOML file (its [network] section)")] = None,
+    config: Annotated[str | None, typer.Argument(help="scenario TOML file or built-in scenario name "
+                                                         "(its [network] section)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
     progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
 ) -> None:
     """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
-    cfg, base = load_config(config, list(set_ or []))
+    from starsplus import api
     from starsplus.oracle.matrix import MatrixOracle
-    from starsplus.oracle.select import make_oracle
-    from starsplus.sim.pipeline import load_network_of, zones_of
 
-    net = load_network_of(cfg, base)
-    nc = cfg.network
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TaskProgressColumn(),
-                   TimeRemainingColumn(), console=console, disable=not progress, transient=False)
-    state: dict = {}
-
-    def on_progress(done: int, total: int) -> None:
-        if "task" not in state:
-            state["task"] = bar.add_task("cover cache partitions", total=total)
-        bar.update(state["task"], completed=done)
-
+    scenario = api.Scenario.load(config, list(set_ or []))
+    net = api.load_network(scenario)
     t0 = time.perf_counter()
-    with bar:
-        orc = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
-                          partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
-                          direction=nc.cache_direction,
-                          zones=zones_of(cfg, base), progress=on_progress)
+    orc = api.build_oracle(scenario, net, progress=progress)
     kind = "full matrix" if isinstance(orc, MatrixOracle) else "cover cache"
     out_console.print(f"{net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges; {kind}, "
                       f"{orc.nbytes / 1e9:.3f} GB, {'loaded' if orc.cache_hit else 'built'} in "
                       f"{time.perf_counter() - t0:.1f} s")
-    info = getattr(orc, "info", None)
+    info = None if isinstance(orc, MatrixOracle) else orc.info
     if info:
         out_console.print_json(json.dumps(info))
 
@@ -155,9 +122,9 @@ def audit(
     max_show: Annotated[int, typer.Option(help="violations to print per check")] = 5,
 ) -> None:
     """Re-check a run directory independently of the simulator; exit 1 on any violation."""
-    from starsplus.audit.runner import audit_run
+    from starsplus import api
 
-    report = audit_run(run_dir)
+    report = api.audit(run_dir)
     for check in report.checks:
         mark = "[green]ok[/green]" if not check.violations else f"[red]{len(check.violations)} violation(s)[/red]"
         out_console.print(f"{check.name:<40} {mark}")
@@ -177,9 +144,9 @@ def report(
                                                       "region of origin (default: the network's clip polygons)")] = None,
 ) -> None:
     """Write a self-contained HTML report of one run (metrics, distributions, fleet over the day, maps)."""
-    from starsplus.analysis.report.html import write_report
+    from starsplus import api
 
-    path = write_report(run_dir, out, regions)
+    path = api.report(run_dir, out, regions)
     out_console.print(f"report: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 
@@ -191,11 +158,9 @@ def compare(
     regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons: metrics by region of origin")] = None,
 ) -> None:
     """Write one HTML page with several runs side by side, differences from the first highlighted."""
-    from starsplus.analysis.report.html import write_comparison
+    from starsplus import api
 
-    if len(run_dirs) < 2:
-        raise StarsError("give at least two run directories to compare", source="compare")
-    path = write_comparison(run_dirs, out, label or None, regions)
+    path = api.compare(run_dirs, out, label or None, regions)
     out_console.print(f"comparison: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 
@@ -210,15 +175,9 @@ def animate(
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/animation.html)")] = None,
 ) -> None:
     """Write an interactive map animation of a time window of a run: one HTML file that opens offline."""
-    from starsplus.analysis.report.animate import parse_clock, write_animation
-    from starsplus.rundir.read import RunDir
+    from starsplus import api
 
-    start_s = None
-    if start is not None:
-        run = RunDir(run_dir)
-        start_s = parse_clock(start, run.run.get("start_datetime"))
-    path = write_animation(run_dir, out, start_s=start_s, duration_s=minutes * 60.0, max_vehicles=vehicles,
-                           basemap=basemap)
+    path = api.animate(run_dir, out, start=start, minutes=minutes, vehicles=vehicles, basemap=basemap)
     out_console.print(f"animation: {path}")
 
 
@@ -234,10 +193,11 @@ def experiment(
                                                      "cells there instead of on local processes")] = None,
 ) -> None:
     """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
-    from starsplus.analysis.experiments import run_experiment
+    from starsplus import api
 
-    path = run_experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs, extra=set_ or [],
-                          say=console.print, cluster=cluster)
+    table = api.experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs,
+                           overrides=set_ or [], cluster=cluster, log=console.print)
+    path = Path(table.attrs["markdown"])
     out_console.print(path.read_text())
     out_console.print(f"table: {path}")
 

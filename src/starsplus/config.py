@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import ErrorDetails
 
+from starsplus.datadir import resolve_path
 from starsplus.errors import StarsError
 
 if sys.version_info >= (3, 11):
@@ -211,10 +213,11 @@ class ScenarioConfig(_Section):
 
     @property
     def fleet_seed(self) -> int:
+        """Seed of the initial fleet: ``fleet.seed`` if set, else the scenario's ``seed``."""
         return self.seed if self.fleet.seed is None else self.fleet.seed
 
 
-def _format_error(err: dict[str, Any]) -> str:
+def _format_error(err: ErrorDetails) -> str:
     loc = ".".join(str(p) for p in err.get("loc", ()) if p != "__root__") or "(top level)"
     msg = err.get("msg", "invalid").removeprefix("Value error, ")
     if err.get("type") == "extra_forbidden":
@@ -247,12 +250,17 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    set_key(data, key, value)
+
+
+def set_key(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> None:
+    """Set the dotted ``key`` (``section.key``) of a nested mapping to ``value``, making sections as needed."""
     parts = key.strip().split(".")
     node = data
     for p in parts[:-1]:
         node = node.setdefault(p, {})
         if not isinstance(node, dict):
-            raise StarsError(f"{key}: {p} is not a section", source="--set")
+            raise StarsError(f"{key}: {p} is not a section", source=source)
     node[parts[-1]] = value
 
 
@@ -268,18 +276,73 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise StarsError(f"not valid TOML: {exc}", source=str(p)) from None
 
 
+def builtin_scenarios() -> dict[str, Path]:
+    """The scenarios shipped with the package (``starsplus/scenarios/*.toml``), by name.
+
+    Returns
+    -------
+    dict of str to Path
+        E.g. ``default`` (the synthetic city) and ``manhattan_sunday`` (the real Manhattan day).
+    """
+    from importlib.resources import files
+
+    folder = files("starsplus").joinpath("scenarios")
+    return {Path(str(p)).stem: Path(str(p)) for p in sorted(folder.iterdir(), key=str) if str(p).endswith(".toml")}
+
+
+def scenario_file(ref: str | Path, base: Path | None = None) -> Path:
+    """The TOML file a scenario reference names: a file, else a built-in scenario by name.
+
+    Parameters
+    ----------
+    ref : str or Path
+        A TOML path (may start with ``{data}``; relative ones are taken from ``base``) or the name of
+        a built-in scenario (:func:`builtin_scenarios`). An existing file wins over a built-in name.
+    base : Path, optional
+        The folder relative paths are taken from (default: the current folder).
+
+    Returns
+    -------
+    Path
+        The file; it may not exist (reading it then names it in the error).
+    """
+    path = resolve_path(ref, base=base)
+    if path.is_file():
+        return path
+    return builtin_scenarios().get(str(ref), path)
+
+
+def read_scenario(path: str | Path | None) -> tuple[dict[str, Any], Path, str]:
+    """Read a scenario's TOML mapping, unvalidated.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        A TOML path, the name of a built-in scenario, or None for the embedded default scenario.
+
+    Returns
+    -------
+    tuple of (dict, Path, str)
+        The mapping, the folder its relative paths are taken from (the current folder for the
+        default scenario), and how error messages name it.
+    """
+    if path is None:
+        text = builtin_scenarios()["default"].read_text()
+        return tomllib.loads(text), Path.cwd(), "default scenario"
+    p = scenario_file(path)
+    if not p.is_file() and p.suffix != ".toml" and len(p.parts) == 1:
+        names = ", ".join(builtin_scenarios())
+        raise StarsError(f"config file not found (nor a built-in scenario: {names})", source=str(p))
+    return read_toml(p), p.resolve().parent, str(path)
+
+
 def load_config(path: str | Path | None, overrides: list[str] | None = None) -> tuple[ScenarioConfig, Path]:
     """Read, override and validate a scenario. Returns the config and the folder paths are relative to.
 
+    ``path`` is a TOML file or the name of a built-in scenario (:func:`builtin_scenarios`);
     ``path=None`` loads the embedded default scenario (the synthetic city).
     """
-    if path is None:
-        from importlib.resources import files
-
-        text = files("starsplus").joinpath("scenarios/default.toml").read_text()
-        data, base, source = tomllib.loads(text), Path.cwd(), "default scenario"
-    else:
-        data, base, source = read_toml(path), Path(path).resolve().parent, str(path)
+    data, base, source = read_scenario(path)
     for ov in overrides or []:
         apply_override(data, ov)
     return parse_config(data, source), base

@@ -3,9 +3,9 @@
 A grid file names a base scenario and the axes to vary (dotted config keys, lists of values)::
 
     name = "rebalancing"
-    base = "../../../examples/manhattan_sunday.toml"   # relative to this file, or {data}/...
+    base = "manhattan_sunday"      # a built-in scenario, or a TOML path (relative to this file, or {data}/...)
     columns = ["service_rate_pct", "vmt_mi"]
-    paper = "rebalancing"                               # which paper table to put beside ours
+    paper = "rebalancing"          # which paper table to put beside ours
     [axes]
     "constraints.max_walk_m" = [0, 400]
     "rebalance.strategy" = ["none", "stars", "stars+"]
@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from starsplus.analysis.figures import plot_experiment
-from starsplus.config import load_config, read_toml
+from starsplus.config import load_config, read_toml, scenario_file
 from starsplus.datadir import data_dir, resolve_path
 from starsplus.errors import StarsError
 
@@ -49,6 +49,8 @@ DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
 
 @dataclass
 class Cell:
+    """One cell of an experiment grid: a folder name, its ``--set`` overrides and its axis values."""
+
     key: str  #: folder name, e.g. "max_walk_m=400__strategy=stars+"
     overrides: list[str]
     values: dict[str, Any]
@@ -101,7 +103,7 @@ def cells_of(grid: dict) -> list[Cell]:
 def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     """One cell: run it, then audit it (a cell that fails its audit fails the experiment)."""
     from starsplus.audit.runner import audit_run
-    from starsplus.sim.pipeline import run_scenario
+    from starsplus.rundir.write import run_scenario
 
     cfg, folder = load_config(base, overrides)
     metrics, out = run_scenario(cfg, folder, Path(out_dir) / "partial")
@@ -121,7 +123,7 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     (data, cache folder and the output folder).
     """
     grid, folder = load_grid(name_or_path)
-    base = str(resolve_path(grid["base"], base=folder))
+    base = str(scenario_file(grid["base"], base=folder))
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = cells_of(grid)
@@ -173,7 +175,7 @@ def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
     """The paper's value for a cell, when the grid maps onto one of its tables."""
     service = "RPMP" if float(values.get("constraints.max_walk_m", 0)) > 0 else "RP"
     if grid.get("paper") == "rebalancing":
-        names = {"none": "None", "stars": "STaRS", "stars+": "STaRS+"}
+        names: dict[Any, str] = {"none": "None", "stars": "STaRS", "stars+": "STaRS+"}  # keyed by a grid value
         row = paper.get("rebalancing_manhattan", {}).get(service, {}).get(names.get(values.get("rebalance.strategy")))
         cols = paper.get("rebalancing_manhattan", {}).get("columns", [])
     elif grid.get("paper") == "strategies":
@@ -229,24 +231,34 @@ def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Pat
 
 
 def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
-    d = data_dir()
-    tables = d.parent / "paper" / "tables.json" if d else None  # the paper's tables sit beside the data
-    paper = json.loads(tables.read_text()) if tables and tables.exists() else {}
+    """The experiment's Markdown table, one row per cell.
+
+    The grid's ``columns`` (each with the paper's value beside it when the grid names a paper
+    table), then a note on the demand of the first cell.
+
+    Parameters
+    ----------
+    grid
+        The grid (as read by :func:`load_grid`).
+    cells
+        Its cells (:func:`cells_of`), all finished.
+    out
+        The experiment's output folder (holding ``cells/<key>/``).
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     columns = grid.get("columns", DEFAULT_COLUMNS)
     keys = list(grid["axes"])
     head = [k.split(".")[-1] for k in keys]
     for c in columns:
         head += [c] + ([f"{c} (paper)"] if grid.get("paper") else [])
     lines = [f"# {grid['name']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for cell in cells:
-        m = cell_values(out / "cells" / cell.key)
-        row = [str(cell.values[k]) for k in keys]
-        for c in columns:
-            v = m.get(c)
-            row.append("-" if v is None else f"{v:,.2f}")
-            if grid.get("paper"):
-                pv = _paper_value(grid, cell.values, c, paper)
-                row.append("-" if pv is None else f"{pv:,.2f}")
+    for values in table_rows(grid, cells, out):
+        row = [str(values[k]) for k in keys]
+        row += ["-" if values[c] is None else f"{values[c]:,.2f}" for c in values if c not in keys and c != "cell"]
         lines.append("| " + " | ".join(row) + " |")
     run0 = json.loads((out / "cells" / cells[0].key / "run.json").read_text())
     cleaning = run0["demand"]["cleaning"]
@@ -258,3 +270,59 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
     lines += ["", f"Demand (first cell): {demand}.",
               f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
     return "\n".join(lines) + "\n"
+
+
+def table_rows(grid: dict, cells: list[Cell], out: Path) -> list[dict[str, Any]]:
+    """The values of the experiment's table, one mapping per cell, in the table's order.
+
+    Parameters
+    ----------
+    grid
+        The grid (as read by :func:`load_grid`).
+    cells
+        Its cells (:func:`cells_of`), all finished.
+    out
+        The experiment's output folder (holding ``cells/<key>/``).
+
+    Returns
+    -------
+    list of dict
+        ``cell`` (the cell's folder name), each axis by its dotted key, then each of the grid's
+        ``columns`` followed, when the grid names a paper table, by ``"<column> (paper)"``; None
+        where a value is missing.
+    """
+    d = data_dir()
+    tables = d.parent / "paper" / "tables.json" if d else None  # the paper's tables sit beside the data
+    paper = json.loads(tables.read_text()) if tables and tables.exists() else {}
+    columns = grid.get("columns", DEFAULT_COLUMNS)
+    rows = []
+    for cell in cells:
+        m = cell_values(out / "cells" / cell.key)
+        row: dict[str, Any] = {"cell": cell.key, **{k: cell.values[k] for k in grid["axes"]}}
+        for c in columns:
+            row[c] = m.get(c)
+            if grid.get("paper"):
+                row[f"{c} (paper)"] = _paper_value(grid, cell.values, c, paper)
+        rows.append(row)
+    return rows
+
+
+def experiment_table(name_or_path: str, out: str | os.PathLike) -> pd.DataFrame:
+    """The table of a finished experiment as a DataFrame (the values of its Markdown table).
+
+    Parameters
+    ----------
+    name_or_path
+        A built-in grid's name or a grid TOML path (as for :func:`run_experiment`).
+    out
+        The experiment's output folder.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per cell, indexed by the cell's folder name (``cell``): the axes (columns named by
+        their dotted config keys), the grid's metric columns and the paper's values
+        (``"<column> (paper)"``) where the grid names a paper table; NaN or None where missing.
+    """
+    grid, _ = load_grid(name_or_path)
+    return pd.DataFrame(table_rows(grid, cells_of(grid), Path(out))).set_index("cell")

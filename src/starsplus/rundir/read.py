@@ -52,34 +52,42 @@ class RunDir:
 
     @cached_property
     def run(self) -> dict:
+        """``run.json``: the resolved config, demand and cleaning summary, timings (read once)."""
         return read_json(self.path, "run.json")
 
     @cached_property
     def metrics(self) -> dict:
+        """``metrics.json``: the paper's metrics of the run."""
         return read_json(self.path, "metrics.json")
 
     @cached_property
     def requests(self) -> pd.DataFrame:
+        """``requests.parquet``: one row per request (times in seconds, walks in metres)."""
         return read_table(self.path, "requests.parquet", REQUEST_COLUMNS)
 
     @cached_property
     def stops(self) -> pd.DataFrame:
+        """``stops.parquet``: the vehicles' stop log, one row per stop (times in seconds)."""
         return read_table(self.path, "stops.parquet", STOP_COLUMNS + ("hold_s",))
 
     @cached_property
     def vehicles(self) -> pd.DataFrame:
+        """``vehicles.parquet``: one row per vehicle (distances in metres, ``hold_s`` in seconds)."""
         return read_table(self.path, "vehicles.parquet", VEHICLE_COLUMNS)
 
     @cached_property
     def nodes(self) -> pd.DataFrame:
+        """``nodes.parquet``: ``node_id``, ``lat``, ``lon`` of every network node."""
         return read_table(self.path, "nodes.parquet", ("node_id", "lat", "lon"))
 
     @cached_property
     def edges(self) -> pd.DataFrame:
+        """``edges.parquet``: ``source``, ``target``, ``length_m``, ``travel_time_s`` of every edge."""
         return read_table(self.path, "edges.parquet", EDGE_COLUMNS)
 
     @property
     def config(self) -> dict:
+        """The resolved scenario config the run used (``run.json``'s ``config``; empty if absent)."""
         return self.run.get("config", {})
 
     @property

@@ -8,18 +8,23 @@ deterministic: the same run gives byte-identical files (timings live only in ``r
 
 from __future__ import annotations
 
-import hashlib
 import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from numba import njit
 
+from starsplus._jitcache import njit
+from starsplus.config import ScenarioConfig
+from starsplus.datadir import resolve_path
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
-from starsplus.model.layouts import C_LOG_ROWS, DELIVERED
+from starsplus.model.layouts import C_LOG_ROWS, RequestStatus
 from starsplus.oracle.query import path_length
 from starsplus.rundir.metrics import compute_metrics
+from starsplus.sim.pipeline import ScenarioRun, simulate_scenario
 from starsplus.sim.simulate import Simulation
 from starsplus.types import REJECT_REASON_NAMES, STOP_KIND_NAMES, Network, Requests
 
@@ -52,18 +57,16 @@ def leg_lengths(next_hop_to, indptr, indices, length_m, veh, node, kind, pas, ar
     return out
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def request_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFrame:
+    """The rows of ``requests.parquet``: one per request, in input order.
+
+    Node columns hold the network's node ids; times are seconds, walks metres; a rejected request
+    has its ``reject_reason`` and no vehicle, pickup or dropoff. ``wait_s``, ``extra_s`` and
+    ``total_delay_s`` are derived from the times (NaN when rejected).
+    """
     rq = sim.rq
     ids = net.node_ids
-    served = rq.status == DELIVERED
+    served = rq.status == RequestStatus.DELIVERED
     reason = np.array([REJECT_REASON_NAMES.get(int(x)) for x in range(max(REJECT_REASON_NAMES) + 1)], dtype=object)
     df = pd.DataFrame({
         "request_id": requests.request_id.astype(np.int64),
@@ -90,7 +93,17 @@ def request_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataF
     return df
 
 
-def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFrame:
+def stop_table(sim: Simulation, net: Network, requests: Requests) -> tuple[pd.DataFrame, np.ndarray]:
+    """The rows of ``stops.parquet`` (the stop log, per vehicle in driving order, ``seq`` from 0).
+
+    Returns
+    -------
+    stops : pandas.DataFrame
+        One row per logged stop: node id, arrival and departure times and ``hold_s`` (seconds), kind,
+        request id (NA for none) and passengers (+boarding, -alighting).
+    order : numpy.ndarray
+        The permutation of the log rows that gives this order (for :func:`vehicle_table`).
+    """
     f = sim.fleet
     n = int(f.counters[C_LOG_ROWS])
     order = np.argsort(f.log_veh[:n], kind="stable")  # rows of one vehicle are logged in driving order
@@ -118,12 +131,16 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFram
 
 
 def vehicle_table(sim: Simulation, net: Network, order: np.ndarray) -> pd.DataFrame:
+    """The rows of ``vehicles.parquet``: one per vehicle, distances in metres, ``hold_s`` in seconds.
+
+    ``order`` is the log-row order returned by :func:`stop_table`.
+    """
     f = sim.fleet
     n = int(f.counters[C_LOG_ROWS])
     sel = lambda a: a[:n][order]
     legs = leg_lengths(sim.next_hop_to, net.indptr, net.indices, net.length_m, sel(f.log_veh), sel(f.log_node),
                        sel(f.log_kind), sel(f.log_pass), sel(f.log_arr), sel(f.log_dep), f.cap.shape[0])
-    served = np.bincount(sim.rq.vehicle[sim.rq.status == DELIVERED], minlength=f.cap.shape[0])
+    served = np.bincount(sim.rq.vehicle[sim.rq.status == RequestStatus.DELIVERED], minlength=f.cap.shape[0])
     return pd.DataFrame({
         "vehicle_id": np.arange(f.cap.shape[0], dtype=np.int32),
         "capacity": f.cap.astype(np.int32),
@@ -142,23 +159,108 @@ def _write(df: pd.DataFrame, path: Path) -> None:
     df.to_parquet(path, index=False, compression="zstd")
 
 
-def write_run(out_dir: str | Path, sim: Simulation, net: Network, requests: Requests, run_info: dict) -> dict:
-    """Write the run directory; returns the metrics."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+@dataclass
+class RunTables:
+    """The contents of a run directory, in memory: its tables, metrics and run information.
+
+    Attributes
+    ----------
+    requests, stops, vehicles, nodes, edges : pandas.DataFrame
+        The tables of ``requests.parquet`` ... ``edges.parquet`` (columns in :mod:`starsplus.rundir.schema`).
+    batches : pandas.DataFrame or None
+        Per-batch records of the dispatchers that keep them (the ILP), else None.
+    metrics : dict
+        What ``metrics.json`` holds (:func:`starsplus.rundir.metrics.compute_metrics`).
+    run_info : dict
+        What ``run.json`` holds, as JSON values (``timings_s`` in seconds).
+    """
+
+    requests: pd.DataFrame
+    stops: pd.DataFrame
+    vehicles: pd.DataFrame
+    nodes: pd.DataFrame
+    edges: pd.DataFrame
+    batches: pd.DataFrame | None
+    metrics: dict
+    run_info: dict
+
+
+def run_json_text(run_info: dict) -> str:
+    """The text of ``run.json`` (sorted keys; values JSON cannot hold are written as text)."""
+    return json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n"
+
+
+def run_tables(run: ScenarioRun) -> RunTables:
+    """The tables and metrics of a simulated scenario (nothing is written).
+
+    ``run_info`` is taken as JSON gives it back (what :class:`~starsplus.rundir.read.RunDir` reads),
+    with ``timings_s`` ``output`` (making the tables) and ``total`` (since the run began) added.
+    """
+    t_start = time.perf_counter()
+    sim, net, requests, run_info = run.sim, run.network, run.requests, run.run_info
     req_df = request_table(sim, net, requests)
     stops_df, order = stop_table(sim, net, requests)
     veh_df = vehicle_table(sim, net, order)
-    _write(req_df, out / "requests.parquet")
-    if sim.batch_log:  # per-batch ILP records; they carry timings, so (like run.json) they vary run to run
-        _write(pd.DataFrame(sim.batch_log), out / "batches.parquet")
-    _write(stops_df, out / "stops.parquet")
-    _write(veh_df, out / "vehicles.parquet")
-    _write(pd.DataFrame({"node_id": net.node_ids, "lat": net.lat, "lon": net.lon}), out / "nodes.parquet")
-    _write(pd.DataFrame({"source": net.node_ids[net.edge_sources], "target": net.node_ids[net.indices],
-                         "length_m": net.length_m, "travel_time_s": net.travel_time_s}), out / "edges.parquet")
+    batches = pd.DataFrame(sim.batch_log) if sim.batch_log else None
+    nodes = pd.DataFrame({"node_id": net.node_ids, "lat": net.lat, "lon": net.lon})
+    edges = pd.DataFrame({"source": net.node_ids[net.edge_sources], "target": net.node_ids[net.indices],
+                          "length_m": net.length_m, "travel_time_s": net.travel_time_s})
     metrics = compute_metrics(req_df, veh_df, stops_df, run_info["horizon_s"],
                               speed_mps=run_info["resolved"]["speed_mph"] * 1609.344 / 3600.0)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    (out / "run.json").write_text(json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n")
-    return metrics
+    info = json.loads(run_json_text(run_info))
+    t_end = time.perf_counter()
+    info["timings_s"].update({"output": t_end - t_start, "total": t_end - run.t0})
+    return RunTables(req_df, stops_df, veh_df, nodes, edges, batches, metrics, info)
+
+
+def write_tables(out_dir: str | Path, tables: RunTables) -> Path:
+    """Write a run directory; returns its path.
+
+    The same tables give byte-identical files. ``run.json``'s ``timings_s`` ``output`` and ``total``
+    also count the time spent writing (seconds); ``tables.run_info`` itself is left as it is.
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _write(tables.requests, out / "requests.parquet")
+    if tables.batches is not None:  # per-batch ILP records; they carry timings, so (like run.json) they vary
+        _write(tables.batches, out / "batches.parquet")
+    _write(tables.stops, out / "stops.parquet")
+    _write(tables.vehicles, out / "vehicles.parquet")
+    _write(tables.nodes, out / "nodes.parquet")
+    _write(tables.edges, out / "edges.parquet")
+    (out / "metrics.json").write_text(json.dumps(tables.metrics, indent=2, sort_keys=True) + "\n")
+    info = dict(tables.run_info)
+    timings = dict(info.get("timings_s", {}))
+    spent = time.perf_counter() - t_start
+    for key in ("output", "total"):
+        timings[key] = timings.get(key, 0.0) + spent
+    info["timings_s"] = timings
+    (out / "run.json").write_text(run_json_text(info))  # the only file that carries timings
+    return out
+
+
+def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = None,
+                 progress: Callable[[int, int, float], None] | None = None,
+                 log: Callable[[str], None] | None = None) -> tuple[dict, Path]:
+    """Simulate a scenario and write its run directory.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The validated scenario.
+    base : Path
+        The folder relative paths of the scenario are taken from.
+    out_dir : str or Path, optional
+        The run directory (default: the config's ``output.dir``, relative to the current folder).
+    progress, log : callable, optional
+        As for :func:`starsplus.sim.pipeline.simulate_scenario`.
+
+    Returns
+    -------
+    tuple of (dict, Path)
+        The metrics and the run directory.
+    """
+    out = Path(out_dir) if out_dir is not None else resolve_path(cfg.output.dir, base=Path.cwd())
+    tables = run_tables(simulate_scenario(cfg, base, progress, log))
+    return tables.metrics, write_tables(out, tables)

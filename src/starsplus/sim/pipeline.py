@@ -1,12 +1,19 @@
-"""One run, end to end: config -> network -> oracle -> demand -> simulate -> run directory."""
+"""One run, in memory: config -> network -> oracle -> demand -> simulate.
+
+:func:`simulate_scenario` returns the final state and what ``run.json`` holds; making the tables
+and writing the run directory is :mod:`starsplus.rundir.write`'s job (the sim layer writes no files).
+"""
 
 from __future__ import annotations
 
+import hashlib
 import math
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -18,16 +25,18 @@ from starsplus.inputs.demand import load_demand
 from starsplus.inputs.network import load_network
 from starsplus.inputs.scaling import scale_demand
 from starsplus.inputs.synthetic import gravity_demand, manhattan_grid
-from starsplus.model.layouts import P_VMAX, STAT_NAMES
+from starsplus.model.layouts import P_VMAX, STAT_NAMES, named
+from starsplus.oracle.cover.store import CoverOracle
 from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
 from starsplus.oracle.walking import meeting_points
-from starsplus.rundir.write import file_sha256, write_run
-from starsplus.sim.simulate import check_fleet_fits, simulate
+from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
 from starsplus.types import Network, Requests
 
 
 def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
+    if value is None:  # not reached: the config's validators require every path that is read
+        raise StarsError(f"{key} is not set", source=key)
     p = resolve_path(value, base=base, data=cfg.data_dir)
     if not p.exists():
         raise StarsError(f"file or folder not found: {p}", source=key)
@@ -62,6 +71,18 @@ def zones_of(cfg: ScenarioConfig, base: Path) -> Path | None:
     return _path(nc.cache_zones, base, cfg, "network.cache_zones")
 
 
+def oracle_of(cfg: ScenarioConfig, base: Path, net: Network,
+              progress: Callable[[int, int], None] | None = None) -> MatrixOracle | CoverOracle:
+    """The scenario's distance oracle on ``net`` (its ``[network]`` oracle keys), from the disk cache when there.
+
+    ``progress(done, total)`` is called as cover-cache partitions are built.
+    """
+    nc = cfg.network
+    return make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
+                       partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
+                       direction=nc.cache_direction, zones=zones_of(cfg, base), progress=progress)
+
+
 def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
     """The network and the requests of a scenario, with the input files used."""
     files: list[Path] = []
@@ -75,6 +96,7 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     files.append(p)
     window = {"start": dc.start, "end": dc.end}
     snap = {"max_snap_m": dc.max_snap_m}
+    opts: dict[str, Any]  # the loader's options (see load_demand)
     if dc.format == "tlc":
         opts = dict(window, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
                     max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
@@ -103,6 +125,15 @@ def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
     return max(3600.0, math.ceil((last + 1e-9) / 3600.0) * 3600.0)
 
 
+def file_sha256(path: str | Path) -> str:
+    """The sha256 of a file's bytes (hex), read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def _hashes(files: list[Path]) -> dict[str, str]:
     out = {}
     for p in files:
@@ -112,13 +143,56 @@ def _hashes(files: list[Path]) -> dict[str, str]:
     return out
 
 
-def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = None,
-                 progress: Callable[[int, int, float], None] | None = None,
-                 log: Callable[[str], None] | None = None) -> tuple[dict, Path]:
-    """Run a scenario and write its run directory; returns (metrics, run directory)."""
+@dataclass
+class ScenarioRun:
+    """A simulated scenario, before anything is written.
+
+    Attributes
+    ----------
+    config : ScenarioConfig
+        The validated scenario.
+    network : Network
+        The network simulated on (after cleaning and clipping).
+    requests : Requests
+        The requests simulated (after cleaning, windowing and scaling).
+    sim : Simulation
+        The final state of the simulation (fleet, request states, stop log, counters).
+    run_info : dict
+        What ``run.json`` holds; ``timings_s`` has the load, oracle and simulation times (s).
+    t0 : float
+        ``time.perf_counter()`` when the run began (for the total time).
+    """
+
+    config: ScenarioConfig
+    network: Network
+    requests: Requests
+    sim: Simulation
+    run_info: dict
+    t0: float
+
+
+def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, int, float], None] | None = None,
+                      log: Callable[[str], None] | None = None) -> ScenarioRun:
+    """Load a scenario's inputs, build its oracle and simulate it, in memory.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The validated scenario.
+    base : Path
+        The folder relative paths of the scenario are taken from.
+    progress : callable, optional
+        Called as ``progress(requests_done, requests_total, sim_time_s)`` during the simulation.
+    log : callable, optional
+        Called with one line of text per step (network, demand, oracle, meeting points).
+
+    Returns
+    -------
+    ScenarioRun
+        The inputs, the final state and the run information (``run.json``).
+    """
     say = log or (lambda _msg: None)
     t0 = time.perf_counter()
-    out = Path(out_dir) if out_dir is not None else resolve_path(cfg.output.dir, base=Path.cwd())
     net, req, files = load_inputs(cfg, base)
     t_load = time.perf_counter()
     say(f"network {net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges "
@@ -128,10 +202,7 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
         raise StarsError("no requests to simulate", source="demand")
     check_fleet_fits(cfg, net)  # before the oracle is built
     nc = cfg.network
-    oracle = make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
-                         partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
-                         direction=nc.cache_direction,
-                         zones=zones_of(cfg, base))
+    oracle = oracle_of(cfg, base, net)
     t_oracle = time.perf_counter()
     kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"
     say(f"oracle: {kind}, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
@@ -141,7 +212,6 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
         say(f"meeting points: within {cfg.constraints.max_walk_m:g} m, {mp.mean_size:.1f} per node on average "
             + ("(from cache)" if mp.cache_hit else f"(computed in {mp.build_s:.2f} s)"))
     sim = simulate(cfg, net, oracle, req, progress, mp)
-    t_sim = time.perf_counter()
     run_info = {
         "starsplus_version": __version__,
         "python": platform.python_version(),
@@ -158,17 +228,10 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
         "network": {"name": net.name, "nodes": net.n_nodes, "edges": net.n_edges,
                     "dropped_nodes": net.dropped_nodes, "oracle_key": oracle.key, "info": net.info},
         "demand": {"requests": len(req), "cleaning": req.cleaning},
-        "dispatch_stats": {k: int(v) for k, v in zip(STAT_NAMES, sim.stats)},
+        "dispatch_stats": named(STAT_NAMES, sim.stats),
         "rebalancing_trips": sim.rebalanced,
         "meeting_points": {"max_walk_m": cfg.constraints.max_walk_m, "mean_per_node": mp.mean_size,
                            "search": cfg.dispatch.meeting_points},
         "timings_s": {"load": t_load - t0, "oracle": t_oracle - t_load, **sim.timings},
     }
-    metrics = write_run(out, sim, net, req, run_info)
-    t_end = time.perf_counter()
-    run_info["timings_s"].update({"output": t_end - t_sim, "total": t_end - t0})
-    # run.json is written again with the output time; it is the only file that carries timings
-    import json
-
-    (out / "run.json").write_text(json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n")
-    return metrics, out
+    return ScenarioRun(cfg, net, req, sim, run_info, t0)
