@@ -9,7 +9,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-.PHONY: install browser demo test manhattan bench
+.PHONY: install browser demo test docs manhattan bench
 install: $(STAMP)
 
 demo: $(STAMP)  ## the embedded default scenario (synthetic city), run directory in runs/default
@@ -24,11 +24,15 @@ browser:  ## Debian's Chromium for the browser tests of the report and animation
 	    echo "could not install chromium: the browser tests will skip"; \
 	  else echo "chromium not found (as root: apt-get install chromium): the browser tests will skip"; fi; }
 
-test: $(STAMP) browser  ## the whole test suite (real-data tests skip when ../shared/data is absent)
+test: $(STAMP) browser  ## the type checker on src/, then the whole test suite (real-data tests skip when ../shared/data is absent)
+	$(PY) -m mypy src
 	$(PY) -m pytest -q -ra
 
+docs: $(STAMP)  ## the API reference (HTML from the docstrings, pdoc) in docs/api/; fails on any pdoc warning
+	$(PY) docs/build_api.py docs/api
+
 manhattan: $(STAMP)  ## the real Manhattan Sunday, then its audit
-	$(VENV)/bin/starsplus run examples/manhattan_sunday.toml --out runs/manhattan-sunday
+	$(VENV)/bin/starsplus run manhattan_sunday --out runs/manhattan-sunday
 	$(VENV)/bin/starsplus audit runs/manhattan-sunday
 
 bench: $(STAMP)  ## the end-to-end benchmark of docs/benchmarks.md

@@ -55,7 +55,7 @@ class RejectReason(IntEnum):
     NOT_MATCHED = 4  #: batch dispatch: feasible, but lost the batch assignment
 
 
-REJECT_REASON_NAMES = {
+REJECT_REASON_NAMES: dict[int, str | None] = {  # keyed by the codes (a RejectReason is its int)
     RejectReason.NONE: None,
     RejectReason.NO_VEHICLE_IN_RANGE: "no_vehicle_in_range",
     RejectReason.NO_FEASIBLE_INSERTION: "no_feasible_insertion",
@@ -96,10 +96,12 @@ class Network:
 
     @property
     def n_nodes(self) -> int:
+        """Number of nodes."""
         return int(self.lat.shape[0])
 
     @property
     def n_edges(self) -> int:
+        """Number of directed edges."""
         return int(self.indices.shape[0])
 
     @property

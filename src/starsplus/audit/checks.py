@@ -36,6 +36,9 @@ from starsplus.audit.report import (
     Check,
 )
 
+# The messages that bind a loop variable as a default argument (``lambda i, name=name: ...``) carry
+# ``# type: ignore[misc]``: mypy cannot infer a lambda with extra defaults as Callable[[int], str].
+
 
 class _Audit(_RunArrays):
     """The arrays of one run directory and the checks on them."""
@@ -78,20 +81,20 @@ class _Audit(_RunArrays):
         c.flag(~self.pas_ok | (self.pas < 1), lambda i: f"{self._r(i)}: passengers {self.pas[i]} is not >= 1")
         c.flag(~np.isfinite(self.rtime), lambda i: f"{self._r(i)}: request_time missing")
         for name, ids, idx in (("origin_node", self.o_id, self.o), ("destination_node", self.d_id, self.d)):
-            c.flag(idx < 0, lambda i, name=name, ids=ids: f"{self._r(i)}: {name} {ids[i]} is not a network node")
+            c.flag(idx < 0, lambda i, name=name, ids=ids: f"{self._r(i)}: {name} {ids[i]} is not a network node")  # type: ignore[misc]
         fields = {"vehicle_id": self.rveh_ok, "pickup_node": self.p_ok, "dropoff_node": self.q_ok,
                   "pickup_time": np.isfinite(self.ptime), "dropoff_time": np.isfinite(self.dtime),
                   "walk_pickup_m": np.isfinite(self.walk_p), "walk_dropoff_m": np.isfinite(self.walk_d),
                   "wait_s": np.isfinite(self.wait_col), "extra_s": np.isfinite(self.extra_col),
                   "total_delay_s": np.isfinite(self.total_col)}
         for name, present in fields.items():
-            c.flag(self.served & ~present, lambda i, name=name: f"{self._r(i)}: served but {name} is missing")
-            c.flag(rejected & present, lambda i, name=name: f"{self._r(i)}: rejected but has a {name}")
+            c.flag(self.served & ~present, lambda i, name=name: f"{self._r(i)}: served but {name} is missing")  # type: ignore[misc]
+            c.flag(rejected & present, lambda i, name=name: f"{self._r(i)}: rejected but has a {name}")  # type: ignore[misc]
         c.flag(self.served & np.isnan(self.direct), lambda i: f"{self._r(i)}: direct_time_s missing")
         for name, ok, idx, ids in (("pickup_node", self.p_ok, self.p, self.p_id),
                                    ("dropoff_node", self.q_ok, self.q, self.q_id)):
             c.flag(self.served & ok & (idx < 0),
-                   lambda i, name=name, ids=ids: f"{self._r(i)}: {name} {ids[i]} is not a network node")
+                   lambda i, name=name, ids=ids: f"{self._r(i)}: {name} {ids[i]} is not a network node")  # type: ignore[misc]
         unknown = self.served & self.rveh_ok & (self.vindex.get_indexer(self.rveh) < 0)
         c.flag(unknown, lambda i: f"{self._r(i)}: vehicle_id {self.rveh[i]} is not in vehicles.parquet")
         c.flag(~self.vid_ok, lambda i: f"vehicles.parquet row {i}: vehicle_id missing")
@@ -152,9 +155,9 @@ class _Audit(_RunArrays):
         s = self.served
         with np.errstate(invalid="ignore"):
             for name, w in (("walk_pickup_m", self.walk_p), ("walk_dropoff_m", self.walk_d)):
-                c.flag(s & (w < 0), lambda i, name=name, w=w: f"{self._r(i)}: {name} {_g(w[i])} is negative")
+                c.flag(s & (w < 0), lambda i, name=name, w=w: f"{self._r(i)}: {name} {_g(w[i])} is negative")  # type: ignore[misc]
                 c.flag(s & (w > max_walk + 1e-6),
-                       lambda i, name=name, w=w: f"{self._r(i)}: {name} {_g(w[i])} m > max_walk_m {_g(max_walk)}")
+                       lambda i, name=name, w=w: f"{self._r(i)}: {name} {_g(w[i])} m > max_walk_m {_g(max_walk)}")  # type: ignore[misc]
             if max_walk == 0:
                 c.flag(s & self.p_ok & (self.p_id != self.o_id),
                        lambda i: f"{self._r(i)}: pickup_node {self.p_id[i]} is not its origin {self.o_id[i]} "
@@ -173,7 +176,7 @@ class _Audit(_RunArrays):
                     full[rows] = dist
                     bad = np.zeros(self.n_req, bool)
                     bad[rows] = ~_close(w[rows], dist, TIME_ABS, TIME_REL)
-                    c.flag(bad, lambda i, name=name, w=w, full=full: (
+                    c.flag(bad, lambda i, name=name, w=w, full=full: (  # type: ignore[misc]
                         f"{self._r(i)}: {name} {_g(w[i])} m but the shortest walk is "
                         + (_g(full[i]) if np.isfinite(full[i]) else f"> {_g(w[i])}") + " m"))
             # the vehicle leaves the pickup only once the rider can be there
@@ -202,7 +205,7 @@ class _Audit(_RunArrays):
                lambda k: f"{self._s(k)}: {kind[k]} row for request {self.s_req[k]}, which is not served")
         s = self.served
         for name, counts in (("pickup", self.p_count), ("dropoff", self.q_count)):
-            c.flag(s & (counts != 1), lambda i, name=name, counts=counts: (
+            c.flag(s & (counts != 1), lambda i, name=name, counts=counts: (  # type: ignore[misc]
                 f"{self._r(i)}: served but has {counts[i]} {name} rows in stops.parquet"))
         pr, qr = self.p_row, self.q_row
         both = np.flatnonzero(s & (pr >= 0) & (qr >= 0))
@@ -342,7 +345,7 @@ class _Audit(_RunArrays):
                      "passenger_distance_m"):
             got, want = self.vcols[name], sums[name]
             bad = ok_veh & self.vid_ok & ~(np.abs(got - want) <= np.maximum(DIST_ABS, DIST_REL * np.abs(want)))
-            c.flag(bad, lambda i, name=name, got=got, want=want: (
+            c.flag(bad, lambda i, name=name, got=got, want=want: (  # type: ignore[misc]
                 f"vehicle {self.vid[i]}: {name} {got[i]:,.1f} but its route measures {want[i]:,.1f} "
                 "(shortest-time paths)"))
         hold_rows = (self.s_kind == "pickup") & known & np.isfinite(self.s_dep)

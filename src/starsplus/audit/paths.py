@@ -112,6 +112,8 @@ def _pair_query(graph: csr_matrix, n: int, src: np.ndarray, dst: np.ndarray, lim
         rows = pair_rank[pairs] - lo
         dist[pairs] = d[rows, dst[pairs]]
         if want_len:
+            # want_len: need_len was given, and lengths need the keys, the lengths and the tree
+            assert need_len is not None and keys is not None and length is not None and pred is not None
             sel = pairs[need_len[pairs] & np.isfinite(dist[pairs])]
             plen[sel] = _path_lengths(pred, pair_rank[sel] - lo, src[sel], dst[sel], n, keys, length)
         del d, pred, res

@@ -29,6 +29,13 @@ STOP_KINDS = ("start", "pickup", "dropoff", "rebalance", "waypoint", "deactivate
 
 
 def read_table(run_dir: Path, name: str, columns: Iterable[str]) -> pd.DataFrame:
+    """The parquet table ``run_dir / name``, checked to hold ``columns``.
+
+    Raises
+    ------
+    StarsError
+        Naming the file when it is missing, unreadable, or lacks one of ``columns``.
+    """
     path = run_dir / name
     if not path.is_file():
         raise StarsError("file missing from the run directory", source=str(path))
@@ -43,6 +50,13 @@ def read_table(run_dir: Path, name: str, columns: Iterable[str]) -> pd.DataFrame
 
 
 def read_json(run_dir: Path, name: str) -> dict:
+    """The JSON object in ``run_dir / name``.
+
+    Raises
+    ------
+    StarsError
+        Naming the file when it is missing, not valid JSON, or not an object.
+    """
     path = run_dir / name
     if not path.is_file():
         raise StarsError("file missing from the run directory", source=str(path))

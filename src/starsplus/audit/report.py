@@ -35,13 +35,16 @@ class Check:
 
     @property
     def ok(self) -> bool:
+        """True when the check found no violation."""
         return not self.violations and not self.not_listed
 
     @property
     def n_violations(self) -> int:
+        """Violations found, listed or only counted."""
         return len(self.violations) + self.not_listed
 
     def add(self, message: str) -> None:
+        """Record one violation (always listed, unlike :meth:`flag`)."""
         self.violations.append(message)
 
     def flag(self, mask: np.ndarray, message: Callable[[int], str]) -> None:
@@ -62,10 +65,12 @@ class AuditReport:
 
     @property
     def ok(self) -> bool:
+        """True when every check passed."""
         return all(c.ok for c in self.checks)
 
     @property
     def n_violations(self) -> int:
+        """Violations over all checks."""
         return sum(c.n_violations for c in self.checks)
 
     def check(self, name: str) -> Check:

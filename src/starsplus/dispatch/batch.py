@@ -24,11 +24,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
+from starsplus._jitcache import njit
+from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import find_candidates
 from starsplus.dispatch.greedy import (
     R_CAPACITY,
@@ -45,7 +46,8 @@ from starsplus.dispatch.meeting import (
     mp_insertion,
     search_buffers,
 )
-from starsplus.model.fleet import K_ROAM
+from starsplus.dispatch.protocol import DispatcherBase, SimState
+from starsplus.model.fleet import K_ROAM, RequestState
 from starsplus.model.layouts import (
     P_C1,
     P_C2,
@@ -54,13 +56,12 @@ from starsplus.model.layouts import (
     P_VMAX,
     P_WALK,
     P_WALK_SPEED,
-    PENDING,
-    REJECTED,
     ST_EVALUATED,
     ST_INFEASIBLE,
     ST_NO_RANGE,
     ST_REQUESTS,
     ST_SERVED,
+    RequestStatus,
 )
 from starsplus.oracle.query import tt
 from starsplus.types import RejectReason
@@ -160,10 +161,10 @@ def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool) ->
     return np.sort(pair_of[rows, col_of_row[rows]])
 
 
-class BatchDispatcher:
+class BatchDispatcher(DispatcherBase):
     """USTaRS+ (``weighted=False``) and WSTaRS+ (``weighted=True``)."""
 
-    def __init__(self, cfg, weighted: bool) -> None:
+    def __init__(self, cfg: ScenarioConfig, weighted: bool) -> None:
         self.prune = bool(cfg.dispatch.pruning)
         self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
         self.weighted = weighted
@@ -173,7 +174,12 @@ class BatchDispatcher:
         self.carried = np.zeros(0, dtype=np.int64)  # requests waiting for the next batch
         self.iterations: list[float] = []
 
-    def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
+    def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
+        """One batch: this interval's requests ``lo .. hi-1`` and those carried over, decided together at
+        the end of the interval (``t_grid + interval_s``, seconds) by a one-to-one request-vehicle
+        matching (most matches; ``weighted``: then least cost). Unmatched requests are rejected, or kept
+        for the next batch when carry-over is on and they can still be picked up.
+        """
         t0 = time.perf_counter()
         reqs = np.concatenate([self.carried, np.arange(lo, hi, dtype=np.int64)])
         n_v = sim.fleet.cap.shape[0]
@@ -190,20 +196,20 @@ class BatchDispatcher:
         chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted)
         apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
-        sim.rq.status[unmatched] = REJECTED
+        sim.rq.status[unmatched] = RequestStatus.REJECTED
         sim.rq.reason[unmatched] = R_NOT_MATCHED
         if self.carry_over:
             self._carry(sim.rq, reqs, t_dec + self.dt)
         self.iterations.append(time.perf_counter() - t0)
 
-    def _carry(self, rq, reqs: np.ndarray, t_next: float) -> None:
+    def _carry(self, rq: RequestState, reqs: np.ndarray, t_next: float) -> None:
         """Keep this batch's rejected requests that can still be picked up after ``t_next``."""
-        left = reqs[rq.status[reqs] == REJECTED]
+        left = reqs[rq.status[reqs] == RequestStatus.REJECTED]
         keep = left[rq.latest_pickup[left] > t_next]
-        rq.status[keep] = PENDING  # their reason stays: it is the one reported if they never find a vehicle
+        rq.status[keep] = RequestStatus.PENDING  # their reason stays: it is the one reported if they never find a vehicle
         self.carried = keep
 
-    def close(self, sim) -> None:
+    def close(self, sim: SimState) -> None:
         """End of the day: requests still carried are rejected with the reason of their last try."""
-        sim.rq.status[self.carried] = REJECTED
+        sim.rq.status[self.carried] = RequestStatus.REJECTED
         self.carried = self.carried[:0]

@@ -15,14 +15,20 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
 from starsplus.model.fleet import K_ROAM, advance
 from starsplus.model.layouts import ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
 
 
 class Grid(NamedTuple):
+    """Vehicles bucketed by grid cell (built by :func:`build_grid` from :func:`grid_geometry`).
+
+    ``start`` (int64, ``nx * ny + 1``) is a CSR index over the cells into ``items`` (int32, the
+    vehicles sorted by cell); ``geom`` (float64, 5) is ``x0, y0, cell_m, nx, ny`` (metres, counts).
+    """
+
     start: np.ndarray  # int64 (nx*ny + 1,) CSR over cells
     items: np.ndarray  # int32 (V,) vehicles sorted by cell
     geom: np.ndarray  # float64 (5,): x0, y0, cell_m, nx, ny

@@ -10,8 +10,9 @@ deterministic. A request nobody can serve is rejected at once, with the reason.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
+from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import find_candidates
 from starsplus.dispatch.insertion import insert_pairs, timetable
 from starsplus.dispatch.meeting import (
@@ -22,6 +23,7 @@ from starsplus.dispatch.meeting import (
     mp_insertion,
     search_buffers,
 )
+from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import (
     K_DROPOFF,
     K_PICKUP,
@@ -72,6 +74,7 @@ def apply_insertion(f, rq, v, i, j, r, t_now):
 
 @njit(cache=True)
 def reject(rq, r, reason):
+    """Mark request ``r`` rejected with ``reason`` (one of the ``R_*`` codes)."""
     rq.status[r] = REJECTED
     rq.reason[r] = reason
 
@@ -151,16 +154,19 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             stats[ST_INFEASIBLE] += 1
 
 
-class GreedyDispatcher:
+class GreedyDispatcher(DispatcherBase):
     """The paper's STaRS+ (one request at a time, cheapest insertion)."""
 
     name = "stars+"
 
-    def __init__(self, cfg) -> None:
+    def __init__(self, cfg: ScenarioConfig) -> None:
         self.prune = bool(cfg.dispatch.pruning)
         self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
 
-    def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
+    def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
+        """Requests ``lo .. hi-1`` one at a time, in order, each given its cheapest feasible insertion
+        (or rejected) at its request time; ``t_grid`` (seconds) starts the interval.
+        """
         g, mp = sim.grid, sim.meeting_points
         greedy_window(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
                       sim.node_y, lo, hi, t_grid, sim.params, sim.stats, self.prune, sim.cand, mp.indptr, mp.nodes,

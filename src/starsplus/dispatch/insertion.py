@@ -30,8 +30,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
 from starsplus.oracle.query import tt
 
@@ -238,7 +238,8 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
                         # back on the original timetable: the rest is unchanged (and was feasible)
                         sdrive += lg + (drive_old - scratch[3, k])
                         shold += (dd - a) + (hold_old - scratch[4, k])
-                        sn = -1
+                        # numba kernel: int and np.int64 unify there; mypy sees two types
+                        sn = -1  # type: ignore[assignment]
                         break
                     kind = s_kind_all[v, k]
                     if kind == K_PICKUP and dd > s_latest_all[v, k]:

@@ -22,14 +22,15 @@ With ``D_w = 0`` the sets are ``{o}`` and ``{d}`` and this is exactly RP's inser
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
 from starsplus.dispatch.insertion import insert_pairs, timetable
 from starsplus.oracle.query import tt
 
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
-A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(8)
-N_ARGS = 8
+ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra", "c1", "c2", "t_start_lb")
+A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(len(ARG_NAMES))
+N_ARGS = len(ARG_NAMES)
 
 
 @njit(cache=True)
@@ -95,7 +96,8 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
                                     c2, board_time, direct, scratch)
     if q < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
-    kp, kd = np.int64(pairs[q, 5]), np.int64(pairs[q, 6])
+    # numba kernel: int and np.int64 unify there; mypy sees two types
+    kp, kd = np.int64(pairs[q, 5]), np.int64(pairs[q, 6])  # type: ignore[assignment]
     if not exhaustive and d1 - d0 > 1:
         # stage 2: the best pickup point fixed, the best dropoff point
         m_p = mp_nodes[kp]
@@ -110,7 +112,8 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
                                             s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p,
                                             max_extra, c1, c2, board_time, direct, scratch)
         if cost2 < cost:
-            cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])
+            # numba kernel: int and np.int64 unify there; mypy sees two types
+            cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])  # type: ignore[assignment]
     return cost, i, j, mp_nodes[kp], mp_nodes[kd], mp_dist[kp], mp_dist[kd]
 
 

@@ -140,7 +140,7 @@ def load_tlc(
         midnight = pd.Timestamp(mid_ns, unit="ns")
         t_rel[clean.keep] = (pick_ns[clean.keep] - mid_ns) / 1e9
     pax = np.ones(n, dtype=np.int32)
-    if passengers == "file":
+    if passengers == "file" and rows.passenger_count is not None:  # the column was checked above
         pax[clean.keep] = rows.passenger_count[clean.keep].astype(np.int32)
     return _finish(
         source=src,

@@ -37,6 +37,8 @@ is importable from here.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from starsplus.errors import StarsError
@@ -104,9 +106,10 @@ def load_wallar(path_dir: PathLike, *, day: str = "sun", hour: int = 8, name: st
         raise StarsError(f"hour must be an integer 0..23, not {hour!r}", source="hour")
     files = {}
     for stem in ("points", "edges") + ((day,) if kw.get("weights", "speed") == "network" else ()):
-        files[stem] = _find(d, stem)
-        if files[stem] is None:
+        found = _find(d, stem)
+        if found is None:
             raise StarsError(f"missing {stem}.csv.gz (or {stem}.csv)", source=str(d))
+        files[stem] = found
     pf, ef = files["points"], files["edges"]
     pts, ed = _read_csv(pf, header=None), _read_csv(ef, header=None)
     _need(pts, range(3), pf)
@@ -217,10 +220,11 @@ def load_network(path: PathLike, format: str = "auto", *, speed_mph: float = 17.
         raise StarsError(f"network format must be one of {FORMATS}, not {format!r}", source="format")
     _existing(path, "network path")
     fmt = detect_format(path) if format == "auto" else format
-    kw = {"speed_mph": speed_mph, "weights": weights}
     if fmt == "wallar":
-        return load_wallar(path, day=day, hour=hour, **kw)
-    return {"graphml": load_graphml, "dimacs": load_dimacs, "csv": load_csv_network}[fmt](path, **kw)
+        return load_wallar(path, day=day, hour=hour, speed_mph=speed_mph, weights=weights)
+    loaders: dict[str, Callable[..., Network]] = {"graphml": load_graphml, "dimacs": load_dimacs,
+                                                  "csv": load_csv_network}
+    return loaders[fmt](path, speed_mph=speed_mph, weights=weights)
 
 
 def edge_index(net: Network, u: int, v: int) -> int:

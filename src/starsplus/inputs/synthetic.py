@@ -203,7 +203,7 @@ def _time_profile(n: int, duration_s: float, peak_hour_s: float | None, rng: np.
         peaks = peaks if peak_hour_s is None else [float(peak_hour_s)]
         width = min(5400.0, duration_s / 4.0)
         grid = np.linspace(0.0, duration_s, 4097)
-        rate = 1.0 + sum(np.exp(-0.5 * ((grid - p) / width) ** 2) for p in peaks)
+        rate = np.asarray(1.0 + sum(np.exp(-0.5 * ((grid - p) / width) ** 2) for p in peaks))
         cum = np.concatenate([[0.0], np.cumsum((rate[1:] + rate[:-1]) / 2.0)])
         t = np.interp(rng.uniform(0.0, cum[-1], n), cum, grid)
     return np.sort(np.minimum(t, np.nextafter(duration_s, 0.0)))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import re
+from typing import TypeAlias
 
 import numpy as np
 import pandas as pd
@@ -21,7 +22,7 @@ from starsplus.inputs.cleaning import _Cleaning
 from starsplus.types import Requests
 
 #: A time-window bound: ISO date-time, clock time, seconds after the reference midnight, or None.
-TimeBound = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None
+TimeBound: TypeAlias = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None
 
 _CLOCK = re.compile(r"^\s*(\d+):([0-5]\d)(?::([0-5]\d(?:\.\d*)?))?\s*$")
 

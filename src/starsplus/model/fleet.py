@@ -19,8 +19,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
 from starsplus.model.layouts import (
     C_INVALID_TRANSITIONS,
     C_LOG_OVERFLOW,
@@ -63,6 +63,13 @@ TRANSITIONS = _TABLE
 
 
 class Fleet(NamedTuple):
+    """The fleet as a struct of arrays: what the kernels read and change.
+
+    Fields are per vehicle (``(V,)``), per planned stop (``s_*``, ``(V, S)``, the first ``n_stops[v]``
+    valid), per row of the stop log (``log_*``, ``(L,)``), and ``counters`` (layout
+    :data:`~starsplus.model.layouts.COUNTER_NAMES`). Times in seconds; nodes are node indices.
+    """
+
     cap: np.ndarray  # int32 (V,)
     loc: np.ndarray  # int32 (V,) node the vehicle is at or committed to reach next
     t_loc: np.ndarray  # float64 (V,) s, when it is/was at loc
@@ -89,6 +96,12 @@ class Fleet(NamedTuple):
 
 
 class RequestState(NamedTuple):
+    """The requests as a struct of arrays, one entry per request (``(R,)``), in request-time order.
+
+    Times in seconds, walks in metres; ``status`` is a :class:`~starsplus.model.layouts.RequestStatus` code,
+    ``reason`` a reject reason, ``vehicle`` the assigned vehicle.
+    """
+
     time: np.ndarray  # float64 (R,) request time, s
     origin: np.ndarray  # int32
     dest: np.ndarray  # int32
@@ -206,6 +219,7 @@ def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
 
 @njit(cache=True)
 def pop_stop(f, v):
+    """Remove vehicle ``v``'s first planned stop, shifting the others forward."""
     n = f.n_stops[v]
     for k in range(n - 1):
         f.s_node[v, k] = f.s_node[v, k + 1]
@@ -219,6 +233,19 @@ def pop_stop(f, v):
 
 @njit(cache=True)
 def insert_stop(f, v, pos, node, kind, req, pas, earliest, latest):
+    """Insert a stop at position ``pos`` of vehicle ``v``'s plan, shifting later stops back.
+
+    Parameters
+    ----------
+    f
+        The :class:`Fleet`.
+    v, pos
+        Vehicle index and position in its plan (``0 .. n_stops[v]``).
+    node, kind, req, pas
+        Stop node, ``K_*`` kind, request index (-1 for none) and passengers (+boarding, -alighting).
+    earliest, latest
+        Earliest departure and latest service time (seconds).
+    """
     n = f.n_stops[v]
     for k in range(n, pos, -1):
         f.s_node[v, k] = f.s_node[v, k - 1]
@@ -313,6 +340,7 @@ def advance(f, rq, time_to, next_hop_to, v, t):
 
 @njit(cache=True)
 def advance_all(f, rq, time_to, next_hop_to, t):
+    """Bring every vehicle up to time ``t`` (seconds) with :func:`advance`."""
     for v in range(f.cap.shape[0]):
         advance(f, rq, time_to, next_hop_to, v, t)
 

@@ -4,8 +4,9 @@ For each interval ``[kΔ, (k+1)Δ)``: take vehicles offline whose shift starts; 
 whose decision time (request time + C_run) falls in the interval to the dispatcher; bring every
 vehicle up to ``(k+1)Δ``; run the rebalancer on what was left unserved; rebuild the candidate
 grid. After the last request every vehicle finishes its stop list. The loop itself knows no
-strategy: dispatchers and rebalancers are plug-ins (:mod:`starsplus.dispatch`,
-:mod:`starsplus.sim.rebalance`).
+strategy: dispatchers and rebalancers are plug-ins behind two protocols
+(:class:`starsplus.dispatch.protocol.Dispatcher`, :class:`starsplus.sim.rebalance.Rebalancer`), and
+the oracle is any :class:`starsplus.oracle.protocol.Oracle`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +47,7 @@ from starsplus.model.layouts import (
     P_WALK,
     P_WALK_SPEED,
 )
-from starsplus.oracle.matrix import MatrixOracle
+from starsplus.oracle.protocol import NextHops, Oracle, TravelTimes
 from starsplus.oracle.walking import MeetingPoints, meeting_points
 from starsplus.sim.rebalance import make_rebalancer
 from starsplus.types import Network, Requests, max_speed_mps
@@ -53,12 +55,13 @@ from starsplus.types import Network, Requests, max_speed_mps
 
 @dataclass
 class Simulation:
-    """Everything the kernels need, in one place (what dispatchers and rebalancers receive)."""
+    """Everything the kernels need, in one place (what dispatchers and rebalancers receive: it
+    satisfies :class:`starsplus.dispatch.protocol.SimState`)."""
 
     fleet: Fleet
     rq: RequestState
-    time_to: np.ndarray
-    next_hop_to: np.ndarray
+    time_to: TravelTimes
+    next_hop_to: NextHops
     node_x: np.ndarray
     node_y: np.ndarray
     grid: Grid
@@ -67,9 +70,9 @@ class Simulation:
     cand: np.ndarray
     initial_node: np.ndarray
     meeting_points: MeetingPoints
-    timings: dict = field(default_factory=dict)
+    timings: dict[str, Any] = field(default_factory=dict)
     rebalanced: int = 0
-    batch_log: list = field(default_factory=list)  # per-batch records of dispatchers that keep them (ILP)
+    batch_log: list[dict[str, Any]] = field(default_factory=list)  # per-batch records of dispatchers that keep them (ILP)
 
 
 def max_speed_bound(net: Network) -> float:
@@ -95,7 +98,13 @@ def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
     return rng.integers(0, n_nodes, size=size).astype(np.int32)
 
 
-def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: Requests,
+def _grid(node_x: np.ndarray, node_y: np.ndarray, loc: np.ndarray, geom: np.ndarray) -> Grid:
+    """The vehicles at nodes ``loc`` bucketed by the cells of ``geom``."""
+    start, items = build_grid(node_x, node_y, loc, geom)
+    return Grid(start, items, geom)
+
+
+def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Requests,
              progress: Callable[[int, int, float], None] | None = None,
              mp: MeetingPoints | None = None) -> Simulation:
     """Run the scenario; returns the final state (see :mod:`starsplus.rundir.write` for the files).
@@ -128,7 +137,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     dt = cfg.rebalance.interval_s
     # cells of about a third of the pruning radius keep the scanned area close to the circle
     geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
-    sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, Grid(*build_grid(node_x, node_y, initial, geom), geom),
+    sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, _grid(node_x, node_y, initial, geom),
                      params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial, mp)
     dispatcher = make_dispatcher(cfg)
     rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed)
@@ -158,16 +167,14 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
         advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
         c_ = time.perf_counter()
         rebalancer.rebalance(sim, t_hi, lo, hi)
-        sim.grid = Grid(*build_grid(node_x, node_y, sim.fleet.loc, geom), geom)
+        sim.grid = _grid(node_x, node_y, sim.fleet.loc, geom)
         d = time.perf_counter()
         t_dispatch += b - a
         t_advance += c_ - b
         t_rebalance += d - c_
         if progress is not None:
             progress(hi, n_req, t_hi)
-    close = getattr(dispatcher, "close", None)
-    if close is not None:  # dispatchers that hold requests back (batch carry-over) settle them
-        close(sim)
+    dispatcher.close(sim)  # dispatchers that hold requests back (batch carry-over) settle them
     sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
     finish(sim.fleet, rq, time_to, next_hop_to)
     if sim.fleet.counters[C_LOG_OVERFLOW]:
@@ -177,14 +184,14 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: MatrixOracle, requests: 
     sim.rebalanced = rebalancer.moved
     sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
                    "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}
-    sim.batch_log = list(getattr(dispatcher, "batches", []))
+    sim.batch_log = list(dispatcher.batches)
     if sim.batch_log:  # the ILP: mean time of each step per batch, and how the solver did
         log = sim.batch_log
         steps = [k for k in log[0] if k.endswith("_s") and k != "t_decision_s"]
         sim.timings["ilp_step_mean_s"] = {k: float(np.mean([b[k] for b in log])) for k in steps}
         sim.timings["ilp_mip_gap_mean"] = float(np.mean([b["mip_gap"] for b in log]))
         sim.timings["ilp_not_optimal_batches"] = sum(b["ilp_status"] != "optimal" for b in log)
-    batches = getattr(dispatcher, "iterations", None)
+    batches = dispatcher.iterations
     if batches:  # batch dispatchers: the paper's t_iteration, computation time per batch
         sim.timings.update({"batches": len(batches), "t_iteration_mean_s": float(np.mean(batches)),
                             "t_iteration_max_s": float(np.max(batches))})

@@ -138,7 +138,7 @@ def vmt_split(runs: list[RunDir]) -> Figure:
     """Miles per vehicle, split into occupied, empty (to pickups, roaming) and rebalancing."""
     fig, ax = plt.subplots(figsize=(max(4.5, 1.6 * len(runs) + 2.5), 3.6), dpi=100)
     x = np.arange(len(runs))
-    parts = {"occupied": [], "empty": [], "rebalancing": []}
+    parts: dict[str, list[float]] = {"occupied": [], "empty": [], "rebalancing": []}
     for run in runs:
         v = run.vehicles
         k = max(len(v), 1) * METRES_PER_MILE
@@ -152,7 +152,7 @@ def vmt_split(runs: list[RunDir]) -> Figure:
         ax.bar(x, vals, bottom=bottom, color=colour, label=name, width=0.6)
         bottom += vals
     for xi, total in zip(x, bottom):
-        ax.text(xi, total, f"{total:.1f}", ha="center", va="bottom", fontsize=8)
+        ax.text(float(xi), total, f"{total:.1f}", ha="center", va="bottom", fontsize=8)
     ax.set_xticks(x, [label(r) for r in runs], fontsize=8, rotation=15 if len(runs) > 2 else 0)
     ax.set_ylabel("miles per vehicle")
     ax.set_ylim(0, max(bottom.max() * 1.15, 1.0))

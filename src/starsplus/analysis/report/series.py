@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 STATES = ("For-hire", "For-share", "Transition-hold", "offline")
-FOR_HIRE, FOR_SHARE, HOLD, OFFLINE = range(4)
+FOR_HIRE, FOR_SHARE, HOLD, OFFLINE = range(len(STATES))
 
 
 def stop_states(stops: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

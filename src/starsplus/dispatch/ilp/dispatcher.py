@@ -18,28 +18,31 @@ Every batch appends a record (counts, the time of each step, the ILP's status an
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
+from starsplus.config import ScenarioConfig
 from starsplus.dispatch.batch import R_NOT_MATCHED, BatchDispatcher
 from starsplus.dispatch.candidates import find_candidates
 from starsplus.dispatch.greedy import R_CAPACITY, R_INFEASIBLE, R_NO_RANGE
 from starsplus.dispatch.ilp.assign import solve_assignment
 from starsplus.dispatch.ilp.rtv import MAX_TRIP, rr_edges, rtv_trips, rv_costs, unpack
 from starsplus.dispatch.ilp.travel import apply_route, trip_route, workspace
+from starsplus.dispatch.protocol import SimState
 from starsplus.model.layouts import (
     P_MAX_TOTAL,
     P_VMAX,
     P_WALK,
     P_WALK_SPEED,
-    PENDING,
     REJECTED,
     ST_EVALUATED,
     ST_INFEASIBLE,
     ST_NO_RANGE,
     ST_REQUESTS,
     ST_SERVED,
+    RequestStatus,
 )
 
 
@@ -122,26 +125,29 @@ class IlpDispatcher(BatchDispatcher):
 
     name = "ilp"
 
-    def __init__(self, cfg) -> None:
+    def __init__(self, cfg: ScenarioConfig) -> None:
         super().__init__(cfg, weighted=True)
         self.ilp = cfg.ilp
         self.max_trip = min(cfg.ilp.max_trip_size, cfg.fleet.capacity, MAX_TRIP)
         self.insertion = 1 if cfg.ilp.travel == "insertion" else max(2, cfg.ilp.exhaustive_max_stops)
-        self.batches: list[dict] = []
+        self.batches: list[dict[str, Any]] = []
         walk = cfg.constraints.max_walk_m > 0
         self.chain = cfg.ilp.trip_search == "chain" or (cfg.ilp.trip_search == "auto" and walk)
+        self._points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # RP's sets, made on first use
 
     def _prefilter(self, sim, reqs, t_dec, cand_ptr, cand_veh, req_idx, fleet_arrays):
         """The paper's RV heuristic for RPMP: rank the candidates by ``travel`` without meeting points
         under T_wait and T_total relaxed by ``ilp.flexibility``; keep the best ``ilp.rv_vehicles``
         per request for the meeting-point evaluation."""
         rq, flex, n = sim.rq, 1.0 + self.ilp.flexibility, sim.node_x.shape[0]
-        if getattr(self, "_points", None) is None:  # every node its own only point: RP
+        if self._points is None:  # every node its own only point: RP
             self._points = (np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n))
         latest = rq.latest_pickup.copy()
         latest[reqs] = rq.time[reqs] + (rq.latest_pickup[reqs] - rq.time[reqs]) * flex
         cost = np.empty(cand_veh.size)
-        rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, rq.origin, rq.dest, rq.pas, latest, rq.time, t_dec,
+        # ignored: mypy cannot count the arguments after `*fleet_arrays` (of unknown length to it)
+        # against the kernel's parameters (numba types @njit functions by ParamSpec)
+        rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, rq.origin, rq.dest, rq.pas, latest, rq.time, t_dec,  # type: ignore[call-arg]
                  float(sim.params[P_MAX_TOTAL]) * flex, float(sim.params[P_WALK_SPEED]), *self._points,
                  self.insertion, sim.time_to, self.ilp.search_budget, 1, cost)
         keep = _top_n(req_idx, cand_veh, cost, self.ilp.rv_vehicles)
@@ -149,7 +155,11 @@ class IlpDispatcher(BatchDispatcher):
         cand_ptr = np.searchsorted(req_idx, np.arange(reqs.size + 1)).astype(np.int64)
         return cand_ptr, cand_veh[keep], req_idx
 
-    def dispatch_window(self, sim, lo: int, hi: int, t_grid: float) -> None:
+    def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
+        """One batch, decided at ``t_grid + interval_s`` (seconds): candidates, RV graph, RR edges, RTV
+        trips, then the assignment ILP; the chosen trips are applied, the rest rejected (or carried over),
+        and a record of the batch is kept in :attr:`batches`.
+        """
         t_start = time.perf_counter()
         cfg = self.ilp
         reqs = np.concatenate([self.carried, np.arange(lo, hi, dtype=np.int64)])
@@ -219,12 +229,12 @@ class IlpDispatcher(BatchDispatcher):
         # what was left: candidates but no feasible vehicle, or a feasible vehicle but not chosen
         has_rv = np.zeros(reqs.size, dtype=bool)
         has_rv[rv_req] = True
-        pending = rq.status[reqs] == PENDING
+        pending = rq.status[reqs] == RequestStatus.PENDING
         infeasible = reqs[pending & ~has_rv]
-        rq.status[infeasible], rq.reason[infeasible] = REJECTED, R_INFEASIBLE
+        rq.status[infeasible], rq.reason[infeasible] = RequestStatus.REJECTED, R_INFEASIBLE
         sim.stats[ST_INFEASIBLE] += infeasible.size
-        unmatched = reqs[pending & has_rv & (rq.status[reqs] == PENDING)]
-        rq.status[unmatched], rq.reason[unmatched] = REJECTED, R_NOT_MATCHED
+        unmatched = reqs[pending & has_rv & (rq.status[reqs] == RequestStatus.PENDING)]
+        rq.status[unmatched], rq.reason[unmatched] = RequestStatus.REJECTED, R_NOT_MATCHED
         if self.carry_over:
             self._carry(rq, reqs, t_dec + self.dt)
         t_end = time.perf_counter()

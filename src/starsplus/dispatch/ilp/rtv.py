@@ -22,8 +22,9 @@ the first in the highest bits, so that numeric order is lexicographic order.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from starsplus._jitcache import njit
 from starsplus.dispatch.ilp.travel import trip_route, workspace, write_route
 from starsplus.model.fleet import K_ROAM
 from starsplus.oracle.query import tt
@@ -33,6 +34,9 @@ MAX_TRIP = 4  # requests per trip the packed keys hold
 
 @njit(cache=True)
 def pack(members, k):
+    """Pack the first ``k`` (<= :data:`MAX_TRIP`) request indices of ``members`` into one int64 key,
+    16 bits each, ``index + 1`` so that 0 means no member (inverse of :func:`unpack`).
+    """
     key = np.int64(0)
     for i in range(k):
         key |= np.int64(members[i] + 1) << np.int64(16 * (MAX_TRIP - 1 - i))

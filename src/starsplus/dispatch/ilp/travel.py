@@ -38,8 +38,8 @@ checked along that very path.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from starsplus._jitcache import njit
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
 from starsplus.model.layouts import ASSIGNED
 from starsplus.oracle.query import tt
