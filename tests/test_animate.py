@@ -24,10 +24,10 @@ from starsplus.analysis.report.series import FOR_HIRE, FOR_SHARE, HOLD, OFFLINE
 from starsplus.config import load_config, parse_config
 from starsplus.errors import StarsError
 from starsplus.rundir.schema import REQUEST_COLUMNS, VEHICLE_COLUMNS
-from starsplus.sim.pipeline import run_scenario
+from starsplus.rundir.write import run_scenario
 
 READY = "document.body.dataset.ready === '1'"
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
+EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -31,7 +31,7 @@ from starsplus.errors import StarsError
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     from starsplus.config import load_config
-    from starsplus.sim.pipeline import run_scenario
+    from starsplus.rundir.write import run_scenario
 
     cfg, base = load_config(None, ["demand.n_requests=3000", "fleet.size=60", "demand.duration_s=3600"])
     _, out = run_scenario(cfg, base, tmp_path_factory.mktemp("audit") / "run")

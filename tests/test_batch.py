@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.batch import match
-from starsplus.sim.pipeline import run_scenario
+from starsplus.rundir.write import run_scenario
 
 
 def _brute(req, veh, cost):

@@ -244,4 +244,6 @@ def test_audit_of_a_run_directory(cli_run):
     assert a.returncode == 0, (a.stdout, a.stderr)
     assert "audit passed" in a.stdout and "Traceback" not in a.stderr
     missing = cli("audit", str(tmp / "no-such-run"), cwd=tmp)
-    assert missing.returncode in (1, 2) and "Traceback" not in missing.stderr
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr  # bad input, not a failed audit
+    lines = missing.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "no-such-run" in lines[0], missing.stderr

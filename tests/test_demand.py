@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 from conftest import require
 
-from starsplus.inputs import demand, tlc
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m
+from starsplus.inputs import demand, tlc
 from starsplus.inputs.demand import (
     REASONS,
     load_demand,

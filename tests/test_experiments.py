@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,17 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
     assert (tmp_path / "out" / "g_vmt_mi.png").exists()  # one figure per column
     cells = sorted(p.name for p in (tmp_path / "out" / "cells").iterdir())
     assert len(cells) == 4 and all((tmp_path / "out" / "cells" / c / "requests.parquet").exists() for c in cells)
+    # every row holds its own cell's metrics.json values (to the table's 2 decimals)
+    rows = [[v.strip() for v in line.strip().strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    assert rows[0] == ["strategy", "max_walk_m", "service_rate_pct", "vmt_mi"]
+    by_axes = {(r[0], r[1]): [float(v.replace(",", "")) for v in r[2:]] for r in rows[1:]}
+    grid, _ = load_grid(str(tmp_path / "grid.toml"))
+    assert len(by_axes) == 4 == len(cells_of(grid))
+    for cell in cells_of(grid):
+        m = json.loads((tmp_path / "out" / "cells" / cell.key / "metrics.json").read_text())
+        row = by_axes[(str(cell.values["rebalance.strategy"]), str(cell.values["constraints.max_walk_m"]))]
+        assert row == pytest.approx([m["service_rate_pct"], m["vmt_mi"]], abs=0.0051), cell.key
+    assert len({tuple(v) for v in by_axes.values()}) > 1  # the cells differ: not one run tabulated four times
     said.clear()
     run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
     assert "4 already done" in said[0]  # resumed: nothing ran again

@@ -10,7 +10,7 @@ import pytest
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.sim.pipeline import run_scenario
+from starsplus.rundir.write import run_scenario
 
 SMALL = ["demand.n_requests=1200", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="ilp"']
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -60,11 +59,11 @@ from starsplus.model.fleet import (
 from starsplus.model.layouts import DELIVERED, ONBOARD, REJECTED
 from starsplus.oracle.matrix import compute_matrices
 from starsplus.oracle.walking import meeting_points, walking_graph
-from starsplus.sim.pipeline import run_scenario
+from starsplus.rundir.write import run_scenario
 from starsplus.types import Network
 
 INF = math.inf
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
+EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
 
 
 # ----------------------------------------------------------------------------------------------

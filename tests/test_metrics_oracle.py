@@ -63,6 +63,9 @@ def test_matrix_oracle_matches_dijkstra_and_paths(tmp_path):
     g = csr_matrix((net.travel_time_s, net.indices, net.indptr), shape=(net.n_nodes, net.n_nodes))
     ref = dijkstra(g, directed=True)
     np.testing.assert_allclose(time_to.T, ref, rtol=1e-6, atol=1e-4)  # time_to[t, s] = time s -> t
+    # the grid's times are length / speed with unique shortest paths, so the fastest path is the
+    # shortest one: its length is the Dijkstra distance over edge lengths, computed independently
+    ref_m = dijkstra(csr_matrix((net.length_m, net.indices, net.indptr), shape=g.shape), directed=True)
     rng = np.random.default_rng(0)
     for s, t in rng.integers(0, net.n_nodes, size=(50, 2)):
         path = shortest_path(next_hop_to, s, t)
@@ -70,7 +73,7 @@ def test_matrix_oracle_matches_dijkstra_and_paths(tmp_path):
         legs = [net.travel_time_s[net.indptr[a] + np.flatnonzero(net.indices[net.indptr[a]:net.indptr[a + 1]] == b)[0]]
                 for a, b in zip(path[:-1], path[1:])]
         assert sum(legs) == pytest.approx(ref[s, t], abs=1e-6)
-        assert path_length(next_hop_to, net.indptr, net.indices, net.length_m, s, t) >= 0
+        assert path_length(next_hop_to, net.indptr, net.indices, net.length_m, s, t) == pytest.approx(ref_m[s, t])
     first = build_oracle(net, cache=tmp_path)
     again = build_oracle(net, cache=tmp_path)
     assert not first.cache_hit and again.cache_hit

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import gzip
-import time
 from pathlib import Path
 
 import numpy as np
@@ -406,9 +405,7 @@ def test_real_osm4426_has_no_coordinates(shared_data):
 def test_real_dimacs_ny(shared_data):
     gr = require(shared_data, "network/dimacs_ny/USA-road-d.NY.gr.gz")
     require(shared_data, "network/dimacs_ny/USA-road-d.NY.co.gz")
-    t0 = time.perf_counter()
-    net = load_network(gr)
-    assert time.perf_counter() - t0 < 20
+    net = load_network(gr)  # its load time is a benchmark (benchmarks/bench_sssp.py), not a test
     assert net.n_nodes == 264346 and net.dropped_nodes == 0
     assert net.n_edges <= 733846 and net.n_edges == 730100
     assert net.info["duplicates_removed"] == 3746

@@ -6,7 +6,6 @@ Skipped, with the reason, when ../shared/data (or $STARSPLUS_DATA) is absent.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -14,9 +13,9 @@ from conftest import require
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.sim.pipeline import run_scenario
+from starsplus.rundir.write import run_scenario
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "manhattan_sunday.toml"
+EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
 
 pytestmark = pytest.mark.realdata
 
@@ -56,12 +55,18 @@ def test_real_manhattan_is_deterministic(shared_data, evening_run, tmp_path):
 
 
 def test_real_manhattan_rebalancers_differ(shared_data, tmp_path):
-    rates = {}
+    m, rebalance_stops = {}, {}
     for strategy in ("none", "stars+"):
         cfg, base = load_config(EXAMPLE, ["demand.start=08:00", "demand.end=09:00", "fleet.size=150",
                                           f"rebalance.strategy={json.dumps(strategy)}",
                                           f"data_dir={json.dumps(str(shared_data))}"])
-        metrics, out = run_scenario(cfg, base, tmp_path / strategy)
+        m[strategy], out = run_scenario(cfg, base, tmp_path / strategy)
         assert audit_run(out).ok
-        rates[strategy] = metrics["service_rate_pct"]
-    assert rates["stars+"] >= rates["none"]
+        rebalance_stops[strategy] = int((pd.read_parquet(out / "stops.parquet")["kind"] == "rebalance").sum())
+    none, stars = m["none"], m["stars+"]
+    assert rebalance_stops["none"] == 0 and none["vmt_rebalance_mi"] == 0
+    assert rebalance_stops["stars+"] > 0 and stars["vmt_rebalance_mi"] > 0
+    # the morning peak with a small fleet: moving idle vehicles towards demand serves clearly more
+    # riders (81.9 % vs 93.6 % today) at the price of more miles (12.6 vs 15.7 mi per vehicle)
+    assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"] + 5
+    assert stars["vmt_mi"] > none["vmt_mi"]

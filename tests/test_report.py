@@ -77,7 +77,7 @@ def test_requests_per_period_counts_every_request():
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     from starsplus.config import load_config
-    from starsplus.sim.pipeline import run_scenario
+    from starsplus.rundir.write import run_scenario
 
     base_tmp = tmp_path_factory.mktemp("report")
     out = {}
@@ -188,9 +188,9 @@ def test_report_renders_in_chromium(runs, tmp_path):
 @pytest.mark.realdata
 def test_report_of_a_real_manhattan_run(shared_data, tmp_path):
     from starsplus.config import load_config
-    from starsplus.sim.pipeline import run_scenario
+    from starsplus.rundir.write import run_scenario
 
-    cfg, base = load_config(Path(__file__).parents[1] / "examples" / "manhattan_sunday.toml",
+    cfg, base = load_config("manhattan_sunday",
                             ["demand.start=08:00", "demand.end=08:30", "fleet.size=300",
                              "constraints.max_walk_m=300"])
     _, out = run_scenario(cfg, base, tmp_path / "run")
