@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import pandas as pd
 
@@ -55,13 +55,15 @@ from starsplus.config import (
 )
 from starsplus.datadir import resolve_path
 from starsplus.errors import StarsError
-from starsplus.oracle.cover.store import CoverOracle
-from starsplus.oracle.matrix import MatrixOracle
 from starsplus.rundir.read import RunDir
 from starsplus.rundir.schema import read_table
 from starsplus.rundir.write import RunTables, run_tables, write_tables
 from starsplus.sim.pipeline import load_network_of, oracle_of, simulate_scenario
 from starsplus.types import Network
+
+if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use
+    from starsplus.oracle.cover.store import CoverOracle
+    from starsplus.oracle.matrix import MatrixOracle
 
 __all__ = ["Result", "RunDir", "Scenario", "StarsError", "animate", "audit", "build_oracle", "builtin_grids",
            "builtin_scenarios", "compare", "experiment", "load", "load_network", "report", "simulate"]

@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from starsplus.analysis.figures import plot_experiment
 from starsplus.config import load_config, read_toml, scenario_file
 from starsplus.datadir import data_dir, resolve_path
 from starsplus.errors import StarsError
@@ -163,6 +162,9 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
         by_region.write_text(tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder)))
         say(f"  by region: {by_region}")
     rows = [(c.values, cell_values(out / "cells" / c.key)) for c in cells]
+    # matplotlib.pyplot takes 0.8 s to import: only an experiment's figures need it
+    from starsplus.analysis.figures import plot_experiment
+
     for png in plot_experiment(grid["name"], grid["axes"], rows, grid.get("columns", DEFAULT_COLUMNS), out):
         say(f"  figure: {png}")
     return path
