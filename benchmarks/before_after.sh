@@ -12,6 +12,7 @@ cd "$(dirname "$0")/.."
 REV=$1; OUT=${2:-/tmp/before_after}; PY=$PWD/.venv/bin/python
 OLD_SUNDAY=${SUNDAY:-manhattan_sunday}
 rm -rf "$OUT"; mkdir -p "$OUT"; git worktree add -f -q "$OUT/old" "$REV"
+trap 'git worktree remove --force "$OUT/old"' EXIT  # also when a diff or a run fails
 runs() {  # runs SRC SUNDAY DEST CACHE
   local S="env PYTHONPATH=$1 STARSPLUS_CACHE=$4 $PY -m starsplus.cli run --no-progress"
   $S --out "$3/default" >/dev/null
@@ -32,4 +33,3 @@ for round in 1 2; do
   echo "== after (working tree), round $round"
   STARSPLUS_CACHE="$OUT/cache-after" $PY benchmarks/bench_core.py --repeat 3 | head -6
 done
-git worktree remove --force "$OUT/old"

@@ -196,8 +196,12 @@ def test_bad_config_exits_2_with_one_line(tmp_path, case):
     (["run", "missing.toml"], "config file not found"),
     (["run", "--set", "fleet.size=abc"], "fleet.size"),
     (["run", "--set", "fleetsize"], "section.key=value"),
+    (["run", "[/x].toml"], "[/x].toml"),  # rich markup in a message is printed as it is
+    (["run", "latin1.toml"], "not UTF-8"),
+    (["run", "."], "config file not found"),
 ])
 def test_other_user_errors_exit_2(tmp_path, args, expect):
+    (tmp_path / "latin1.toml").write_bytes("name = 'caf\u00e9'\n".encode("latin-1"))
     r = cli(*args, cwd=tmp_path)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
@@ -247,3 +251,18 @@ def test_audit_of_a_run_directory(cli_run):
     assert missing.returncode == 2 and "Traceback" not in missing.stderr  # bad input, not a failed audit
     lines = missing.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "no-such-run" in lines[0], missing.stderr
+
+
+def test_explicit_data_dir_wins_over_the_environment(tmp_path, monkeypatch):
+    from starsplus.datadir import data_dir
+
+    mine, other = tmp_path / "mine", tmp_path / "other"
+    mine.mkdir()
+    other.mkdir()
+    monkeypatch.setenv("STARSPLUS_DATA", str(other))
+    assert data_dir(mine) == mine.resolve()
+    assert data_dir() == other.resolve()
+    monkeypatch.setenv("STARSPLUS_DATA", str(tmp_path / "nowhere"))
+    assert data_dir(mine) == mine.resolve()  # a wrong variable does not spoil a right --data-dir
+    with pytest.raises(StarsError, match="STARSPLUS_DATA"):
+        data_dir()

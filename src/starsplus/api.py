@@ -173,9 +173,11 @@ class Scenario:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], overrides: Overrides = None, *, base: str | os.PathLike | None = None,
                   data_dir: str | os.PathLike | None = None) -> Scenario:
-        """A scenario from a mapping shaped like the TOML file (e.g. ``{"fleet": {"size": 50}}``).
+        """A scenario from a mapping shaped like the TOML file.
 
-        Keys left out take their defaults; ``base`` is the folder relative paths are taken from.
+        ``[network]`` and ``[demand]`` are required (e.g. ``{"network": {"format": "synthetic"},
+        "demand": {"format": "synthetic"}, "fleet": {"size": 50}}``); other keys left out take
+        their defaults. ``base`` is the folder relative paths are taken from.
         """
         return cls._make(dict(data), Path(base) if base is not None else Path.cwd(), "scenario", overrides, data_dir)
 

@@ -17,6 +17,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from starsplus.config import ScenarioConfig
@@ -74,7 +75,7 @@ def run(
     if seed is not None:
         overrides.append(f"seed={seed}")
     scenario = api.Scenario.load(config, overrides, data_dir=data_dir)
-    result = api.simulate(scenario, progress=progress, log=console.print)
+    result = api.simulate(scenario, progress=progress, log=_say)
     out_dir = result.save(out)
     cfg, metrics = result.config, result.metrics
     timings = result.run_info["timings_s"]
@@ -196,10 +197,15 @@ def experiment(
     from starsplus import api
 
     table = api.experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs,
-                           overrides=set_ or [], cluster=cluster, log=console.print)
+                           overrides=set_ or [], cluster=cluster, log=_say)
     path = Path(table.attrs["markdown"])
     out_console.print(path.read_text())
     out_console.print(f"table: {path}")
+
+
+def _say(message: str) -> None:
+    """Print a progress message as it is (no rich markup: names may hold brackets)."""
+    console.print(message, markup=False, highlight=False)
 
 
 def main() -> None:
@@ -207,7 +213,12 @@ def main() -> None:
     try:
         app()
     except StarsError as exc:
-        console.print(f"[red]error:[/red] {exc}", highlight=False, soft_wrap=True)
+        console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except OSError as exc:  # e.g. an output folder that cannot be written: a user error, not a bug
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        console.print(f"[red]error:[/red] {escape(exc.strerror or str(exc))}{escape(where)}", highlight=False,
+                      soft_wrap=True)
         sys.exit(2)
     except KeyboardInterrupt:
         console.print("interrupted")

@@ -25,10 +25,13 @@ def _candidates() -> list[Path]:
 def data_dir(explicit: str | os.PathLike | None = None) -> Path | None:
     """Return the data directory, or ``None`` when none can be found."""
     env = os.environ.get(ENV_VAR)
-    for cand in ([Path(env)] if env else []) + ([Path(explicit)] if explicit else []):
+    # an explicit folder (--data-dir, data_dir=) wins over the environment variable
+    chosen = (Path(explicit), "data_dir") if explicit else (Path(env), ENV_VAR) if env else None
+    if chosen is not None:
+        cand, source = chosen
         if cand.is_dir():
             return cand.resolve()
-        raise StarsError(f"data directory {cand} does not exist", source=ENV_VAR if env else "data_dir")
+        raise StarsError(f"data directory {cand} does not exist", source=source)
     for cand in _candidates():
         if cand.is_dir():
             return cand.resolve()

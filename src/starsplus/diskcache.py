@@ -287,6 +287,9 @@ class Entry:
             _fsync_path(parent, directory=True)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
+            if old is not None and not self.folder.exists():  # interrupted between the two renames
+                os.replace(old, self.folder)
+                old = None
             raise
         finally:
             if old is not None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import math
+import struct
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -30,11 +31,15 @@ from starsplus.inputs.polygons import first_region
 
 
 def _member(z: zipfile.ZipFile, ext: str, path: Path) -> str:
-    """The name in the zip of its single ``ext`` file; StarsError when there is none."""
-    names = [n for n in z.namelist() if n.lower().endswith(ext)]
+    """The name in the zip of its single ``ext`` file; StarsError when there is none or several."""
+    # macOS zips carry resource forks (__MACOSX/._name.shp) that are not shapefiles
+    names = [n for n in z.namelist() if n.lower().endswith(ext) and not n.startswith("__MACOSX/")
+             and not Path(n).name.startswith("._")]
     if not names:
         hint = " (it gives the shapefile's coordinate system)" if ext == ".prj" else ""
         raise StarsError(f"the zip holds no {ext} file{hint}", source=str(path))
+    if len(names) > 1:
+        raise StarsError(f"the zip holds {len(names)} {ext} files ({', '.join(names)}); expected one", source=str(path))
     return names[0]
 
 
@@ -122,8 +127,9 @@ def read_taxi_zones(path: str | Path) -> list[dict]:
                     polygons.append(rings)
             zones.append({"LocationID": int(rec.get("LocationID") or 0), "zone": str(rec.get("zone", "")),
                           "borough": str(rec.get("borough", "")), "polygons": polygons})
-    except shapefile.ShapefileException as e:
-        raise StarsError(f"not a readable shapefile ({e})", source=str(p)) from None
+    except (shapefile.ShapefileException, struct.error, ValueError, IndexError, KeyError) as e:
+        # a truncated or damaged member: pyshp's own error, or struct's for a record cut short
+        raise StarsError(f"not a readable shapefile ({type(e).__name__}: {e})", source=str(p)) from None
     return zones
 
 

@@ -53,13 +53,13 @@ def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike 
     MatrixOracle or CoverOracle
         The oracle, loaded from the disk cache when it holds one for this network and settings.
     """
-    # the cover cache's modules (and scipy's k-means) load only for a cover run: 0.5 s less to start
-    from starsplus.oracle.cover.store import build_cover_oracle
 
     if kind == "auto":
         kind = "matrix" if fits(net.n_nodes, max_memory_gb) else "cache"
     if kind == "matrix":
         return build_oracle(net, cache=cache, max_memory_gb=max_memory_gb)
+    # the cover cache's modules (and scipy's k-means) load only for a cover run: 0.5 s less to start
+    from starsplus.oracle.cover.store import build_cover_oracle
     labels, part = None, f"s{partition_size}"
     if zones is not None:
         from starsplus.inputs.zones import read_taxi_zones, zone_partition

@@ -225,6 +225,8 @@ def write_tables(out_dir: str | Path, tables: RunTables) -> Path:
     _write(tables.requests, out / "requests.parquet")
     if tables.batches is not None:  # per-batch ILP records; they carry timings, so (like run.json) they vary
         _write(tables.batches, out / "batches.parquet")
+    else:  # an earlier ILP run saved here must not leave its batches beside this run's tables
+        (out / "batches.parquet").unlink(missing_ok=True)
     _write(tables.stops, out / "stops.parquet")
     _write(tables.vehicles, out / "vehicles.parquet")
     _write(tables.nodes, out / "nodes.parquet")
