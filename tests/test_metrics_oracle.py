@@ -29,6 +29,10 @@ def _requests() -> pd.DataFrame:
         "total_delay_s": [60.0, 150.0, np.nan, 240.0],
         "walk_pickup_m": [0.0, 100.0, np.nan, 200.0],
         "walk_dropoff_m": [0.0, 50.0, np.nan, 0.0],
+        "request_time": [0.0, 600.0, 3000.0, 7200.0],  # a request at exactly 2:00 opens no third hour
+        "pickup_time": [60.0, 720.0, np.nan, 7380.0],
+        "dropoff_time": [660.0, 1920.0, np.nan, 9180.0],  # 600, 1200 and 1800 s on board
+        "passengers": [1, 2, 1, 1],
     })
 
 
@@ -49,9 +53,14 @@ def test_metrics_definitions():
     assert m["w_pick_m"] == pytest.approx(100.0) and m["w_drop_m"] == pytest.approx(50 / 3)
     assert m["w_total_m"] == pytest.approx((0 + 150 + 200) / 3)
     assert m["vmt_mi"] == pytest.approx(20.0)  # 40 miles over 2 vehicles
-    assert m["occ"] == pytest.approx(2.0)  # 10 passenger-miles over 5 occupied miles
+    # the paper's occupancy: rider-seconds on board over fleet x day (2 vehicles x 2 h)
+    assert m["day_h"] == 2.0
+    assert m["occ"] == pytest.approx((600 * 1 + 1200 * 2 + 1800 * 1) / (2 * 2 * 3600.0))
+    assert m["occ_pmi"] == pytest.approx(2.0)  # 10 passenger-miles over 5 occupied miles
     assert m["occ_all"] == pytest.approx(0.25)
     assert m["bph"] == pytest.approx(3 / 2 / 2)  # 3 boardings, 2 vehicles, 2 hours
+    m3 = compute_metrics(_requests(), _vehicles(), None, horizon_s=3 * 3600.0, speed_mps=10.0)
+    assert m3["bph"] == pytest.approx(3 / 2 / 2) and m3["bph_horizon"] == pytest.approx(3 / 2 / 3)
     assert m["d_hold_s"] == pytest.approx(20.0)
     assert m["d_hold_mi"] == pytest.approx(20.0 * 10.0 / 1609.344)
     assert m["rejected_by_reason"] == {"no_feasible_insertion": 1}

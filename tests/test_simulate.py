@@ -143,7 +143,8 @@ def test_metrics_are_sane(small):
     assert m["t_total_s"] <= cfg.constraints.max_total_delay_s + EPS
     assert m["t_wait_s_p50"] <= m["t_wait_s_p90"] <= m["t_wait_s_p99"]
     assert m["w_pick_m"] == 0 and m["w_drop_m"] == 0  # RP: no walking
-    assert 1.0 <= m["occ"] <= cfg.fleet.capacity and 0 <= m["occ_all"] <= m["occ"]
+    assert 1.0 <= m["occ_pmi"] <= cfg.fleet.capacity and 0 <= m["occ_all"] <= m["occ_pmi"]
+    assert 0 < m["occ"] <= cfg.fleet.capacity
     assert m["vmt_mi"] > 0 and m["vmt_empty_mi"] >= 0
     assert m["bph"] == pytest.approx(m["n_served"] / 40 / 1.0)
     assert m["horizon_h"] == 1.0

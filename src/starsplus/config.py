@@ -79,6 +79,9 @@ class DemandConfig(_Section):
     max_speed_mps: float = Field(50.0, gt=0)
     scale: float = Field(1.0, gt=0, le=16, description="resample the trips to this many times as many (seeded)")
     scale_jitter_s: float = Field(300.0, ge=0, description="time jitter of the resampled copies, +/- seconds")
+    scale_method: Literal["displace", "clone"] = Field(
+        "displace", description="copies get their own ends near the original's (displace) or keep them (clone)")
+    scale_radius_m: float = Field(400.0, gt=0, description="displace: how far a copy's ends may move, metres")
     # synthetic demand
     n_requests: int = Field(20000, gt=0)
     duration_s: float = Field(4 * 3600.0, gt=0)
@@ -274,6 +277,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise StarsError(f"not valid TOML: {exc}", source=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise StarsError(f"not UTF-8 text (TOML must be): {exc.reason} at byte {exc.start}", source=str(p)) from None
+    except OSError as exc:
+        raise StarsError(f"cannot read: {exc.strerror or exc}", source=str(p)) from None
 
 
 def builtin_scenarios() -> dict[str, Path]:

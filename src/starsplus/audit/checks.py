@@ -392,6 +392,12 @@ class _Audit(_RunArrays):
         expect("w_pick_m", mean(self.walk_p), abs_tol=1e-6)
         expect("w_drop_m", mean(self.walk_d), abs_tol=1e-6)
         expect("vmt_total_mi", float(np.nansum(self.vcols["distance_m"])) / METRES_PER_MILE)
+        if "day_h" in m and self.n_veh:  # the paper's occupancy and BPH over the demand's day
+            day_h = max(1.0, float(np.ceil(float(np.nanmax(self.rtime)) / 3600.0 - 1e-9))) if n else 1.0
+            expect("day_h", day_h, 0, 0)
+            rider_s = float(np.sum(((self.dtime - self.ptime) * self.pas)[s])) if n_served else 0.0
+            expect("occ", rider_s / (self.n_veh * day_h * 3600.0), abs_tol=1e-9)
+            expect("bph", n_served / self.n_veh / day_h)
         if "rejected_by_reason" in m:
             want = pd.Series(self.reason[~s]).dropna().value_counts()
             want = {str(k): int(v) for k, v in want.items()}

@@ -7,9 +7,15 @@ Definitions (all means are over *served* requests unless said otherwise):
 * ``t_extra_s``: in-vehicle delay, (dropoff time - pickup time) - direct travel time.
 * ``t_total_s``: total delay, t_wait + t_extra = dropoff time - request time - direct time.
 * ``vmt_mi``: miles driven per vehicle over the whole simulation (all vehicles, empty miles too).
-* ``occ``: mean passengers on board per occupied mile (passenger-miles / occupied vehicle-miles);
-  ``occ_all`` divides by all vehicle miles instead.
-* ``bph``: boardings per vehicle-hour, served requests / fleet size / horizon hours.
+* ``occ``: the paper's occupancy, riders on board per vehicle averaged over the fleet and the
+  demand's day: sum over served requests of passengers x (dropoff time - pickup time), divided by
+  fleet size x ``day_h`` hours. (The paper's table values are consistent with this, not with a
+  per-mile ratio.) ``occ_pmi`` is what starsplus reported as ``occ`` before: passengers per
+  occupied mile (passenger-miles / occupied vehicle-miles); ``occ_all`` divides by all vehicle miles.
+* ``bph``: the paper's boardings per vehicle-hour, served requests / fleet size / ``day_h``, where
+  ``day_h`` is the whole hours the request times span (a request at exactly 24:00 does not open a
+  25th hour: the real Sunday is 24 h). ``bph_horizon`` divides by the run's horizon instead
+  (``horizon_h``, whole hours covered: 25 h on the Sunday), as starsplus did before.
 * ``w_pick_m``, ``w_drop_m``, ``w_total_m``: mean walks to the pickup and from the dropoff (0 in RP).
 * ``d_hold_s``: mean time a vehicle spent holding at pickups for riders, per vehicle;
   ``d_hold_mi`` is that time as miles at the vehicle speed (the paper's "measured as distance"),
@@ -43,7 +49,8 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     requests, vehicles, stops
         The run directory's tables (:mod:`starsplus.rundir.write`); ``stops`` may be None.
     horizon_s
-        Length of the run in seconds (the denominator of ``bph``, boardings per vehicle-hour).
+        Length of the run in seconds (the denominator of ``bph_horizon``; ``bph`` and ``occ`` use
+        the hours the request times span, ``day_h``).
     t_exe_s
         Wall time of the simulation loop in seconds, reported as ``t_exe_s`` when given.
     speed_mps
@@ -74,14 +81,21 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     out["vmt_total_mi"] = dist / METRES_PER_MILE
     out["vmt_empty_mi"] = float(vehicles["distance_empty_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
     out["vmt_rebalance_mi"] = float(vehicles["distance_rebalance_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
-    out["occ"] = pax_m / occ_m if occ_m > 0 else 0.0
+    t_req = requests["request_time"].to_numpy(np.float64) if n else np.zeros(0)
+    last = float(np.nanmax(t_req)) if t_req.size else 0.0
+    out["day_h"] = float(max(1.0, np.ceil(last / 3600.0 - 1e-9)))
+    ride_s = (served["dropoff_time"].to_numpy(np.float64) - served["pickup_time"].to_numpy(np.float64))
+    rider_s = float(np.sum(ride_s * served["passengers"].to_numpy(np.float64)))
+    out["occ"] = rider_s / (fleet * out["day_h"] * 3600.0) if fleet else 0.0
+    out["occ_pmi"] = pax_m / occ_m if occ_m > 0 else 0.0
     out["occ_all"] = pax_m / dist if dist > 0 else 0.0
     out["d_hold_s"] = float(vehicles["hold_s"].mean()) if fleet else 0.0
     # the paper's d_hold is the hold "measured as distance": hold time at the vehicle speed
     out["d_hold_mi"] = out["d_hold_s"] * speed_mps / METRES_PER_MILE
     out["vmt_plus_d_hold_mi"] = out["vmt_mi"] + out["d_hold_mi"]
     out["horizon_h"] = horizon_s / 3600.0
-    out["bph"] = len(served) / fleet / (horizon_s / 3600.0) if fleet and horizon_s > 0 else 0.0
+    out["bph"] = len(served) / fleet / out["day_h"] if fleet else 0.0
+    out["bph_horizon"] = len(served) / fleet / (horizon_s / 3600.0) if fleet and horizon_s > 0 else 0.0
     if t_exe_s is not None:
         out["t_exe_s"] = t_exe_s
     reasons = requests.loc[requests["status"] != "served", "reject_reason"].value_counts()

@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,15 +23,17 @@ from starsplus.datadir import resolve_path
 from starsplus.errors import StarsError
 from starsplus.inputs.demand import load_demand
 from starsplus.inputs.network import load_network
-from starsplus.inputs.scaling import scale_demand
+from starsplus.inputs.scaling import same_od_share, scale_demand
 from starsplus.inputs.synthetic import gravity_demand, manhattan_grid
 from starsplus.model.layouts import P_VMAX, STAT_NAMES, named
-from starsplus.oracle.cover.store import CoverOracle
 from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
 from starsplus.oracle.walking import meeting_points
 from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
 from starsplus.types import Network, Requests
+
+if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use
+    from starsplus.oracle.cover.store import CoverOracle
 
 
 def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
@@ -110,7 +112,9 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     req = load_demand(p, dc.format, net, **opts)
     if dc.format == "nodes" and dc.passengers == "file":
         raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
-    req = scale_demand(req, dc.scale, seed=cfg.seed, jitter_s=dc.scale_jitter_s)
+    req = scale_demand(req, dc.scale, seed=cfg.seed, jitter_s=dc.scale_jitter_s, method=dc.scale_method,
+                       radius_m=dc.scale_radius_m, net=net, window_s=horizon_seconds(cfg, req))
+    req.cleaning["same_od_within_300s_pct"] = same_od_share(req, 300.0)
     return net, req, files
 
 

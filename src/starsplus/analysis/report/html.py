@@ -33,7 +33,7 @@ METRICS: list[tuple[str, str, int, int]] = [
     ("w_pick_m", "walk to pickup, mean (m)", 1, -1), ("w_drop_m", "walk from dropoff, mean (m)", 1, -1),
     ("vmt_mi", "miles per vehicle", 2, -1), ("vmt_empty_mi", "empty miles per vehicle", 2, -1),
     ("vmt_rebalance_mi", "rebalancing miles per vehicle", 2, 0), ("d_hold_s", "hold per vehicle (s)", 1, -1),
-    ("vmt_plus_d_hold_mi", "VMT + d_hold (mi)", 2, -1), ("occ", "riders per occupied mile", 3, 1),
+    ("vmt_plus_d_hold_mi", "VMT + d_hold (mi)", 2, -1), ("occ", "riders on board per vehicle", 3, 1),
     ("bph", "boardings per vehicle-hour", 3, 1), ("t_exe_s", "simulation wall time (s)", 1, -1),
     ("t_iteration_s", "mean batch computation (s)", 3, -1),
 ]
