@@ -22,7 +22,7 @@ def test_scale_factor_size_ids_and_determinism(day):
     assert np.unique(big.request_id).size == len(big)
     assert set(np.unique(big.request_id // MAX_FACTOR)) == set(req.request_id)
     assert (np.diff(big.request_time_s) >= 0).all()
-    span = np.ceil(req.request_time_s.max())
+    span = 3600.0 * np.ceil(req.request_time_s.max() / 3600.0)
     assert big.request_time_s.min() >= 0 and big.request_time_s.max() < span
     again = scale_demand(req, 3.5, seed=7, net=net)
     for a, b in ((big.request_time_s, again.request_time_s), (big.origin, again.origin),

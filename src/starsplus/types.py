@@ -165,3 +165,14 @@ def max_speed_mps(net: Network) -> float:
     if ((t <= 0) & (d > 0)).any():
         return float("inf")
     return float((d[t > 0] / t[t > 0]).max()) if (t > 0).any() else 0.0
+
+
+def day_span_s(request_time_s: np.ndarray) -> float:
+    """The demand's day: the whole hours its request times span, in seconds (at least one hour).
+
+    A request at exactly the end of an hour opens no new one: the real Sunday, whose last trips
+    start at 24:00, spans 24 h (the paper's BPH divides by 24). Used by the paper's ``occ`` and
+    ``bph`` and as the window demand scaling wraps times into.
+    """
+    last = float(np.nanmax(request_time_s)) if np.size(request_time_s) else 0.0
+    return 3600.0 * max(1.0, float(np.ceil(last / 3600.0 - 1e-9)))

@@ -11,7 +11,8 @@ destination; each copy is a trip of its own:
   and its destination likewise around the original's destination, so the busier day keeps the
   day's spatial pattern without twins. A copy never keeps both ends of its original unless no other
   node is that close. Its time is the original's plus a uniform jitter of ``± jitter_s`` seconds,
-  wrapped into the demand window ``[0, window_s)`` (not clipped: clipping piled copies up at
+  wrapped into the demand's day ``[0, window_s)``, by default the whole hours the request times
+  span (:func:`starsplus.types.day_span_s`), not clipped (clipping piled copies up at
   t = 0 and at the window's end).
 * ``method = "clone"`` (what starsplus did before): the copy keeps the original's origin and
   destination and only its time moves (clipped to the window). With the real Sunday at 3.5x, every
@@ -30,7 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from starsplus.errors import StarsError
-from starsplus.types import Network, Requests
+from starsplus.types import Network, Requests, day_span_s
 
 MAX_FACTOR = 16
 METHODS = ("displace", "clone")
@@ -82,7 +83,7 @@ def scale_demand(req: Requests, factor: float, *, seed: int = 0, jitter_s: float
         The network the nodes belong to (needed by ``displace``).
     window_s : float, optional
         The demand window's length (seconds); ``displace`` wraps times into ``[0, window_s)``.
-        Default: the last request's time (rounded up to whole seconds), like ``clone``'s clipping.
+        Default: the whole hours the request times span (:func:`starsplus.types.day_span_s`).
 
     Returns
     -------
@@ -111,7 +112,7 @@ def scale_demand(req: Requests, factor: float, *, seed: int = 0, jitter_s: float
     if method == "clone":
         t = np.clip(t, 0.0, last)
     else:
-        span = float(window_s) if window_s else max(np.ceil(last + 1e-9), 1.0)
+        span = float(window_s) if window_s else day_span_s(req.request_time_s)
         t = np.mod(t, span)
         moved = np.flatnonzero(copy_no > 0)
         if moved.size:

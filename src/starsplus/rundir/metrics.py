@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from starsplus.geo import METRES_PER_MILE
+from starsplus.types import day_span_s
 
 
 def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
@@ -81,9 +82,7 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     out["vmt_total_mi"] = dist / METRES_PER_MILE
     out["vmt_empty_mi"] = float(vehicles["distance_empty_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
     out["vmt_rebalance_mi"] = float(vehicles["distance_rebalance_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
-    t_req = requests["request_time"].to_numpy(np.float64) if n else np.zeros(0)
-    last = float(np.nanmax(t_req)) if t_req.size else 0.0
-    out["day_h"] = float(max(1.0, np.ceil(last / 3600.0 - 1e-9)))
+    out["day_h"] = day_span_s(requests["request_time"].to_numpy(np.float64)) / 3600.0
     ride_s = (served["dropoff_time"].to_numpy(np.float64) - served["pickup_time"].to_numpy(np.float64))
     rider_s = float(np.sum(ride_s * served["passengers"].to_numpy(np.float64)))
     out["occ"] = rider_s / (fleet * out["day_h"] * 3600.0) if fleet else 0.0

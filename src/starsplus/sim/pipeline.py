@@ -113,7 +113,7 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     if dc.format == "nodes" and dc.passengers == "file":
         raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
     req = scale_demand(req, dc.scale, seed=cfg.seed, jitter_s=dc.scale_jitter_s, method=dc.scale_method,
-                       radius_m=dc.scale_radius_m, net=net, window_s=horizon_seconds(cfg, req))
+                       radius_m=dc.scale_radius_m, net=net)
     req.cleaning["same_od_within_300s_pct"] = same_od_share(req, 300.0)
     return net, req, files
 
