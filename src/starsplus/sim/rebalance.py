@@ -1,16 +1,40 @@
 """Rebalancers: where idle vehicles go (paper, section 'Rebalancing').
 
-Run every ``interval_s`` (the paper's Δ), after the interval's requests were dispatched.
+Run at the end of every update interval of ``interval_s`` seconds (the paper's Δ), after the
+interval's requests were dispatched and every vehicle was brought up to the interval's end.
+
+The paper's rebalancers (the defaults) are *vehicle-triggered*: "Once a vehicle gets idle during
+the update process, the rebalancing process is triggered. This process searches the rebalancing
+set P and picks the closest destination to the vehicle's current location as its next
+destination. If P is empty, the vehicle is kept idle at the location of its last stop." A vehicle
+*gets idle* when its stop list empties in the interval just simulated: after it dropped off a
+rider, came back online after a shift, or (``rebalance.trigger = "any-stop"``, the default)
+reached the end of a rebalancing trip. The paper does not say whether that last case triggers;
+it is the reading that fits its STaRS row (random roaming drives 2.4x the miles of no
+rebalancing, which one random trip per dropoff would not); ``"dropoff"`` leaves a vehicle at its
+rebalancing destination. A vehicle idle for longer is not sent. It is sent at the interval's end
+(at most Δ after it got idle: the update process runs per interval here, the clock's step).
 
 * ``none``: idle vehicles stay where they are.
-* ``stars``: STaRS; the rebalancing set P is every intersection: each idle vehicle drives to a
-  random node (seeded).
-* ``lp``: the ILP baseline's rebalancing LP (paper, 'Rebalancing' of the ILP section): idle
-  vehicles go to the origins of the requests left unserved, at most one each, as many as can be
-  matched, least total travel time (HiGHS; see :func:`rebalance_lp`).
-* ``stars+``: STaRS+; P is the origins of the requests rejected in the last interval. Each point
-  of P, in request order, gets the nearest idle vehicle (by travel time) not already sent, so one
-  unserved request attracts one vehicle rather than the whole idle fleet.
+* ``stars``: STaRS; P is every intersection: each vehicle that got idle drives to a random node
+  (seeded; one draw per vehicle of the fleet per interval, so the draws do not depend on how many
+  got idle).
+* ``stars+``: STaRS+; P is the origins of the requests of the last interval left unserved
+  (rejected, or carried to the next batch). Vehicles that got idle are taken in the order they got
+  idle (then by id); each picks the point of P closest to it by travel time. The paper does not say
+  whether a point is used up once a vehicle takes it: ``rebalance.consume_points = true`` (the
+  default) removes it, so one unserved request attracts one vehicle; ``false`` lets every vehicle
+  that got idle go to its closest point (``docs/benchmarks.md`` measures both).
+* ``lp``: the ILP baseline's rebalancing LP (paper, 'Rebalancing' of the ILP section): all idle
+  vehicles are matched to the origins of the requests left unserved, at most one each, as many as
+  can be matched, least total travel time (HiGHS; see :func:`rebalance_lp`).
+
+Earlier versions of starsplus rebalanced every idle vehicle at every interval, however long it had
+been idle; they stay as named options, much stronger than the paper's:
+
+* ``stars-all-idle``: every idle vehicle drives to a random node every interval.
+* ``stars+-all-idle``: each origin of the interval's unserved requests, in request order, gets the
+  nearest idle vehicle (by travel time) not already sent.
 
 A rebalancing trip is a ``rebalance`` stop; a request assigned to the vehicle overrides it. Every
 rebalancer follows :class:`Rebalancer`; :func:`make_rebalancer` makes one by name.
@@ -26,7 +50,7 @@ import numpy as np
 from starsplus._jitcache import njit
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.protocol import SimState
-from starsplus.model.fleet import assign_roam
+from starsplus.model.fleet import K_DROPOFF, K_IDLE, K_ROAM, assign_roam
 from starsplus.model.layouts import RequestStatus
 from starsplus.oracle.query import tt
 
@@ -41,6 +65,65 @@ def idle_vehicles(f):
             out[k] = v
             k += 1
     return out[:k]
+
+
+@njit(cache=True)
+def got_idle(f, t_lo, t_hi, after_roam):
+    """Vehicles that got idle in ``(t_lo, t_hi]`` (seconds), in the order they got idle.
+
+    Got idle: active, an empty stop list, and the last stop reached a dropoff, the end of an
+    offline window (logged 'idle') or, with ``after_roam``, the end of a rebalancing trip, at a
+    time in the interval. Ties of time go to the lower id.
+    """
+    out = np.empty(f.cap.shape[0], dtype=np.int32)
+    when = np.empty(f.cap.shape[0])
+    k = 0
+    for v in range(f.cap.shape[0]):
+        if f.n_stops[v] != 0 or f.active[v] != 1:
+            continue
+        t = f.t_loc[v]
+        if t <= t_lo or t > t_hi:
+            continue
+        kind = f.log_kind[f.last_log[v]]
+        if kind == K_DROPOFF or kind == K_IDLE or (after_roam and kind == K_ROAM):
+            out[k] = v
+            when[k] = t
+            k += 1
+    order = np.argsort(when[:k], kind="mergesort")  # stable: equal times keep the id order
+    return out[:k][order]
+
+
+@njit(cache=True)
+def send_to_closest(f, time_to, vehicles, points, consume, t_now):
+    """Each vehicle, in order, goes to the point closest to it (travel time; ties to the first point).
+
+    With ``consume`` a point taken is removed from the set. A vehicle already at its point stays
+    (and takes it). Returns how many vehicles started a rebalancing trip.
+    """
+    used = np.zeros(points.shape[0], dtype=np.bool_)
+    left = points.shape[0]
+    moved = 0
+    for v in vehicles:
+        if left == 0:
+            break
+        best = np.inf
+        bp = -1
+        for q in range(points.shape[0]):
+            if used[q]:
+                continue
+            c = tt(time_to, f.loc[v], points[q])
+            if c < best:
+                best = c
+                bp = q
+        if bp < 0:
+            continue  # no point reachable from this vehicle
+        if consume:
+            used[bp] = True
+            left -= 1
+        if f.loc[v] != points[bp]:
+            assign_roam(f, v, points[bp], t_now)
+            moved += 1
+    return moved
 
 
 @njit(cache=True)
@@ -178,13 +261,27 @@ class NoRebalancer:
 
     def __init__(self, cfg: ScenarioConfig, n_nodes: int, seed: int) -> None:
         self.moved = 0
+        self.dt = cfg.rebalance.interval_s
+        self.consume = cfg.rebalance.consume_points
+        self.after_roam = cfg.rebalance.trigger == "any-stop"
 
     def rebalance(self, sim: SimState, t_now: float, lo: int, hi: int) -> None:
         """Nothing moves."""
 
+    def _t_lo(self, t_now: float) -> float:
+        """Start of the interval that ends at ``t_now``, computed as the loop computes it (``k * Δ``)."""
+        return (round(t_now / self.dt) - 1) * self.dt
+
+
+def unserved_origins(sim: SimState, lo: int, hi: int) -> np.ndarray:
+    """Origins (int32 nodes) of the requests ``lo .. hi-1`` left unserved: rejected, or carried over."""
+    st = sim.rq.status[lo:hi]
+    sel = np.flatnonzero((st == RequestStatus.REJECTED) | (st == RequestStatus.PENDING)) + lo
+    return sim.rq.origin[sel].astype(np.int32)
+
 
 class RandomRebalancer(NoRebalancer):
-    """STaRS: random intersections."""
+    """STaRS (the paper's): each vehicle that got idle in the interval goes to a random intersection."""
 
     name = "stars"
 
@@ -193,31 +290,60 @@ class RandomRebalancer(NoRebalancer):
         self.n_nodes = n_nodes
         self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EBA1]))
 
+    def _targets(self, sim: SimState) -> np.ndarray:
+        """One random node per vehicle of the fleet (drawn every interval, so the stream of draws
+        does not depend on how many vehicles are idle)."""
+        n_vehicles = int(sim.fleet.cap.shape[0])
+        return np.asarray(self.rng.integers(0, self.n_nodes, size=n_vehicles), dtype=np.int32)
+
     def rebalance(self, sim: SimState, t_now: float, lo: int, hi: int) -> None:
-        """Send each idle vehicle to a random node (one draw per vehicle of the fleet, every interval,
-        so the stream of draws does not depend on how many are idle).
-        """
-        targets = self.rng.integers(0, self.n_nodes, size=sim.fleet.cap.shape[0]).astype(np.int32)
-        self.moved += int(send_random(sim.fleet, targets, t_now))
+        """Send each vehicle that got idle in ``(t_now - Δ, t_now]`` to its random node."""
+        targets = self._targets(sim)
+        vehicles = got_idle(sim.fleet, self._t_lo(t_now), t_now, self.after_roam)
+        self.moved += int(send_pairs(sim.fleet, vehicles, targets[vehicles], t_now))
+
+
+class RandomAllIdleRebalancer(RandomRebalancer):
+    """STaRS as earlier versions did it: every idle vehicle to a random node, every interval."""
+
+    name = "stars-all-idle"
+
+    def rebalance(self, sim: SimState, t_now: float, lo: int, hi: int) -> None:
+        """Send each idle vehicle to a random node."""
+        self.moved += int(send_random(sim.fleet, self._targets(sim), t_now))
 
 
 class UnservedRebalancer(NoRebalancer):
-    """STaRS+: origins of the requests of the last interval rejected (or carried to the next batch)."""
+    """STaRS+ (the paper's): each vehicle that got idle goes to the closest unserved origin of the
+    last interval."""
 
     name = "stars+"
+
+    def rebalance(self, sim: SimState, t_now: float, lo: int, hi: int) -> None:
+        """Send the vehicles that got idle in ``(t_now - Δ, t_now]`` to the closest origins of the
+        interval's unserved requests (``lo .. hi-1``), used up per ``rebalance.consume_points``."""
+        points = unserved_origins(sim, lo, hi)
+        if points.size:
+            vehicles = got_idle(sim.fleet, self._t_lo(t_now), t_now, self.after_roam)
+            self.moved += int(send_to_closest(sim.fleet, sim.time_to, vehicles, points, self.consume, t_now))
+
+
+class UnservedAllIdleRebalancer(NoRebalancer):
+    """STaRS+ as earlier versions did it: the nearest idle vehicle, however long idle, to each
+    unserved origin of the interval."""
+
+    name = "stars+-all-idle"
 
     def rebalance(self, sim: SimState, t_now: float, lo: int, hi: int) -> None:
         """Send to each origin of the interval's unserved requests (``lo .. hi-1``) the nearest idle
         vehicle, by travel time, at ``t_now`` (seconds).
         """
-        rq = sim.rq
-        st = rq.status[lo:hi]
-        sel = np.flatnonzero((st == RequestStatus.REJECTED) | (st == RequestStatus.PENDING)) + lo
-        if sel.size:
-            self.moved += int(send_nearest(sim.fleet, sim.time_to, rq.origin[sel].astype(np.int32), t_now))
+        points = unserved_origins(sim, lo, hi)
+        if points.size:
+            self.moved += int(send_nearest(sim.fleet, sim.time_to, points, t_now))
 
 
-class LpRebalancer(UnservedRebalancer):
+class LpRebalancer(NoRebalancer):
     """The ILP baseline's rebalancing LP: idle vehicles to the unserved origins, least total time."""
 
     name = "lp"
@@ -226,20 +352,18 @@ class LpRebalancer(UnservedRebalancer):
         """Match idle vehicles to the interval's unserved origins by the rebalancing LP (least total
         travel time) and send them at ``t_now`` (seconds).
         """
-        rq = sim.rq
-        st = rq.status[lo:hi]
-        sel = np.flatnonzero((st == RequestStatus.REJECTED) | (st == RequestStatus.PENDING)) + lo
+        points = unserved_origins(sim, lo, hi)
         idle = idle_vehicles(sim.fleet)
-        if sel.size == 0 or idle.size == 0:
+        if points.size == 0 or idle.size == 0:
             return
-        vi, ri = rebalance_lp(sim.fleet.loc[idle], rq.origin[sel], sim.time_to)
-        self.moved += int(send_pairs(sim.fleet, idle[vi].astype(np.int32), rq.origin[sel][ri].astype(np.int32),
-                                     t_now))
+        vi, ri = rebalance_lp(sim.fleet.loc[idle], points, sim.time_to)
+        self.moved += int(send_pairs(sim.fleet, idle[vi].astype(np.int32), points[ri], t_now))
 
 
 #: Each strategy (``rebalance.strategy``) by name: its constructor ``(cfg, n_nodes, seed)``.
 REBALANCERS: dict[str, Callable[[ScenarioConfig, int, int], Rebalancer]] = {
-    "none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer, "lp": LpRebalancer}
+    "none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer, "lp": LpRebalancer,
+    "stars-all-idle": RandomAllIdleRebalancer, "stars+-all-idle": UnservedAllIdleRebalancer}
 
 
 def make_rebalancer(cfg: ScenarioConfig, n_nodes: int, seed: int) -> Rebalancer:
