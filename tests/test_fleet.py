@@ -134,7 +134,7 @@ def test_advance_drives_serves_and_logs_a_trip(line):
     f = new_fleet(np.array([4], np.int32), np.array([0], np.int32), 8, 32)
     rq = one_request(time_to, 2, 4, t=0.0, ready=20.0)  # the rider is at node 2 only at t = 20
     _, i, j, t_board = best_insertion(f, 0, time_to, 0.0, 2, 4, 20.0, 100.0, 200.0, 9.0, 1, INF, 1.0, 1.0,
-                                         rq.board_time, rq.direct)
+                                         rq.board_time, rq.direct, 1)
     assert (i, j, t_board) == (0, 0, 20.0)
     apply_insertion(f, rq, 0, i, j, 0, 0.0)
     assert rq.status[0] == ASSIGNED and f.n_stops[0] == 2

@@ -1,4 +1,9 @@
-"""The insertion kernel against its brute-force twin, and the schedules it produces.
+"""The insertion kernel against its plain-Python twins, and the schedules it produces.
+
+Both searches (``dispatch.insertion``): ``exhaustive`` (``paper = 0``) against the brute force
+over every ``(i, j)``, ``paper`` (``paper = 1``, the paper's STaRS heuristic) against its
+two-stage rule written out; the paper's heuristic is never better than the exhaustive search,
+and a hand-made case shows it can be worse.
 
 Graphs have integer edge times, so every float32 travel time, every sum of them and every
 request time (multiples of 0.5 s) is exact and the triangle inequality holds exactly: the
@@ -20,7 +25,11 @@ from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
 from starsplus.dispatch.greedy import apply_insertion
-from starsplus.dispatch.insertion import best_insertion, best_insertion_reference
+from starsplus.dispatch.insertion import best_insertion
+from starsplus.dispatch.insertion_reference import (
+    best_insertion_reference,
+    paper_insertion_reference,
+)
 from starsplus.model.fleet import (
     FOR_HIRE,
     K_DROPOFF,
@@ -70,9 +79,18 @@ def make_requests(specs, time_to):
 
 
 def kernel_args(f, rq, r, time_to, t_now, max_extra, c1, c2, v=0):
+    """The reference's arguments; the kernel takes them plus ``paper`` (:func:`kernel`)."""
     return (f, v, time_to, t_now, int(rq.pickup_node[r]), int(rq.dropoff_node[r]), float(rq.ready[r]),
             float(rq.latest_pickup[r]), float(rq.latest_dropoff[r]), float(rq.direct[r]), int(rq.pas[r]),
             max_extra, c1, c2, rq.board_time, rq.direct)
+
+
+def kernel(*args, paper=0):
+    """``best_insertion`` (default: the exhaustive search, which the brute force checks)."""
+    return best_insertion(*args, paper)
+
+
+REFERENCE = {0: best_insertion_reference, 1: paper_insertion_reference}
 
 
 def stop_list(f, v=0):
@@ -191,18 +209,20 @@ def scenarios(draw):
         "c2": draw(st.sampled_from([1.0, 0.0, 0.25, 2.0])),
         "crun": draw(st.sampled_from([0.0, 5.0])),
         "max_stops": draw(st.sampled_from([16, 16, 6])),
+        "paper": draw(st.sampled_from([0, 1])),  # the search whose choices build the vehicle's state
     }
 
 
 # ----------------------------------------------------------------------------------------------
-# kernel == brute force, along a sequence of insertions
+# kernel == its reference (both searches), along a sequence of insertions
 
 
-def check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2):
+def check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper=0):
+    """Kernel == reference for one search; returns the kernel's ``(i, j)`` or None (infeasible)."""
     args = kernel_args(f, rq, r, time_to, t_now, max_extra, c1, c2)
-    kc, ki, kj, kb = best_insertion(*args)
-    rc, ri, rj, rb = best_insertion_reference(*args)
-    note(f"request {r}: kernel {(kc, ki, kj, kb)} reference {(rc, ri, rj, rb)} stops {stop_list(f)}")
+    kc, ki, kj, kb = kernel(*args, paper=paper)
+    rc, ri, rj, rb = REFERENCE[paper](*args)
+    note(f"request {r} paper={paper}: kernel {(kc, ki, kj, kb)} reference {(rc, ri, rj, rb)} stops {stop_list(f)}")
     assert math.isinf(kc) == math.isinf(rc), "feasibility differs"
     if math.isinf(kc):
         assert (ki, kj) == (-1, -1) and (ri, rj) == (-1, -1)
@@ -214,7 +234,10 @@ def check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2):
     assert cost == pytest.approx(kc, abs=1e-9)
     assert not violations(f, 0, new, times, rq, max_extra, onboard_of(rq))
     assert kb == times[ki][1], "t_board is not the pickup's departure"
-    if (ki, kj) == (ri, rj):
+    if paper:
+        # the two stages break ties the same way in both (exact times): the very same positions
+        assert (ki, kj, kb) == (ri, rj, rb)
+    elif (ki, kj) == (ri, rj):
         assert kb == rb
     else:  # a tie: the reference's choice must cost the same
         event("tie between insertion positions")
@@ -241,11 +264,18 @@ def test_kernel_matches_reference_and_plans_are_feasible(sc):
         if f.onboard[0]:
             event("riders on board")
         before = stop_list(f)
-        ij = check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2)
+        both = [check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper) for paper in (0, 1)]
+        args = kernel_args(f, rq, r, time_to, t_now, max_extra, c1, c2)
+        exh, heur = kernel(*args, paper=0)[0], kernel(*args, paper=1)[0]
+        # the heuristic looks at a subset of the exhaustive search's candidates: never better
+        assert exh <= heur
+        if exh < heur:
+            event("paper's heuristic worse than exhaustive" + (" (infeasible)" if math.isinf(heur) else ""))
+        ij = both[sc["paper"]]
         if ij is None:
             rq.status[r] = REJECTED
             continue
-        kc, *_ = best_insertion(*kernel_args(f, rq, r, time_to, t_now, max_extra, c1, c2))
+        kc, *_ = kernel(*args, paper=sc["paper"])
         cost, planned, planned_times, _ = evaluate(f, 0, rq, r, *ij, time_to, t_now, c1, c2)
         apply_insertion(f, rq, 0, ij[0], ij[1], r, t_now)
         assert rq.status[r] == ASSIGNED and rq.vehicle[r] == 0
@@ -301,11 +331,11 @@ def test_idle_vehicle_cost_is_drive_to_pickup_plus_trip(line):
     rq = make_requests([{"t": 10.0, "o": 1, "d": 3, "p": 1, "wait": 100, "total": 100, "hold": 0}], time_to)
     args = kernel_args(f, rq, 0, time_to, 10.0, INF, 1.0, 1.0)
     expected = 3.0 + (5.0 + 7.0)  # tt(loc, o) + tt(o, d)
-    assert best_insertion(*args) == (expected, 0, 0, 13.0)
+    assert kernel(*args) == (expected, 0, 0, 13.0)
     assert best_insertion_reference(*args) == (expected, 0, 0, 13.0)
     # with c1 = 2 the cost doubles; the idle vehicle starts at t_now, not at its old t_loc
     args = kernel_args(f, rq, 0, time_to, 10.0, INF, 2.0, 1.0)
-    assert best_insertion(*args)[0] == 2 * expected
+    assert kernel(*args)[0] == 2 * expected
 
 
 def test_hold_for_a_late_rider_is_weighted_by_c2(line):
@@ -316,7 +346,7 @@ def test_hold_for_a_late_rider_is_weighted_by_c2(line):
     for c1, c2 in [(1.0, 1.0), (1.0, 0.0), (0.5, 2.0)]:
         args = kernel_args(f, rq, 0, time_to, 0.0, INF, c1, c2)
         expected = c1 * 15.0 + c2 * 27.0
-        assert best_insertion(*args) == (expected, 0, 0, 30.0)
+        assert kernel(*args) == (expected, 0, 0, 30.0)
         assert best_insertion_reference(*args) == (expected, 0, 0, 30.0)
 
 
@@ -325,16 +355,16 @@ def test_too_tight_deadlines_are_infeasible(line):
     f = one_vehicle(0)
     # the pickup needs 3 s but only 2 s are allowed
     rq = make_requests([{"t": 0.0, "o": 1, "d": 3, "p": 1, "wait": 2, "total": 100, "hold": 0}], time_to)
-    for fn in (best_insertion, best_insertion_reference):
+    for fn in (kernel, best_insertion_reference):
         assert fn(*kernel_args(f, rq, 0, time_to, 0.0, INF, 1.0, 1.0)) == (INF, -1, -1, INF)
     # pickup is fine, but a hold of 10 s makes the dropoff 10 s late against a 5 s allowance
     rq = make_requests([{"t": 0.0, "o": 1, "d": 3, "p": 1, "wait": 100, "total": 5, "hold": 13}], time_to)
-    for fn in (best_insertion, best_insertion_reference):
+    for fn in (kernel, best_insertion_reference):
         assert fn(*kernel_args(f, rq, 0, time_to, 0.0, INF, 1.0, 1.0)) == (INF, -1, -1, INF)
     # a group larger than the vehicle
     rq = make_requests([{"t": 0.0, "o": 1, "d": 3, "p": 3, "wait": 100, "total": 100, "hold": 0}], time_to)
     f = one_vehicle(0, cap=2)
-    for fn in (best_insertion, best_insertion_reference):
+    for fn in (kernel, best_insertion_reference):
         assert fn(*kernel_args(f, rq, 0, time_to, 0.0, INF, 1.0, 1.0)) == (INF, -1, -1, INF)
 
 
@@ -344,18 +374,21 @@ def test_shared_ride_on_the_way_costs_nothing_extra(line):
     specs = [{"t": 0.0, "o": 0, "d": 4, "p": 1, "wait": 100, "total": 100, "hold": 0},
              {"t": 0.0, "o": 1, "d": 3, "p": 1, "wait": 100, "total": 100, "hold": 0}]
     rq = make_requests(specs, time_to)
-    c, i, j, _ = best_insertion(*kernel_args(f, rq, 0, time_to, 0.0, INF, 1.0, 1.0))
+    c, i, j, _ = kernel(*kernel_args(f, rq, 0, time_to, 0.0, INF, 1.0, 1.0))
     assert (c, i, j) == (17.0, 0, 0)
     apply_insertion(f, rq, 0, i, j, 0, 0.0)
     # 1 -> 3 lies on 0 -> 4: P and D go between the existing pickup and dropoff, for free
     args = kernel_args(f, rq, 1, time_to, 0.0, INF, 1.0, 1.0)
-    assert best_insertion(*args) == (0.0, 1, 1, 3.0)
+    assert kernel(*args) == (0.0, 1, 1, 3.0)
     assert best_insertion_reference(*args) == (0.0, 1, 1, 3.0)
+    # the paper's heuristic finds it too: D at the end, P before D0 (65 s more, tied with after D0:
+    # the lower index); stage 2 then moves D before D0, where it costs nothing
+    assert kernel(*args, paper=1) == paper_insertion_reference(*args) == (0.0, 1, 1, 3.0)
     # a capacity-1 vehicle cannot share: the second rider goes after the first (4 -> 0 -> 1 -> 3)
     f1 = one_vehicle(0, cap=1)
     apply_insertion(f1, rq, 0, 0, 0, 0, 0.0)
     args = kernel_args(f1, rq, 1, time_to, 0.0, INF, 1.0, 1.0)
-    assert best_insertion(*args) == best_insertion_reference(*args) == (50.0 + 3.0 + 12.0, 2, 2, 70.0)
+    assert kernel(*args) == best_insertion_reference(*args) == (50.0 + 3.0 + 12.0, 2, 2, 70.0)
 
 
 def test_max_extra_forbids_a_detour_for_the_rider_on_board(line):
@@ -370,7 +403,7 @@ def test_max_extra_forbids_a_detour_for_the_rider_on_board(line):
     # serving it after means 2 -> 4 -> 0 (59 s) first
     for extra in (INF, 10.0, 0.0):
         args = kernel_args(f, rq, 1, time_to, 0.0, extra, 1.0, 1.0)
-        assert best_insertion(*args) == best_insertion_reference(*args)
+        assert kernel(*args) == best_insertion_reference(*args)
 
 
 def test_a_rebalancing_trip_is_dropped_for_a_request(line):
@@ -380,7 +413,7 @@ def test_a_rebalancing_trip_is_dropped_for_a_request(line):
     rq = make_requests([{"t": 5.0, "o": 1, "d": 3, "p": 1, "wait": 100, "total": 100, "hold": 0}], time_to)
     args = kernel_args(f, rq, 0, time_to, 5.0, INF, 1.0, 1.0)
     # as if idle at loc 0 (the vehicle has not moved yet), starting at t_now
-    assert best_insertion(*args) == best_insertion_reference(*args) == (15.0, 0, 0, 8.0)
+    assert kernel(*args) == best_insertion_reference(*args) == (15.0, 0, 0, 8.0)
 
 
 def test_full_stop_list_is_infeasible(line):
@@ -390,5 +423,57 @@ def test_full_stop_list_is_infeasible(line):
     f = new_fleet(np.array([4], np.int32), np.array([0], np.int32), 4, 64)  # room for 4 stops
     apply_insertion(f, rq, 0, 0, 0, 0, 0.0)
     apply_insertion(f, rq, 0, 2, 2, 1, 0.0)
-    for fn in (best_insertion, best_insertion_reference):
+    for fn in (kernel, best_insertion_reference):
         assert fn(*kernel_args(f, rq, 2, time_to, 0.0, INF, 1.0, 1.0)) == (INF, -1, -1, INF)
+
+
+# ----------------------------------------------------------------------------------------------
+# the paper's heuristic against the exhaustive search
+
+
+def both_searches(f, rq, r, time_to, t_now=0.0):
+    """``(paper, exhaustive)``: each kernel result, checked against its reference."""
+    args = kernel_args(f, rq, r, time_to, t_now, INF, 1.0, 1.0)
+    heur, exh = kernel(*args, paper=1), kernel(*args, paper=0)
+    assert heur == paper_insertion_reference(*args)
+    assert exh == best_insertion_reference(*args)
+    return heur, exh
+
+
+def test_paper_capacity_pruning_misses_a_ride_before_the_next_pickup(line):
+    time_to, _ = line
+    # capacity 1, rider 0 to be picked up at 3 and dropped at 4; the new rider goes 1 -> 2, on the way
+    specs = [{"t": 0.0, "o": 3, "d": 4, "p": 1, "wait": 1000, "total": 1000, "hold": 0},
+             {"t": 0.0, "o": 1, "d": 2, "p": 1, "wait": 1000, "total": 1000, "hold": 0}]
+    rq = make_requests(specs, time_to)
+    f = one_vehicle(0, cap=1)
+    apply_insertion(f, rq, 0, 0, 0, 0, 0.0)  # 0 -> [P0 @3] -> [D0 @4]
+    heur, exh = both_searches(f, rq, 1, time_to)
+    # exhaustive: P and D both before P0, 0 -> 1 -> 2 -> 3 -> 4 drives no more than 0 -> 3 -> 4
+    assert exh == (0.0, 0, 0, 3.0)
+    # paper: with D at the end the new rider would ride along with rider 0, over capacity, so the
+    # pickup index starts after D0 (i_cap = 2): 4 -> 0 -> 1 -> 2 after the plan, 50 + 3 + 5 more
+    assert heur == (58.0, 2, 2, 70.0)
+
+
+@pytest.fixture(scope="module")
+def two_way():
+    # 0 - 1 - 2 - 3 - 4, both ways (3, 5, 7, 2 s)
+    edges = {(u, u + 1): w for u, w in enumerate((3, 5, 7, 2))}
+    return compute_matrices(make_network(5, {**edges, **{(v, u): w for (u, v), w in edges.items()}}))
+
+
+def test_paper_stage_one_picks_the_pickup_with_the_dropoff_at_the_end(two_way):
+    time_to, _ = two_way
+    # rider 0 to be picked up at 2 and dropped at 0; the new rider goes 4 -> 3
+    specs = [{"t": 0.0, "o": 2, "d": 0, "p": 1, "wait": 1000, "total": 1000, "hold": 0},
+             {"t": 0.0, "o": 4, "d": 3, "p": 1, "wait": 1000, "total": 1000, "hold": 0}]
+    rq = make_requests(specs, time_to)
+    f = one_vehicle(0)
+    apply_insertion(f, rq, 0, 0, 0, 0, 0.0)  # 0 -> [P0 @2] -> [D0 @0]: 8 + 8 s
+    heur, exh = both_searches(f, rq, 1, time_to)
+    # exhaustive: 0 -> 4 -> 3 -> 2 -> 0 (17 + 2 + 7 + 8 = 34 s, 18 more), the new ride first
+    assert exh == (18.0, 0, 0, 17.0)
+    # paper, stage 1 (D at the end, 3): P before P0 or before D0 costs 33 (0 -> 4 -> 2 -> 0 -> 3 or
+    # 0 -> 2 -> 4 -> 0 -> 3), after D0 19 (0 -> 2 -> 0 -> 4 -> 3): i* = 2, and stage 2 has only j = 2
+    assert heur == (19.0, 2, 2, 33.0)

@@ -1,8 +1,9 @@
 """Meeting points (RPMP): the walking sets M_v, the meeting-point insertion kernel, holds, and runs.
 
 * The sets against scipy's Dijkstra on the undirected network (random graphs, hypothesis).
-* ``mp_insertion`` (numba) against ``mp_insertion_reference`` (plain Python over the brute-force
-  insertion), two-stage and exhaustive, along sequences of insertions that build the vehicle
+* ``mp_insertion`` (numba) against ``mp_insertion_reference`` (plain Python over the insertion
+  references), two-stage and exhaustive, each with the paper's insertion heuristic or the
+  exhaustive insertion (drawn per example), along sequences of insertions that build the vehicle
   states the way the dispatcher does (walks make riders ready later, so vehicles hold); the
   exhaustive search is never worse than two-stage, and two-stage never worse than its stage 1.
   Graphs have integer edge times and lengths and walking speeds are powers of two, so every time
@@ -15,6 +16,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -31,13 +33,14 @@ from test_insertion import schedule, stop_list  # the independent re-simulation,
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.greedy import apply_insertion
-from starsplus.dispatch.insertion import best_insertion
+from starsplus.dispatch.insertion import SCRATCH_ROWS, best_insertion
 from starsplus.dispatch.meeting import (
     A_C1,
     A_C2,
     A_DROPOFF_BASE,
     A_LATEST_P,
     A_MAX_EXTRA,
+    A_PAPER,
     A_T_NOW,
     A_T_START_LB,
     A_WALK_SPEED,
@@ -142,16 +145,17 @@ def onboard_of(rq, v=0):
 
 
 def run_kernel(f, v, time_to, mp, o, d, p, t_now, latest_p, dropoff_base, walk_speed, max_extra, c1, c2, rq,
-               exhaustive):
+               exhaustive, paper=0):
     """``mp_insertion`` called the way ``greedy_window`` calls it (fresh NaN scratch: nothing stale is read)."""
     args = np.full(N_ARGS, np.nan)
+    args[A_PAPER] = paper
     args[A_T_NOW], args[A_LATEST_P], args[A_DROPOFF_BASE] = t_now, latest_p, dropoff_base
     args[A_WALK_SPEED], args[A_MAX_EXTRA], args[A_C1], args[A_C2] = walk_speed, max_extra, c1, c2
     idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
     args[A_T_START_LB] = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
     max_set = int(np.diff(mp.indptr).max())
     pairs = np.full((max_set * max_set if exhaustive else max_set, 7), np.nan)
-    scratch = np.full((6, f.s_node.shape[1] + 1), np.nan)
+    scratch = np.full((SCRATCH_ROWS, f.s_node.shape[1] + 1), np.nan)
     res = mp_insertion(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind, f.s_req,
                        f.s_pass, f.s_earliest, f.s_latest, v, time_to, int(o), int(d), mp.indptr, mp.nodes,
                        mp.dist_m, int(p), rq.board_time, rq.direct, scratch, bool(exhaustive), args, pairs)
@@ -160,10 +164,10 @@ def run_kernel(f, v, time_to, mp, o, d, p, t_now, latest_p, dropoff_base, walk_s
 
 
 def run_reference(f, v, time_to, mp, o, d, p, t_now, latest_p, dropoff_base, walk_speed, max_extra, c1, c2, rq,
-                  exhaustive):
+                  exhaustive, paper=0):
     cost, i, j, m_p, m_d, wp, wd = mp_insertion_reference(f, v, time_to, t_now, int(o), int(d), mp, walk_speed,
                                                           latest_p, dropoff_base, int(p), max_extra, c1, c2,
-                                                          rq.board_time, rq.direct, exhaustive)
+                                                          rq.board_time, rq.direct, exhaustive, paper)
     return float(cost), int(i), int(j), int(m_p), int(m_d), float(wp), float(wd)
 
 
@@ -371,6 +375,7 @@ def mp_scenarios(draw):
         "crun": draw(st.sampled_from([0.0, 5.0])),
         "max_stops": draw(st.sampled_from([16, 16, 6])),
         "apply": draw(st.sampled_from(["two-stage", "exhaustive"])),
+        "paper": draw(st.sampled_from([0, 1])),  # dispatch.insertion: exhaustive (0) or the paper's (1)
     }
 
 
@@ -416,9 +421,10 @@ def test_mp_kernel_matches_reference(sc):
         lp, base = float(rq.latest_pickup[r]), s["t"] + s["total"]
         common = (f, 0, time_to, mp, s["o"], s["d"], s["p"], t_now, lp, base, ws, max_extra, c1, c2, rq)
         res = {}
+        paper = sc["paper"]
         for mode, exhaustive in (("two-stage", False), ("exhaustive", True)):
-            kern = run_kernel(*common, exhaustive)
-            ref = run_reference(*common, exhaustive)
+            kern = run_kernel(*common, exhaustive, paper)
+            ref = run_reference(*common, exhaustive, paper)
             note(f"request {r} {mode}: kernel {kern} reference {ref} stops {stop_list(f)}")
             compare(kern, ref, mode)
             if not math.isinf(kern[0]):
@@ -438,7 +444,7 @@ def test_mp_kernel_matches_reference(sc):
         for m_p, wp in zip(nodes_p, dist_p):
             ride = float(time_to[s["d"], m_p])
             c, *_ = best_insertion(f, 0, time_to, t_now, int(m_p), int(s["d"]), t_now + wp / ws, lp, base + ride,
-                                   ride, s["p"], max_extra, c1, c2, rq.board_time, rq.direct)
+                                   ride, s["p"], max_extra, c1, c2, rq.board_time, rq.direct, paper)
             stage1 = min(stage1, c)
         assert math.isinf(stage1) == math.isinf(two[0])
         assert two[0] <= stage1 + 1e-9
@@ -449,8 +455,14 @@ def test_mp_kernel_matches_reference(sc):
             assert mp.of(s["o"])[0].tolist() == [s["o"]]
             direct = float(time_to[s["d"], s["o"]])
             rp = best_insertion(f, 0, time_to, t_now, s["o"], s["d"], t_now, lp, base + direct, direct, s["p"],
-                                max_extra, c1, c2, rq.board_time, rq.direct)
+                                max_extra, c1, c2, rq.board_time, rq.direct, paper)
             assert two[:3] == exh[:3] == tuple(rp[:3])
+        # 5. every pair of points: the paper's insertion heuristic is never better than every (i, j)
+        other = run_kernel(*common, True, 1 - paper)
+        heur, full = (exh, other) if paper else (other, exh)
+        assert full[0] <= heur[0] + 1e-9
+        if full[0] < heur[0] - 1e-9:
+            event("exhaustive insertion beats the paper's")
         # apply one of them the way greedy_window does
         chosen = res[sc["apply"]]
         if math.isinf(chosen[0]):
@@ -515,9 +527,9 @@ def test_vehicle_holds_for_the_walking_rider(hold_net, c2, m_p, cost):
     f = new_fleet(np.array([4], np.int32), np.array([4], np.int32), 16, 64)
     t_now, base = 5.0, 0.0 + 600.0
     common = (f, 0, time_to, mp, 0, 2, 1, t_now, float(rq.latest_pickup[0]), base, WALK_SPEED, INF, 1.0, c2, rq)
-    for exhaustive in (False, True):
-        kern = run_kernel(*common, exhaustive)
-        assert kern == run_reference(*common, exhaustive)
+    for exhaustive, paper in itertools.product((False, True), (0, 1)):
+        kern = run_kernel(*common, exhaustive, paper)
+        assert kern == run_reference(*common, exhaustive, paper)
         assert kern[0] == cost and kern[1:5] == (0, 0, m_p, 2)
         assert kern[5] == (100.0 if m_p == 1 else 0.0) and kern[6] == 0.0
     set_choice(rq, 0, kern, t_now, WALK_SPEED, base, time_to)
@@ -569,9 +581,9 @@ def test_a_hold_that_makes_the_rider_on_board_late_is_refused(hold_net, rider_on
     # served after rider 0's dropoff (15 s): 2 -> 3 -> 0 (135 s) and 0 -> 2, or 2 -> 3 -> 0 -> 1
     # (145 s) and 1 -> 2: both 140 s of added driving, the tie going to the first point (0).
     common = (f, 0, time_to, mp, 0, 2, 1, t_now, lp, base, WALK_SPEED, INF, 1.0, 1.0, rq)
-    for exhaustive in (False, True):
-        kern = run_kernel(*common, exhaustive)
-        assert kern == run_reference(*common, exhaustive)
+    for exhaustive, paper in itertools.product((False, True), (0, 1)):
+        kern = run_kernel(*common, exhaustive, paper)
+        assert kern == run_reference(*common, exhaustive, paper)
         assert kern[:5] == (140.0, 1, 1, 0, 2)
     set_choice(rq, 1, kern, t_now, WALK_SPEED, base, time_to)
     apply_insertion(f, rq, 0, 1, 1, 1, t_now)
@@ -589,9 +601,9 @@ def test_the_hold_is_taken_when_the_rider_on_board_has_time(hold_net, rider_on_b
     rq.latest_dropoff[0] = 1000.0
     f.s_latest[0, 0] = 1000.0
     common = (f, 0, time_to, mp, 0, 2, 1, 0.0, 300.0, 600.0, WALK_SPEED, INF, 1.0, 1.0, rq)
-    for exhaustive in (False, True):
-        kern = run_kernel(*common, exhaustive)
-        assert kern == run_reference(*common, exhaustive)
+    for exhaustive, paper in itertools.product((False, True), (0, 1)):
+        kern = run_kernel(*common, exhaustive, paper)
+        assert kern == run_reference(*common, exhaustive, paper)
         assert kern[:5] == (75.0, 0, 0, 1, 2)
 
 
@@ -601,9 +613,9 @@ def test_no_insertion_when_waiting_for_the_dropoff_is_too_late(hold_net, rider_o
     time_to, _, mp = hold_net
     f, rq = rider_on_board
     common = (f, 0, time_to, mp, 0, 2, 1, 0.0, 100.0, 600.0, WALK_SPEED, INF, 1.0, 1.0, rq)
-    for exhaustive in (False, True):
-        kern = run_kernel(*common, exhaustive)
-        assert kern == run_reference(*common, exhaustive)
+    for exhaustive, paper in itertools.product((False, True), (0, 1)):
+        kern = run_kernel(*common, exhaustive, paper)
+        assert kern == run_reference(*common, exhaustive, paper)
         assert math.isinf(kern[0]) and kern[1:5] == (-1, -1, -1, -1)
 
 

@@ -51,6 +51,7 @@ from starsplus.model.fleet import K_ROAM, RequestState
 from starsplus.model.layouts import (
     P_C1,
     P_C2,
+    P_INSERTION,
     P_MAX_EXTRA,
     P_MAX_TOTAL,
     P_VMAX,
@@ -80,7 +81,7 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
     c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
     vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
     scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, params[P_WALK_SPEED],
-                                          max_extra, c1, c2)
+                                          max_extra, c1, c2, params[P_INSERTION])
     cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
     s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
                                                             f.s_latest)

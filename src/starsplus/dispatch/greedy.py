@@ -37,6 +37,7 @@ from starsplus.model.layouts import (
     P_C1,
     P_C2,
     P_CRUN,
+    P_INSERTION,
     P_MAX_EXTRA,
     P_MAX_TOTAL,
     P_VMAX,
@@ -87,7 +88,9 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                            params[P_VMAX], params[P_WALK])
     walk_speed = params[P_WALK_SPEED]
     max_cap = f.cap.max()
-    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1, c2)
+    paper = np.int64(params[P_INSERTION])
+    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1, c2,
+                                          paper)
     # unpacked once: attribute access on a NamedTuple inside the loops costs atomic refcounting
     cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
     s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
@@ -127,7 +130,8 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                                         s_earliest, v, time_to, t_now, scratch)
                 cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
                                                 s_earliest, s_latest, v, time_to, nn, t0, drive_old, hold_old,
-                                                pairs, 1, lp, p, max_extra, c1, c2, board_time, direct, scratch)
+                                                pairs, 1, lp, p, max_extra, c1, c2, board_time, direct, scratch,
+                                                paper)
                 m_p, m_d, wp, wd = o, d, 0.0, 0.0
             else:
                 cost, i, j, m_p, m_d, wp, wd = mp_insertion(

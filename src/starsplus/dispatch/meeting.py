@@ -24,22 +24,25 @@ from __future__ import annotations
 import numpy as np
 
 from starsplus._jitcache import njit
-from starsplus.dispatch.insertion import insert_pairs, timetable
+from starsplus.dispatch.insertion import SCRATCH_ROWS, insert_pairs, timetable
 from starsplus.oracle.query import tt
 
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
-ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra", "c1", "c2", "t_start_lb")
-A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB = range(len(ARG_NAMES))
+ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra", "c1", "c2", "t_start_lb",
+             "insertion_paper")
+A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB, A_PAPER = range(
+    len(ARG_NAMES))
 N_ARGS = len(ARG_NAMES)
 
 
 @njit(cache=True)
-def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, c2):
+def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, c2, paper):
     """Scratch space for :func:`mp_insertion`, made once per batch of requests.
 
-    Returns ``(scratch, pairs, args)`` with the request-independent entries of ``args`` filled.
+    ``paper`` (1 or 0): the insertion search, ``params[P_INSERTION]``. Returns ``(scratch, pairs,
+    args)`` with the request-independent entries of ``args`` filled.
     """
-    scratch = np.empty((6, max_stops + 1))
+    scratch = np.empty((SCRATCH_ROWS, max_stops + 1))
     max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
     pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
     args = np.empty(N_ARGS)
@@ -47,6 +50,7 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
     args[A_MAX_EXTRA] = max_extra
     args[A_C1] = c1
     args[A_C2] = c2
+    args[A_PAPER] = paper
     return scratch, pairs, args
 
 
@@ -58,8 +62,9 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
 
     ``args`` (float64, see ``A_*``): decision time; latest boarding; ``dropoff_base`` = request
     time + T_total (the dropoff at ``m_d`` is due by ``dropoff_base + tt(m_p, m_d)``); walking
-    speed (m/s); T_extra; c1, c2; and ``t_start_lb``, when the vehicle can leave ``loc`` at the
-    earliest (pickup points it cannot reach in time even driving straight there are skipped).
+    speed (m/s); T_extra; c1, c2; ``t_start_lb``, when the vehicle can leave ``loc`` at the
+    earliest (pickup points it cannot reach in time even driving straight there are skipped); and
+    the insertion search of each pair (1: the paper's heuristic, 0: every ``(i, j)``).
     ``pairs`` is scratch space, ``(max |M_o| * |M_d|, 7)`` for exhaustive, ``(max |M|, 7)`` else.
 
     Returns
@@ -69,6 +74,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
     t_now, latest_p, dropoff_base = args[A_T_NOW], args[A_LATEST_P], args[A_DROPOFF_BASE]
     walk_speed, max_extra, c1, c2, t_start_lb = (args[A_WALK_SPEED], args[A_MAX_EXTRA], args[A_C1], args[A_C2],
                                                  args[A_T_START_LB])
+    paper = np.int64(args[A_PAPER])
     p0, p1 = mp_indptr[o], mp_indptr[o + 1]
     d0, d1 = mp_indptr[d], mp_indptr[d + 1]
     lv = loc[v]
@@ -93,7 +99,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
             k += 1
     cost, i, j, _, q = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
                                     v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p, max_extra, c1,
-                                    c2, board_time, direct, scratch)
+                                    c2, board_time, direct, scratch, paper)
     if q < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # numba kernel: int and np.int64 unify there; mypy sees two types
@@ -110,7 +116,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
             k += 1
         cost2, i2, j2, _, q2 = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
                                             s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p,
-                                            max_extra, c1, c2, board_time, direct, scratch)
+                                            max_extra, c1, c2, board_time, direct, scratch, paper)
         if cost2 < cost:
             # numba kernel: int and np.int64 unify there; mypy sees two types
             cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])  # type: ignore[assignment]
@@ -118,9 +124,14 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
 
 
 def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p, dropoff_base, p,
-                           max_extra, c1, c2, board_time, direct, exhaustive):
-    """Plain-Python twin of :func:`mp_insertion` on top of the brute-force insertion reference."""
-    from starsplus.dispatch.insertion import best_insertion_reference
+                           max_extra, c1, c2, board_time, direct, exhaustive, paper):
+    """Plain-Python twin of :func:`mp_insertion` on top of the insertion references (``paper``: 1 or 0)."""
+    from starsplus.dispatch.insertion_reference import (
+        best_insertion_reference,
+        paper_insertion_reference,
+    )
+
+    insertion = paper_insertion_reference if paper else best_insertion_reference
 
     nodes_p, dist_p = mp.of(o)
     nodes_d, dist_d = mp.of(d)
@@ -130,8 +141,8 @@ def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p,
         nonlocal best
         ready = t_now + wp / walk_speed
         ride = float(time_to[int(m_d), int(m_p)])
-        cost, i, j, _ = best_insertion_reference(f, v, time_to, t_now, int(m_p), int(m_d), ready, latest_p,
-                                                 dropoff_base + ride, ride, p, max_extra, c1, c2, board_time, direct)
+        cost, i, j, _ = insertion(f, v, time_to, t_now, int(m_p), int(m_d), ready, latest_p, dropoff_base + ride,
+                                  ride, p, max_extra, c1, c2, board_time, direct)
         if cost < best[0]:
             best = (cost, i, j, int(m_p), int(m_d), float(wp), float(wd))
 

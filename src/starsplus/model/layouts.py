@@ -23,8 +23,9 @@ PARAM_NAMES = (
     "max_walk_m",  # D_w: walking limit (0: RP, no meeting points)
     "walk_speed_mps",
     "max_total_delay_s",  # T_total
+    "insertion_paper",  # dispatch.insertion: 1 = the paper's STaRS heuristic, 0 = every (i, j)
 )
-P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL = range(len(PARAM_NAMES))
+P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL, P_INSERTION = range(len(PARAM_NAMES))
 N_PARAMS = len(PARAM_NAMES)
 
 #: Dispatch counters (int64 vector ``sim.stats``), reported in ``run.json`` as ``dispatch_stats``.

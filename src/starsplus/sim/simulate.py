@@ -41,6 +41,7 @@ from starsplus.model.layouts import (
     P_C1,
     P_C2,
     P_CRUN,
+    P_INSERTION,
     P_MAX_EXTRA,
     P_MAX_TOTAL,
     P_VMAX,
@@ -134,6 +135,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     params[P_WALK] = c.max_walk_m
     params[P_WALK_SPEED] = c.walk_speed_mps
     params[P_MAX_TOTAL] = c.max_total_delay_s
+    params[P_INSERTION] = 1.0 if cfg.dispatch.insertion == "paper" else 0.0
     dt = cfg.rebalance.interval_s
     # cells of about a third of the pruning radius keep the scanned area close to the circle
     geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
