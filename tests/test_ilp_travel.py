@@ -225,6 +225,11 @@ def fleet_arrays(inst: Instance):
     return cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_e, s_l
 
 
+def free(inst: Instance) -> np.ndarray:
+    """``rq_fixed`` with every request's points free (NaN: none re-assigned with told points)."""
+    return np.full(len(inst.time), np.nan)
+
+
 def run_kernel(inst: Instance, budget: int = BIG_BUDGET):
     """``trip_route`` on ``inst``: (duration, added, truncated, order, candidate nodes)."""
     mp = mpoints(inst.max_walk)
@@ -232,8 +237,8 @@ def run_kernel(inst: Instance, budget: int = BIG_BUDGET):
     fa = fleet_arrays(inst)
     trip = np.array(inst.trip, np.int64)
     dur, added, trunc = trip_route(*fa, inst.v, inst.start, trip, len(inst.trip), inst.origin, inst.dest, inst.pas,
-                                   inst.latest_p, inst.time, T_DEC, inst.t_total, WALK_SPEED, mp.indptr, mp.nodes,
-                                   mp.dist_m, inst.insertion, network()[1], budget, inst.cap_hyp, ws)
+                                   inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr,
+                                   mp.nodes, mp.dist_m, inst.insertion, network()[1], budget, inst.cap_hyp, ws)
     m = len(inst.stops) + 2 * len(inst.trip)
     order, nodes = None, None
     if dur < INF:  # the workspace holds a route only when one was found
@@ -635,8 +640,8 @@ def test_roaming_vehicle_is_empty(k, seed, arrived):
     n_stops, arr, s_node, s_kind = fa[3], fa[5], fa[6], fa[7]
     n_stops[inst.v], arr[inst.v], s_node[inst.v, 0], s_kind[inst.v, 0] = 1, 1 if arrived else 0, 0, K_ROAM
     dur, added, trunc = trip_route(*fa, inst.v, inst.start, np.array(inst.trip, np.int64), k, inst.origin, inst.dest,
-                                   inst.pas, inst.latest_p, inst.time, T_DEC, inst.t_total, WALK_SPEED, mp.indptr,
-                                   mp.nodes, mp.dist_m, 0, network()[1], BIG_BUDGET, 4, ws)
+                                   inst.pas, inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED,
+                                   mp.indptr, mp.nodes, mp.dist_m, 0, network()[1], BIG_BUDGET, 4, ws)
     assert not trunc
     assert (dur == INF) == (ref == INF)
     if ref < INF:
@@ -650,8 +655,8 @@ def test_table_overflow_and_foreign_stops():
 
     def args(fa, k, ws):
         return (*fa, inst.v, inst.start, np.array(inst.trip[:k], np.int64), k, inst.origin, inst.dest, inst.pas,
-                inst.latest_p, inst.time, T_DEC, inst.t_total, WALK_SPEED, mp.indptr, mp.nodes, mp.dist_m, 0,
-                network()[1], BIG_BUDGET, 4, ws)
+                inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr, mp.nodes,
+                mp.dist_m, 0, network()[1], BIG_BUDGET, 4, ws)
 
     small = workspace(2, 1, 1)  # room for 2 + 2 * 1 stops
     assert trip_route(*args(fleet_arrays(inst), 2, small)) == (INF, INF, False)
@@ -683,7 +688,7 @@ def test_route_longer_than_the_stop_slots_is_refused():
         args = (np.array([4], np.int32), np.array([0], np.int32), np.zeros(1), np.zeros(1, np.int32),
                 np.zeros(1, np.int32), np.zeros(1, np.int8), zi, np.zeros((1, slots), np.int8), zi, zi, z, z, 0, 0,
                 np.array([0, 1]), 2, np.array([3, 7], np.int32), np.array([12, 20], np.int32), np.ones(2, np.int32),
-                np.full(2, 1e6), np.zeros(2), 5.0, 1e6, 1.4, mp.indptr, mp.nodes, mp.dist_m, 0, time_to, 10**6, 4,
-                workspace(8, 2, 1))
+                np.full(2, 1e6), np.zeros(2), np.full(2, np.nan), 5.0, 1e6, 1.4, mp.indptr, mp.nodes, mp.dist_m, 0,
+                time_to, 10**6, 4, workspace(8, 2, 1))
         dur, _, _ = trip_route(*args)
         assert (dur < math.inf) == expect_route

@@ -71,8 +71,8 @@ def _virtual_row(max_stops):
 
 @njit(cache=True)
 def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                v, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
-                mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow):
+                v, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
+                mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow):
     """``travel(v, T)`` by insertion along the trip: its first request with the full search, then each
     next one (with its meeting points) into the route so far, the earlier stops kept in order.
 
@@ -84,8 +84,8 @@ def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_re
     one[0] = trip[0]
     dur, added, trunc = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
                                    s_earliest, s_latest, v, 0, one, 1, rq_origin, rq_dest, rq_pas, rq_latest_p,
-                                   rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion,
-                                   time_to, budget, 0, ws)
+                                   rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
+                                   insertion, time_to, budget, 0, ws)
     if dur == np.inf or k == 1:
         return dur, added, trunc
     plan = dur - added
@@ -101,8 +101,8 @@ def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_re
     for j in range(1, k):
         one[0] = trip[j]
         dur, _, trunc = trip_route(vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl, 0, 0, one, 1,
-                                   rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
-                                   mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
+                                   rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
+                                   walk_speed, mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
         if dur == np.inf:
             return np.inf, np.inf, trunc
         if j < k - 1:
@@ -113,8 +113,8 @@ def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_re
 
 @njit(parallel=True, cache=True)
 def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-             reqs, cand_ptr, cand_veh, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
-             mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, out_cost):
+             reqs, cand_ptr, cand_veh, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
+             walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, out_cost):
     """Added route time of ``travel(v, {r})`` for every candidate pair (``inf``: infeasible)."""
     for i in prange(reqs.shape[0]):
         ws = workspace(s_node.shape[1], 1, max_set)
@@ -123,14 +123,14 @@ def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, 
         for e in range(cand_ptr[i], cand_ptr[i + 1]):
             _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
                                      s_earliest, s_latest, cand_veh[e], 0, trip, 1, rq_origin, rq_dest, rq_pas,
-                                     rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
-                                     insertion, time_to, budget, 0, ws)
+                                     rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes,
+                                     mp_dist, insertion, time_to, budget, 0, ws)
             out_cost[e] = added
 
 
 @njit(parallel=True, cache=True)
-def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
-             mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, rr):
+def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
+             mp_indptr, mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, rr):
     """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``."""
     n = reqs.shape[0]
     dummy_i = np.zeros((1, 1), np.int32)
@@ -152,17 +152,20 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_to
                 # cheap bound: from s's origin, some pickup point of t must be reachable in time
                 reach = False
                 o = rq_origin[t]
-                for kp in range(mp_indptr[o], mp_indptr[o + 1]):
-                    if t_dec + tt(time_to, rq_origin[s], mp_nodes[kp]) <= rq_latest_p[t]:
-                        reach = True
-                        break
+                if not np.isnan(rq_fixed[t]):  # her point is fixed: rq_origin[t] itself
+                    reach = t_dec + tt(time_to, rq_origin[s], o) <= rq_latest_p[t]
+                else:
+                    for kp in range(mp_indptr[o], mp_indptr[o + 1]):
+                        if t_dec + tt(time_to, rq_origin[s], mp_nodes[kp]) <= rq_latest_p[t]:
+                            reach = True
+                            break
                 if not reach:
                     continue
                 trip[0], trip[1] = s, t
                 dur, _, _ = trip_route(one_i, one_i, one_f, one_i, one_i, one_k, dummy_i, dummy_k, dummy_i, dummy_i,
                                        dummy_f, dummy_f, -1, rq_origin[s], trip, 2, rq_origin, rq_dest, rq_pas,
-                                       rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr, mp_nodes,
-                                       mp_dist, 0, time_to, budget, cap_hyp, ws)
+                                       rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr,
+                                       mp_nodes, mp_dist, 0, time_to, budget, cap_hyp, ws)
                 if dur < np.inf:
                     ok = True
                     break
@@ -185,9 +188,9 @@ def _has(keys, lo, hi, key):
 
 @njit(parallel=True, cache=True)
 def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-              vehicles, vr_ptr, vr_req, vr_cost, rr, reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec,
-              t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, max_trip,
-              max_calls, chain, out_key, out_cost, out_n, out_trunc):
+              vehicles, vr_ptr, vr_req, vr_cost, rr, reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time,
+              rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget,
+              max_set, max_trip, max_calls, chain, out_key, out_cost, out_n, out_trunc):
     """Feasible trips of each vehicle (the RTV graph), into per-vehicle slabs ``out_key/out_cost``."""
     slab = out_key.shape[1]
     for iv in prange(vehicles.shape[0]):
@@ -250,13 +253,13 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                     if chain:
                         _, added, _ = chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                                                   s_pass, s_earliest, s_latest, v, trip, k + 1, rq_origin, rq_dest,
-                                                  rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
+                                                  rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
                                                   mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow)
                     else:
                         _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                                                  s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
-                                                 rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed, mp_indptr,
-                                                 mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
+                                                 rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
+                                                 mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
                     if added < np.inf:
                         members[k] = r
                         out_key[iv, n_t] = pack(members, k + 1)

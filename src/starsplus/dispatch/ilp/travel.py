@@ -5,8 +5,9 @@ meeting-point extension. A route is an order of the stops (the vehicle's remaini
 dropoffs, and a pickup and a dropoff per request of ``T``) that respects precedence (a pickup
 before its dropoff) and capacity; each stop of a new request may be moved to any meeting point of
 its set (RP: the sets are ``{o}`` and ``{d}``); existing stops keep their node, which their riders
-were told. Along the route the vehicle leaves a stop at ``max(arrival, ready)`` (it holds for a
-walker: Transition-hold). Constraints: each boarding by its latest boarding time, each arrival
+were told, and so does a request of ``T`` re-assigned from an earlier batch (``rq_fixed``).
+Along the route the vehicle leaves a stop at ``max(arrival, ready)`` (it holds for a walker:
+Transition-hold). Constraints: each boarding by its latest boarding time, each arrival
 at a dropoff by its deadline; for a new request that deadline is ``time + T_total + tt(m_p, m_d)``
 with ``m_p`` the pickup point chosen on the route. Cost: the route's duration (driving plus
 holds, i.e. ``c1 = c2 = 1``), from the time the vehicle can leave its node.
@@ -206,13 +207,17 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
 
 @njit(cache=True)
 def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-                s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec,
-                t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node, c_ready,
-                c_walk):
+                s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
+                t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node,
+                c_ready, c_walk):
     """Fill the stop table of vehicle ``v`` (``-1``: an empty hypothetical vehicle at ``start``) plus trip ``trip[:k]``.
 
     ``st`` (int, ``(7, M)``) rows: kind, passengers, pre, seq, lo, hi, new slot; ``st_f`` (float,
     ``(2, M)``) rows: latest, base. Candidate points go to ``c_node``/``c_ready``/``c_walk``.
+    ``rq_fixed[r]`` (s) is NaN for a request whose points are chosen here from its meeting-point
+    sets (ready at ``t_dec`` plus the walk); otherwise its points are fixed, ``rq_origin[r]`` and
+    ``rq_dest[r]`` (a request re-assigned after its rider was told where to go: the caller passes
+    the told points there), and its rider is ready at ``rq_fixed[r]`` (``c_walk`` 0: the walk is known).
 
     Returns ``(m, t0, start, load0, cap, first_fixed, plan_s, keep_order)``; ``m = -1`` when the vehicle's list
     holds stops the ILP does not reorder (shifts) or the table would not fit. ``plan_s`` is the
@@ -268,21 +273,31 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
         st[0, m], st[1, m], st[2, m], st[3, m], st[6, m] = T_PICKUP, rq_pas[r], -1, -1, j
         st[4, m] = nc
         o = rq_origin[r]
-        for kp in range(mp_indptr[o], mp_indptr[o + 1]):
-            ready = t_dec + mp_dist[kp] / walk_speed
-            if ready > lp:
-                break  # sorted by distance
-            c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kp], ready, mp_dist[kp]
-            nc += 1
+        fixed = not np.isnan(rq_fixed[r])
+        if fixed:  # the point she was told, where she is (or will be) ready at rq_fixed[r]
+            if rq_fixed[r] <= lp:
+                c_node[nc], c_ready[nc], c_walk[nc] = o, rq_fixed[r], 0.0
+                nc += 1
+        else:
+            for kp in range(mp_indptr[o], mp_indptr[o + 1]):
+                ready = t_dec + mp_dist[kp] / walk_speed
+                if ready > lp:
+                    break  # sorted by distance
+                c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kp], ready, mp_dist[kp]
+                nc += 1
         st[5, m] = nc
         st_f[0, m], st_f[1, m] = lp, 0.0
         m += 1
         st[0, m], st[1, m], st[2, m], st[3, m], st[6, m] = T_DROPOFF, -rq_pas[r], m - 1, -1, j
         st[4, m] = nc
         d = rq_dest[r]
-        for kd in range(mp_indptr[d], mp_indptr[d + 1]):
-            c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kd], -INF, mp_dist[kd]
+        if fixed:
+            c_node[nc], c_ready[nc], c_walk[nc] = d, -INF, 0.0
             nc += 1
+        else:
+            for kd in range(mp_indptr[d], mp_indptr[d + 1]):
+                c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kd], -INF, mp_dist[kd]
+                nc += 1
         st[5, m] = nc
         st_f[0, m], st_f[1, m] = INF, rq_time[r] + t_total
         m += 1
@@ -291,19 +306,19 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
 
 @njit(cache=True)
 def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-               s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec,
-               t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws):
+               s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
+               t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws):
     """``travel(v, T)``: the best route's duration and its added duration over the current plan (s).
 
-    ``ws`` is a :class:`Workspace` tuple (reused scratch). Returns ``(duration_s, added_s,
-    truncated)``; ``inf`` when infeasible; the route stays in ``ws`` (order, cand) for
-    :func:`apply_route`.
+    ``ws`` is a :class:`Workspace` tuple (reused scratch); ``rq_fixed`` as in :func:`build_stops`
+    (all NaN: every request's points free). Returns ``(duration_s, added_s, truncated)``; ``inf``
+    when infeasible; the route stays in ``ws`` (order, cand) for :func:`apply_route`.
     """
     st, st_f, c_node, c_ready, c_walk, order, cand, order2, cand2 = ws
     m, t0, start_, load0, cap, first_fixed, plan, keep_order = build_stops(
         cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
-        s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, t_dec, t_total, walk_speed,
-        mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node, c_ready, c_walk)
+        s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
+        walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node, c_ready, c_walk)
     if m < 0:
         return INF, INF, False
     if v < 0:
