@@ -98,3 +98,55 @@ def test_grid_fixed_settings_and_axis_values_with_their_own_settings():
     assert ilp.overrides == ['demand.start="00:00"', "constraints.max_walk_m=0", 'dispatch.strategy="ilp"',
                              'rebalance.strategy="lp"']
     assert 'rebalance.strategy="lp"' not in cells[0].overrides
+
+
+def test_suite_of_grids_with_a_variant_axis(tmp_path: Path):
+    """A suite runs each grid in its own folder and writes one report; ``variant`` only labels cells."""
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "a.toml").write_text(
+        'name = "a"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\npaper = "strategies"\n'
+        '[set]\n"dispatch.strategy" = "stars+"\n'
+        '[axes]\nvariant = [{ value = "paper" }, { value = "no-rebalancing", set = { "rebalance.strategy" = "none" } }]\n')
+    (tmp_path / "b.toml").write_text('name = "b"\nbase = "tiny.toml"\ncolumns = ["vmt_mi"]\n'
+                                     '[axes]\n"fleet.size" = [5]\n')
+    (tmp_path / "s.toml").write_text('name = "s"\nsuite = ["a.toml", "b.toml"]\ndescription = "two tables"\n')
+    grid, _ = load_grid(str(tmp_path / "a.toml"))
+    cells = cells_of(grid)
+    assert [c.key for c in cells] == ["variant=paper", "variant=no-rebalancing"]
+    assert not any(o.startswith("variant=") for c in cells for o in c.overrides)
+    assert 'rebalance.strategy="none"' in cells[1].overrides
+    report = run_experiment(str(tmp_path / "s.toml"), tmp_path / "out", jobs=1, say=lambda _m: None)
+    text = report.read_text()
+    assert report == tmp_path / "out" / "s.md"
+    assert text.startswith("# s\n") and "two tables" in text and "## a" in text and "## b" in text
+    assert (tmp_path / "out" / "a" / "cells" / "variant=paper" / "metrics.json").exists()
+    assert (tmp_path / "out" / "b" / "b.md").exists()
+    from starsplus.analysis.experiments import experiment_table
+
+    table = experiment_table(str(tmp_path / "s.toml"), tmp_path / "out")
+    assert list(table.index) == ["a/variant=paper", "a/variant=no-rebalancing", "b/size=5"]
+    assert "service_rate_pct (paper)" in table.columns  # the grid's [set] strategy finds the paper's row
+
+
+def test_builtin_paper_suite_loads():
+    grid, folder = load_grid("paper")
+    for member in grid["suite"]:
+        sub, _ = load_grid(member)
+        assert cells_of(sub)
+
+
+def test_only_selects_a_slice_of_the_grid():
+    from starsplus.analysis.experiments import grid_cells, select_cells
+
+    grid, _ = load_grid("paper-ablation")
+    cells = cells_of(grid)
+    rp = select_cells(cells, ["max_walk_m=0"])
+    assert len(rp) == len(cells) // 2 and all(c.values["constraints.max_walk_m"] == 0 for c in rp)
+    assert [c.key for c in select_cells(cells, ["constraints.max_walk_m=400", "variant=paper"])] == \
+        ["max_walk_m=400__variant=paper"]
+    with pytest.raises(StarsError, match="no axis"):
+        select_cells(cells, ["fleet.size=10"])
+    with pytest.raises(StarsError, match="no cell matches"):
+        grid_cells(grid, ["variant=nothing"])
+    # in a suite a member without the axis runs whole
+    assert len(grid_cells(grid, ["fleet.size=10"], suite_member=True)) == len(cells)

@@ -413,7 +413,7 @@ def build_oracle(scenario: Scenario | str | os.PathLike | None = None, network: 
 
 def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = None, *, jobs: int = 2,
                overrides: Overrides = None, cluster: str | None = None,
-               log: Callable[[str], None] | None = print) -> pd.DataFrame:
+               log: Callable[[str], None] | None = print, only: list[str] | None = None) -> pd.DataFrame:
     """Run (or resume) a grid of runs and return its table.
 
     Parameters
@@ -431,6 +431,9 @@ def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = 
         A Dask scheduler address: run the cells there instead.
     log : callable or None
         Called with a line per finished cell (default: print; None is silent).
+    only : list of str, optional
+        ``axis=value`` filters: run and tabulate only that slice of the grid (e.g.
+        ``["max_walk_m=0"]``; in a suite they apply to the members that have the axis).
 
     Returns
     -------
@@ -443,8 +446,8 @@ def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = 
     grid, _ = load_grid(ref)
     folder = Path(out) if out is not None else Path("runs/experiments") / grid["name"]
     path = run_experiment(ref, folder, jobs=jobs, extra=_assignments(overrides), say=log or (lambda _m: None),
-                          cluster=cluster)
-    table = experiment_table(ref, folder)
+                          cluster=cluster, only=only)
+    table = experiment_table(ref, folder, only)
     table.attrs.update({"name": grid["name"], "out": str(folder), "markdown": str(path)})
     return table
 

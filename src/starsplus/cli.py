@@ -184,20 +184,22 @@ def animate(
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="a built-in experiment (rebalancing, strategies, fleet, walk, capacity, constraints) "
-                                             "or a grid TOML file")],
+    name: Annotated[str, typer.Argument(help="a built-in experiment (paper: every table of the paper; rebalancing, strategies, fleet, walk, ..., "
+                                             "see the README) or a grid TOML file")],
     out: Annotated[Path, typer.Option("--out", "-o", help="experiment folder (cells and the table)")] = Path(
         "runs/experiments"),
     jobs: Annotated[int, typer.Option(help="cells run in parallel on this machine")] = 2,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key in every cell")] = None,
     cluster: Annotated[str | None, typer.Option(help="Dask scheduler address (e.g. tcp://host:8786): run the "
                                                      "cells there instead of on local processes")] = None,
+    only: Annotated[list[str] | None, typer.Option("--only", help="run only the cells with this axis value, "
+                                                                  "e.g. --only max_walk_m=0 (repeatable)")] = None,
 ) -> None:
     """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
     from starsplus import api
 
     table = api.experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs,
-                           overrides=set_ or [], cluster=cluster, log=_say)
+                           overrides=set_ or [], cluster=cluster, log=_say, only=only or None)
     path = Path(table.attrs["markdown"])
     out_console.print(path.read_text())
     out_console.print(f"table: {path}")

@@ -11,7 +11,10 @@ A grid file names a base scenario and the axes to vary (dotted config keys, list
     "rebalance.strategy" = ["none", "stars", "stars+"]
 
 An optional ``[set]`` table fixes config keys for every cell (e.g. a demand window), and an axis
-value may be a table ``{value = ..., set = {...}}`` that brings its own settings.
+value may be a table ``{value = ..., set = {...}}`` that brings its own settings. ``regions``
+(a GeoJSON of named polygons) adds ``OUT/<name>_by_region.md``, every cell by region of origin,
+with ``region_groups = {"Other boroughs" = ["Bronx", ...]}`` adding rows for regions combined;
+``note`` is a sentence printed under the tables (e.g. what the paper's values are of).
 
 Every cell (the Cartesian product of the axes) is one ``starsplus run`` whose run directory is
 kept under ``OUT/cells/<cell>``, so it can be audited; a cell whose ``metrics.json`` exists is
@@ -69,6 +72,11 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
         raise StarsError(f"no such experiment; built-in ones: {', '.join(sorted(grids))}, or a grid TOML path",
                          source=name_or_path)
     grid = read_toml(path)
+    if "suite" in grid:  # a suite of grids (e.g. ``paper``): each run in its own folder, one report
+        if not isinstance(grid["suite"], list) or not all(isinstance(g, str) for g in grid["suite"]) \
+                or not grid["suite"] or "name" not in grid:
+            raise StarsError("a suite needs a name and suite = [grid names or paths]", source=str(path))
+        return grid, path.parent
     for key in ("name", "base", "axes"):
         if key not in grid:
             raise StarsError(f"missing key {key!r}", source=str(path))
@@ -77,11 +85,17 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
     return grid, path.parent
 
 
+#: An axis that only names its cells (no config key): each value brings its settings with ``set``.
+LABEL_AXIS = "variant"
+
+
 def cells_of(grid: dict) -> list[Cell]:
     """The Cartesian product of the axes; ``[set]`` applies to every cell.
 
     An axis value may be a table ``{value = ..., set = {"key" = ...}}``: the cell takes ``value``
-    on that axis and the extra settings (e.g. the ILP with its own rebalancing LP).
+    on that axis and the extra settings (e.g. the ILP with its own rebalancing LP). The axis
+    ``variant`` is a label, not a config key: its values are such tables (an ablation: one
+    choice changed per value).
     """
     keys = list(grid["axes"])
     fixed = [f"{k}={json.dumps(v)}" for k, v in grid.get("set", {}).items()]
@@ -94,7 +108,7 @@ def cells_of(grid: dict) -> list[Cell]:
                 v = v["value"]
             values[k] = v
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
-        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in values.items()] + extra
+        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in values.items() if k != LABEL_AXIS] + extra
         out.append(Cell(name.replace("/", "_"), overrides, values))
     return out
 
@@ -113,19 +127,53 @@ def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     return metrics
 
 
+def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
+    """The cells whose axis values match every ``KEY=VALUE`` of ``only`` (a slice of a grid).
+
+    ``KEY`` is an axis's dotted key (or its last part, e.g. ``max_walk_m``); ``VALUE`` is compared
+    as text with the cell's value (``0`` matches ``0`` and ``0.0``). A key no cell has is an error.
+    """
+    if not only:
+        return cells
+    keep = cells
+    for item in only:
+        if "=" not in item:
+            raise StarsError(f"--only {item!r} must look like axis=value", source="--only")
+        key, want = (x.strip() for x in item.split("=", 1))
+        axes = {k for c in cells for k in c.values if k == key or k.split(".")[-1] == key}
+        if not axes:
+            raise StarsError(f"no axis {key!r} in this grid", source="--only")
+
+        def match(v: Any, want: str = want) -> bool:
+            try:
+                return float(v) == float(want)
+            except (TypeError, ValueError):
+                return str(v) == want
+
+        keep = [c for c in keep if any(match(c.values[a]) for a in axes if a in c.values)]
+    return keep
+
+
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
-                   say: Callable[[str], None] = print, cluster: str | None = None) -> Path:
+                   say: Callable[[str], None] = print, cluster: str | None = None,
+                   only: list[str] | None = None, suite_member: bool = False) -> Path:
     """Run (or resume) an experiment; returns the Markdown table's path.
+
+    ``only``: ``KEY=VALUE`` filters that keep a slice of the grid (:func:`select_cells`); the
+    table then holds that slice (in a suite, each member's cells that have the axis; members
+    without it run whole).
 
     Cells run in ``jobs`` local processes, or on the Dask cluster at ``cluster`` (a scheduler
     address, e.g. ``tcp://10.0.0.5:8786``) when given: every worker must see the same files
     (data, cache folder and the output folder).
     """
     grid, folder = load_grid(name_or_path)
+    if "suite" in grid:
+        return run_suite(grid, folder, Path(out), jobs=jobs, extra=extra, say=say, cluster=cluster, only=only)
     base = str(scenario_file(grid["base"], base=folder))
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
-    cells = cells_of(grid)
+    cells = grid_cells(grid, only, suite_member, str(name_or_path))
     todo = [c for c in cells if not (out / "cells" / c.key / "metrics.json").exists()]
     for c in todo:  # leftovers of an interrupted cell
         for stale in (out / "cells" / c.key, out / "cells" / f"{c.key}.done"):
@@ -170,18 +218,67 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     return path
 
 
+def _suite_member(ref: str, folder: Path) -> str:
+    """A suite's member: a built-in grid's name, or a TOML path relative to the suite's file."""
+    return ref if ref in builtin_grids() else str(resolve_path(ref, base=folder))
+
+
+def grid_cells(grid: dict, only: list[str] | None = None, suite_member: bool = False, source: str = "grid") -> list[Cell]:
+    """The grid's cells, or the slice ``only`` selects (in a suite, only the filters whose axis the
+    member has apply to it)."""
+    cells = cells_of(grid)
+    if only:
+        cells = select_cells(cells, [o for o in only if _has_axis(cells, o)] if suite_member else only)
+        if not cells:
+            raise StarsError(f"no cell matches {' '.join(only)}", source=source)
+    return cells
+
+
+def _has_axis(cells: list[Cell], item: str) -> bool:
+    """Whether some cell has the axis that the ``KEY=VALUE`` filter ``item`` names."""
+    key = item.split("=", 1)[0].strip()
+    return any(k == key or k.split(".")[-1] == key for c in cells for k in c.values)
+
+
+def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: list[str] | None = None,
+              say: Callable[[str], None] = print, cluster: str | None = None,
+              only: list[str] | None = None) -> Path:
+    """Run (or resume) every grid of a suite into ``out/<grid name>/``; write ``out/<suite name>.md``.
+
+    The report holds the suite's ``description`` and then each grid's table (ours beside the
+    paper's), in the suite's order. Returns the report's path.
+    """
+    parts = [f"# {suite['name']}", "", str(suite.get("description", "")).strip(), ""]
+    for ref in suite["suite"]:
+        member = _suite_member(ref, folder)
+        grid, _ = load_grid(member)
+        path = run_experiment(member, out / grid["name"], jobs=jobs, extra=extra, say=say, cluster=cluster,
+                              only=only, suite_member=True)
+        text = path.read_text()
+        parts += ["#" + text if text.startswith("# ") else text, ""]  # each table one level down
+        note = str(grid.get("description", "")).strip()
+        if note:
+            parts += [note, ""]
+    report = out / f"{suite['name']}.md"
+    out.mkdir(parents=True, exist_ok=True)
+    report.write_text("\n".join(parts).rstrip() + "\n")
+    return report
+
+
 PAPER_NAMES = {"vmt_plus_d_hold_mi": "vmt_plus_d_hold"}  # our column -> the paper table's
 
 
 def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
-    """The paper's value for a cell, when the grid maps onto one of its tables."""
+    """The paper's value for a cell, when the grid maps onto one of its tables (the cell's axis
+    values first, then the grid's ``[set]``)."""
+    values = {**grid.get("set", {}), **values}
     service = "RPMP" if float(values.get("constraints.max_walk_m", 0)) > 0 else "RP"
     if grid.get("paper") == "rebalancing":
         names: dict[Any, str] = {"none": "None", "stars": "STaRS", "stars+": "STaRS+"}  # keyed by a grid value
         row = paper.get("rebalancing_manhattan", {}).get(service, {}).get(names.get(values.get("rebalance.strategy")))
         cols = paper.get("rebalancing_manhattan", {}).get("columns", [])
     elif grid.get("paper") == "strategies":
-        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP"}
+        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP", "ilp-earlier": "ILP"}
         row = paper.get("strategies_manhattan", {}).get(service, {}).get(names.get(values.get("dispatch.strategy")))
         cols = paper.get("strategies_manhattan", {}).get("columns", [])
     elif grid.get("paper") == "nyc":
@@ -209,13 +306,28 @@ def cell_values(cell: Path) -> dict:
     return m
 
 
+def region_table(requests: pd.DataFrame, where: np.ndarray, groups: dict[str, str] | None = None) -> pd.DataFrame:
+    """:func:`~starsplus.rundir.metrics.metrics_by_region` of ``requests`` (origin regions ``where``),
+    plus one row per group of regions (``groups``: region -> group name) before the total row."""
+    from starsplus.rundir.metrics import metrics_by_region
+
+    table = metrics_by_region(requests, where)
+    if not groups:
+        return table
+    grouped = metrics_by_region(requests, np.array([groups.get(r, r) for r in where], dtype=object))
+    extra = grouped[grouped["region"].isin(set(groups.values()))]
+    return pd.concat([table.iloc[:-1], extra, table.iloc[-1:]], ignore_index=True)
+
+
 def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
     """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
     from starsplus.inputs.clip import read_named_polygons
-    from starsplus.rundir.metrics import metrics_by_region, region_of
+    from starsplus.rundir.metrics import region_of
     from starsplus.rundir.read import RunDir
 
     regions = read_named_polygons(regions_file)
+    # region_groups = {"Other boroughs" = ["Bronx", ...]}: extra rows for regions combined (the paper's split)
+    groups = {r: g for g, members in grid.get("region_groups", {}).items() for r in members}
     keys = list(grid["axes"])
     cols = ["n_requests", "service_rate_pct", "t_wait_s", "t_total_s", "w_pick_m", "w_drop_m"]
     head = [k.split(".")[-1] for k in keys] + ["region"] + cols
@@ -224,11 +336,14 @@ def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Pat
     for cell in cells:
         run = RunDir(out / "cells" / cell.key)
         lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
-        for row in metrics_by_region(run.requests, region_of(lon, lat, regions)).to_dict("records"):
+        table = region_table(run.requests, region_of(lon, lat, regions), groups)
+        for row in table.to_dict("records"):
             vals = ["-" if row[c] is None or pd.isna(row[c]) else f"{row[c]:,.2f}" if isinstance(row[c], float)
                     else f"{row[c]:,}" for c in cols]
             region = str(row["region"]).replace("|", "/")  # a bar would end the Markdown cell
             lines.append("| " + " | ".join([*(str(cell.values[k]) for k in keys), region, *vals]) + " |")
+    if grid.get("note"):
+        lines += ["", str(grid["note"]).strip()]
     return "\n".join(lines) + "\n"
 
 
@@ -271,6 +386,8 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
         demand += f", scaled x{scale} from {cleaning.get('scaled_from', 0):,} by resampling"
     lines += ["", f"Demand (first cell): {demand}.",
               f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
+    if grid.get("note"):  # e.g. what the paper's values beside ours are of
+        lines += ["", str(grid["note"]).strip()]
     return "\n".join(lines) + "\n"
 
 
@@ -309,7 +426,8 @@ def table_rows(grid: dict, cells: list[Cell], out: Path) -> list[dict[str, Any]]
     return rows
 
 
-def experiment_table(name_or_path: str, out: str | os.PathLike) -> pd.DataFrame:
+def experiment_table(name_or_path: str, out: str | os.PathLike, only: list[str] | None = None,
+                     suite_member: bool = False) -> pd.DataFrame:
     """The table of a finished experiment as a DataFrame (the values of its Markdown table).
 
     Parameters
@@ -318,6 +436,8 @@ def experiment_table(name_or_path: str, out: str | os.PathLike) -> pd.DataFrame:
         A built-in grid's name or a grid TOML path (as for :func:`run_experiment`).
     out
         The experiment's output folder.
+    only, suite_member
+        The slice of the grid that was run (as for :func:`run_experiment`).
 
     Returns
     -------
@@ -326,5 +446,14 @@ def experiment_table(name_or_path: str, out: str | os.PathLike) -> pd.DataFrame:
         their dotted config keys), the grid's metric columns and the paper's values
         (``"<column> (paper)"``) where the grid names a paper table; NaN or None where missing.
     """
-    grid, _ = load_grid(name_or_path)
-    return pd.DataFrame(table_rows(grid, cells_of(grid), Path(out))).set_index("cell")
+    grid, folder = load_grid(name_or_path)
+    if "suite" in grid:  # every member's rows, named by grid and cell
+        frames = []
+        for ref in grid["suite"]:
+            member = _suite_member(ref, folder)
+            sub, _ = load_grid(member)
+            t = experiment_table(member, Path(out) / sub["name"], only, True).reset_index()
+            frames.append(t.assign(cell=sub["name"] + "/" + t["cell"]))
+        return pd.concat(frames, ignore_index=True).set_index("cell")
+    cells = grid_cells(grid, only, suite_member, str(name_or_path))
+    return pd.DataFrame(table_rows(grid, cells, Path(out))).set_index("cell")
