@@ -64,8 +64,10 @@ def test_empty_batch():
 @pytest.mark.parametrize("strategy", ["ustars+", "wstars+"])
 @pytest.mark.parametrize("walk", [0, 300])
 def test_batch_runs_are_valid(tmp_path, strategy, walk):
+    # without carry-over a request's batch is its decision batch (carry-over has its own test below)
     cfg, base = load_config(None, ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600",
-                                   f'dispatch.strategy="{strategy}"', f"constraints.max_walk_m={walk}"])
+                                   f'dispatch.strategy="{strategy}"', f"constraints.max_walk_m={walk}",
+                                   "dispatch.batch_carry_over=false"])
     metrics, out = run_scenario(cfg, base, tmp_path / "run")
     report = audit_run(out)
     assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]

@@ -148,9 +148,13 @@ class DispatchConfig(_Section):
     batch_cost: Literal["vmt", "insertion"] = Field(
         "vmt", description="WSTaRS+ cost: added driving time (the paper's VMT), or c1*delta + c2*t_hold")
     batch_carry_over: bool = Field(
-        False, description="batch: carry unmatched requests to the next batch while their pickup window allows")
+        True, description="batch: carry unmatched requests to the next batch while their pickup window allows")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
+    insertion: Literal["paper", "exhaustive"] = Field(
+        "paper", description="insertion search in a stop list: the paper's STaRS heuristic (dropoff at the end, "
+                             "best pickup index from the first one capacity allows, then the best dropoff index "
+                             "for it; O(n) candidates) or every (pickup, dropoff) index pair (O(n^2), the optimum)")
 
 
 class IlpConfig(_Section):
@@ -176,14 +180,31 @@ class IlpConfig(_Section):
     time_limit_s: float = Field(20.0, gt=0, description="assignment ILP time limit (paper: 20 s)")
     mip_rel_gap: float = Field(1e-4, ge=0, description="HiGHS relative MIP gap")
     ignore_penalty_s: float = Field(1e5, gt=0, description="c_ko: cost of leaving a request unassigned")
+    reassign: bool = Field(
+        True, description="Alonso-Mora et al.'s framework (the paper's): requests assigned in earlier batches but "
+                          "not yet picked up are decided again in each batch (same time windows; the ILP must "
+                          "assign each again, its vehicle's current plan is always an option); a rider told where "
+                          "to walk keeps her pickup and dropoff points. false: earlier assignments stay fixed")
+    cost: Literal["route", "added"] = Field(
+        "route", description="ILP cost of a trip-vehicle edge: the route's whole duration, a vehicle without a "
+                             "trip costing its plan's (the paper's), or the time the trip adds to the plan, "
+                             "clamped at 0 (earlier versions); the same optimum unless a reordered route beats "
+                             "the plan")
 
 
 class RebalanceConfig(_Section):
     """``[rebalance]``: the rebalancer, run every ``interval_s`` (the paper's Δ)."""
 
-    strategy: Literal["none", "stars", "stars+", "lp"] = Field(
-        "stars+", description="none; STaRS (random nodes); STaRS+ (nearest idle vehicle per unserved origin); "
-                              "lp (the ILP baseline's rebalancing LP: idle vehicles to unserved origins, least time)")
+    strategy: Literal["none", "stars", "stars+", "lp", "stars-all-idle", "stars+-all-idle"] = Field(
+        "stars+", description="none; the paper's STaRS (a vehicle that got idle goes to a random node) or STaRS+ "
+                              "(to the closest origin of the last interval's unserved requests); lp (the ILP "
+                              "baseline's rebalancing LP: all idle vehicles to unserved origins, least time); "
+                              "stars-all-idle / stars+-all-idle: every idle vehicle, every interval (earlier versions)")
+    trigger: Literal["any-stop", "dropoff"] = Field(
+        "any-stop", description="stars/stars+: a vehicle gets idle when its stop list empties at any stop, the end "
+                                "of a rebalancing trip included (so STaRS roams on), or only after a dropoff")
+    consume_points: bool = Field(
+        True, description="stars+: a point of P taken by a vehicle is used up (one vehicle per unserved request)")
     interval_s: float = Field(30.0, gt=0)
 
 
