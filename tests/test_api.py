@@ -111,6 +111,9 @@ def test_scenario_errors_name_the_key_or_the_choices():
 def test_builtin_grids_name_builtin_scenarios():
     for name in builtin_grids():
         grid, folder = load_grid(name)
+        if "suite" in grid:  # a suite names grids, each checked here on its own
+            assert all(member in builtin_grids() for member in grid["suite"]), name
+            continue
         base = scenario_file(grid["base"], base=folder)
         assert base in builtin_scenarios().values(), (name, grid["base"])
         cfg, _ = load_config(base, cells_of(grid)[0].overrides)
@@ -299,7 +302,7 @@ assert starsplus.__file__.startswith(sys.argv[1]), starsplus.__file__
 out = {"scenarios": {n: Scenario.builtin(n).config.name for n in builtin_scenarios()}, "grids": {}}
 for name in builtin_grids():
     grid, folder = load_grid(name)
-    out["grids"][name] = load_config(scenario_file(grid["base"], base=folder))[0].name
+    out["grids"][name] = load_config(scenario_file(grid["base"], base=folder))[0].name if "base" in grid else "suite"
 template = files("starsplus.analysis.report").joinpath("animate_page.html").read_text(encoding="utf-8")
 out["template"] = "<html" in template.lower()
 print(json.dumps(out))
@@ -331,4 +334,5 @@ def test_works_installed_from_a_wheel(tmp_path):
     assert set(found["scenarios"]) == set(builtin_scenarios()) and found["scenarios"]["default"] == "synthetic-default"
     assert set(found["grids"]) == set(builtin_grids())
     assert found["grids"]["rebalancing"] == found["scenarios"]["manhattan_sunday"]
+    assert found["grids"]["paper"] == "suite"
     assert found["template"] is True
