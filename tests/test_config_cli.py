@@ -146,7 +146,9 @@ def test_overrides_reach_the_config(tmp_path):
 # command line
 
 
-def cli(*args: str, cwd: Path | None = None, env_extra: dict | None = None, timeout: float = 120):
+def cli(*args: str, cwd: Path | None = None, env_extra: dict | None = None, timeout: float = 300):
+    # 300 s: a first run in a fresh cache folder compiles every kernel, which on a loaded 2-core CI
+    # machine took over 120 s
     env = {**os.environ, **(env_extra or {})}
     env.setdefault("STARSPLUS_CACHE", str((cwd or Path.cwd()) / ".oracle-cache"))
     env["COLUMNS"] = "120"
