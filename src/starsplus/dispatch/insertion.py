@@ -205,10 +205,11 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
     best = INF
     bi = -1
     bboard = INF
-    leg_end = tt(time_to, s_node_all[v, n - 1], d)  # to D from the last stop, for every i < n
-    if scratch[1, n - 1] + leg_end > latest_d:
-        i_lo = max(i_lo, n)  # the list only ends later with P in it: D after it is late for every i < n
-    for i in range(i_lo, n + 1):
+    leg_end = INF  # to D from the last stop (the same for every i < n), read once P is reachable
+    leg_od = INF  # P to D
+    i = i_lo - 1
+    while i < n:
+        i += 1
         if i == 0:
             pn, pt, pdrive, phold = loc, t0, 0.0, 0.0
         else:
@@ -218,6 +219,14 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
         dP = max(aP, ready_p)
         if dP > latest_p:
             break  # a later pickup position only arrives later
+        if leg_end == INF:
+            leg_od = tt(time_to, o, d)
+            leg_end = tt(time_to, s_node_all[v, n - 1], d)
+            if i < n and scratch[1, n - 1] + leg_end > latest_d:
+                i = n - 1  # the list only ends later with P in it: D after it is late for every i < n
+                continue
+        if dP + leg_od > latest_d:
+            break  # D, at best straight after P, is late: for every later i too
         cdrive = pdrive + leg
         chold = phold + (dP - aP)
         if i < n and not check_extra:
@@ -272,7 +281,7 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
             ct = dd
         if not feasible:
             continue
-        legd = leg_end if i < n else tt(time_to, o, d)
+        legd = leg_end if i < n else leg_od
         aD = ct + legd
         if aD > latest_d or (check_extra and aD - dP - direct_od > max_extra):
             continue
