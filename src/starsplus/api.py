@@ -393,7 +393,7 @@ def load_network(scenario: Scenario | str | os.PathLike | None = None) -> Networ
 
 
 def build_oracle(scenario: Scenario | str | os.PathLike | None = None, network: Network | None = None, *,
-                 progress: ProgressArg = "auto") -> MatrixOracle | CoverOracle:
+                 progress: ProgressArg = "auto", cluster: Any = None) -> MatrixOracle | CoverOracle:
     """Build (or load from the disk cache, or finish building) the scenario's distance oracle.
 
     Parameters
@@ -404,11 +404,15 @@ def build_oracle(scenario: Scenario | str | os.PathLike | None = None, network: 
         Its network when already loaded (:func:`load_network`).
     progress : "auto", bool, callable or None
         As for :func:`simulate`; a callable is called as ``progress(partitions_done, partitions)``.
+    cluster : str or distributed.Client, optional
+        Build the cover cache's partitions as tasks on this Dask cluster (a scheduler address such
+        as ``tcp://host:8786``, or a client); the cache is the same as a local build's, byte for
+        byte, and resumes the same way. The matrix oracle is always built locally.
     """
     sc = _as_scenario(scenario)
     net = network if network is not None else load_network_of(sc.config, sc.base)
     with _reporter(progress, "cover cache partitions", sim_clock=False) as on_progress:
-        return oracle_of(sc.config, sc.base, net, on_progress)
+        return oracle_of(sc.config, sc.base, net, on_progress, cluster=cluster)
 
 
 def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = None, *, jobs: int = 2,

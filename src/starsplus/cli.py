@@ -99,6 +99,8 @@ def oracle(
                                                          "(its [network] section)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
     progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
+    cluster: Annotated[str | None, typer.Option(help="Dask scheduler address (e.g. tcp://host:8786): build the "
+                                                      "cover cache's partitions as tasks there")] = None,
 ) -> None:
     """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
     from starsplus import api
@@ -107,8 +109,11 @@ def oracle(
     scenario = api.Scenario.load(config, list(set_ or []))
     net = api.load_network(scenario)
     t0 = time.perf_counter()
-    orc = api.build_oracle(scenario, net, progress=progress)
+    orc = api.build_oracle(scenario, net, progress=progress, cluster=cluster)
     kind = "full matrix" if isinstance(orc, MatrixOracle) else "cover cache"
+    if cluster and isinstance(orc, MatrixOracle):
+        out_console.print("note: --cluster builds the cover cache (network.oracle = \"cache\"); the matrix was "
+                          "built here")
     out_console.print(f"{net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges; {kind}, "
                       f"{orc.nbytes / 1e9:.3f} GB, {'loaded' if orc.cache_hit else 'built'} in "
                       f"{time.perf_counter() - t0:.1f} s")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from starsplus.diskcache import entry
 from starsplus.oracle.matrix import (
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike | None = None,
                 max_memory_gb: float | None = None, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
                 progress: Callable[[int, int], None] | None = None, zones: str | os.PathLike | None = None,
-                direction: str = "destination") -> MatrixOracle | CoverOracle:
+                direction: str = "destination", cluster: Any = None) -> MatrixOracle | CoverOracle:
     """The oracle ``kind`` (``matrix``, ``cache``, or ``auto``: the matrix when it fits).
 
     Parameters
@@ -47,6 +47,8 @@ def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike 
     direction
         ``"destination"``: partition the cache's destinations (the paper's scheme); ``"source"``:
         its sources (the symmetrical version).
+    cluster
+        Cover cache only: build its partitions on this Dask cluster (scheduler address or client).
 
     Returns
     -------
@@ -70,4 +72,4 @@ def make_oracle(net: Network, kind: str = "matrix", *, cache: str | os.PathLike 
     name = f"{network_key(net)}-{part}-L{min_len}" + ("-src" if direction == "source" else "")
     return build_cover_oracle(net, entry("cover", name, cache).folder, partition_size=partition_size,
                               min_len=min_len, jobs=jobs, progress=progress, key=name, labels=labels,
-                              direction=direction)
+                              direction=direction, cluster=cluster)

@@ -74,15 +74,17 @@ def zones_of(cfg: ScenarioConfig, base: Path) -> Path | None:
 
 
 def oracle_of(cfg: ScenarioConfig, base: Path, net: Network,
-              progress: Callable[[int, int], None] | None = None) -> MatrixOracle | CoverOracle:
+              progress: Callable[[int, int], None] | None = None, cluster: Any = None) -> MatrixOracle | CoverOracle:
     """The scenario's distance oracle on ``net`` (its ``[network]`` oracle keys), from the disk cache when there.
 
-    ``progress(done, total)`` is called as cover-cache partitions are built.
+    ``progress(done, total)`` is called as cover-cache partitions are built; ``cluster`` (a Dask
+    scheduler address or client) builds them there instead of in local processes.
     """
     nc = cfg.network
     return make_oracle(net, nc.oracle, cache=nc.cache_dir, max_memory_gb=nc.max_memory_gb,
                        partition_size=nc.cache_partition_size, min_len=nc.cache_min_len, jobs=nc.cache_jobs,
-                       direction=nc.cache_direction, zones=zones_of(cfg, base), progress=progress)
+                       direction=nc.cache_direction, zones=zones_of(cfg, base), progress=progress,
+                       cluster=cluster)
 
 
 def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:

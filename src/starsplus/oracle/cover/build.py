@@ -41,6 +41,17 @@ def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, 
     return csr_matrix((w[first], (row[first], col[first])), shape=(n, n))
 
 
+def search_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int,
+                 direction: str = "destination") -> csr_matrix:
+    """The graph the partitions' shortest-path trees run on: the reversed graph for destination
+    partitions, the graph itself (reversed twice, so parallel edges are merged the same way) for
+    source partitions (the symmetrical version)."""
+    rev = reversed_graph(indptr, indices, weight, n)
+    if direction == "source":
+        rev = reversed_graph(rev.indptr, rev.indices, rev.data, n)
+    return rev
+
+
 _BUFFERS: dict[str, np.ndarray] = {}  # per process: the (|D|, n) tables, reused between partitions
 
 

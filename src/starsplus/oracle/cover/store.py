@@ -21,12 +21,13 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from starsplus.diskcache import DAMAGED, Entry, write_atomic
-from starsplus.oracle.cover.build import build_partition, reversed_graph
+from starsplus.oracle.cover.build import build_partition, search_graph
 from starsplus.oracle.cover.cache import (
     CoverArrays,
     CoverHops,
@@ -84,9 +85,7 @@ class CoverOracle:
 
 def _init(indptr, indices, weight, n, direction="destination") -> None:
     global _REV
-    _REV = reversed_graph(indptr, indices, weight, n)
-    if direction == "source":  # the symmetrical version: destination partitions of the reversed graph
-        _REV = reversed_graph(_REV.indptr, _REV.indices, _REV.data, n)
+    _REV = search_graph(indptr, indices, weight, n, direction)
 
 
 def _build_one(dest: np.ndarray, min_len: int, path: str) -> str:
@@ -113,7 +112,8 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
 
 def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
                        progress: Callable[[int, int], None] | None = None, key: str = "",
-                       labels: np.ndarray | None = None, direction: str = "destination") -> CoverOracle:
+                       labels: np.ndarray | None = None, direction: str = "destination",
+                       cluster: Any = None) -> CoverOracle:
     """Load the cover cache from ``folder``, or build (or finish building) it there.
 
     Parameters
@@ -135,6 +135,11 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
     direction : {"destination", "source"}
         Partition the destinations (the paper's main scheme) or the sources (its symmetrical
         version, :class:`~starsplus.oracle.cover.cache.SourceCover`).
+    cluster : str or distributed.Client, optional
+        Build the missing partitions as tasks on this Dask cluster (a scheduler address or a
+        client) instead of ``jobs`` local processes
+        (:func:`starsplus.oracle.cover.cluster.build_partitions_on_cluster`); the cache is the same,
+        byte for byte.
     """
     if direction not in ("destination", "source"):
         raise ValueError(f"direction must be 'destination' or 'source', not {direction!r}")
@@ -154,13 +159,13 @@ def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500,
         if not writable:  # read-only cache location: build in a folder of our own (mmaps outlive its removal)
             with tempfile.TemporaryDirectory(prefix="starsplus-cover-", ignore_cleanup_errors=True) as tmp:
                 return _build(net, Entry(Path(tmp) / where.key), partition_size, min_len, jobs, progress, key,
-                              labels, direction, t0)
-        return _build(net, where, partition_size, min_len, jobs, progress, key, labels, direction, t0)
+                              labels, direction, t0, cluster)
+        return _build(net, where, partition_size, min_len, jobs, progress, key, labels, direction, t0, cluster)
 
 
 def _build(net: Network, where: Entry, partition_size: int, min_len: int, jobs: int,
            progress: Callable[[int, int], None] | None, key: str, labels: np.ndarray | None, direction: str,
-           t0: float) -> CoverOracle:
+           t0: float, cluster: Any = None) -> CoverOracle:
     """Build the partitions missing from ``where.work``, then the entry itself (call it holding the lock)."""
     parts_dir = where.work
     parts_dir.mkdir(parents=True, exist_ok=True)
@@ -173,7 +178,17 @@ def _build(net: Network, where: Entry, partition_size: int, min_len: int, jobs: 
     if progress:
         progress(done, len(dests))
     args = (net.indptr, net.indices, net.travel_time_s.astype(np.float64), net.n_nodes, direction)
-    if todo:
+    if todo and cluster is not None:
+        from starsplus.oracle.cover.cluster import build_partitions_on_cluster
+
+        def one_done() -> None:
+            nonlocal done
+            done += 1
+            if progress:
+                progress(done, len(dests))
+
+        build_partitions_on_cluster(cluster, args, dests, todo, paths, min_len, key or where.key, one_done)
+    elif todo:
         with ProcessPoolExecutor(max_workers=max(1, jobs), initializer=_init, initargs=args) as pool:
             futures = [pool.submit(_build_one, dests[i], min_len, paths[i]) for i in todo]
             for fut in as_completed(futures):
