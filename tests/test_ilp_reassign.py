@@ -161,7 +161,7 @@ def test_a_request_moves_to_a_vehicle_that_gets_free_nearer(tmp_path, monkeypatc
     pd.DataFrame({"request_time_s": [0.0, 40.0, 200.0], "origin_node": [8, 5, 15],
                   "destination_node": [6, 4, 14]}).to_csv(tmp_path / "requests.csv", index=False)
     monkeypatch.setattr("starsplus.sim.simulate.initial_positions",
-                        lambda n_nodes, size, seed: np.array([0, 8], np.int32))
+                        lambda n_nodes, size, seed, origins=None: np.array([0, 8], np.int32))
     served_by = {}
     for reassign in (True, False):
         cfg, base = load_config(None, [

@@ -269,3 +269,16 @@ def test_empty_demand_window_is_an_error(tmp_path):
     cfg, base = load_config(None, [f"demand.path={json.dumps(str(table))}", "demand.format=table", "fleet.size=5"])
     metrics, _ = run_scenario(cfg, base, tmp_path / "ok")
     assert metrics["n_requests"] == 2
+
+
+def test_fleet_starting_where_the_demand_is(tmp_path):
+    """``fleet.start = "demand"``: every vehicle starts at some request's origin (seeded, repeatable)."""
+    _, m, out = run(tmp_path, "demand-start", LIGHT + ['fleet.start="demand"'])
+    req, stops, _ = tables(out)
+    start = stops.loc[stops["kind"] == "start"].sort_values("vehicle_id")["node"].to_numpy()
+    assert start.size == 40 and set(start) <= set(req["origin_node"])
+    _, m2, out2 = run(tmp_path, "demand-start-again", LIGHT + ['fleet.start="demand"'])
+    assert (out / "stops.parquet").read_bytes() == (out2 / "stops.parquet").read_bytes()
+    _, _, out3 = run(tmp_path, "random-start", LIGHT)
+    other = pd.read_parquet(out3 / "stops.parquet")
+    assert not np.array_equal(other.loc[other["kind"] == "start"].sort_values("vehicle_id")["node"].to_numpy(), start)

@@ -115,6 +115,10 @@ class FleetConfig(_Section):
     size: int = Field(1000, gt=0)
     capacity: int = Field(4, gt=0, le=64)
     seed: int | None = Field(None, description="initial positions (default: the scenario seed)")
+    start: Literal["random", "demand"] = Field(
+        "random", description="initial positions: random nodes (the paper's random intersections), or "
+        "the origins of requests drawn at random from the scenario's demand (a fleet already spread like "
+        "the demand: a warm start for a short window)")
     shifts: list[ShiftConfig] = Field(default_factory=list)
 
 

@@ -93,9 +93,13 @@ def check_fleet_fits(cfg: ScenarioConfig, net: Network) -> None:
                          source="fleet.size")
 
 
-def initial_positions(n_nodes: int, size: int, seed: int) -> np.ndarray:
-    """Random but seeded initial nodes (the paper: random intersections)."""
+def initial_positions(n_nodes: int, size: int, seed: int, origins: np.ndarray | None = None) -> np.ndarray:
+    """Random but seeded initial nodes: uniform over the nodes (the paper: random intersections),
+    or, given ``origins`` (``fleet.start = "demand"``), the origins of requests drawn uniformly
+    with replacement, so the fleet starts spread like the demand."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF1EE7]))
+    if origins is not None and origins.size:
+        return np.asarray(origins, np.int32)[rng.integers(0, origins.size, size=size)]
     return rng.integers(0, n_nodes, size=size).astype(np.int32)
 
 
@@ -121,7 +125,8 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     direct = oracle.travel_time(requests.origin, requests.destination)
     rq = new_requests(requests.request_time_s, requests.origin, requests.destination, requests.passengers,
                       direct, c.max_wait_s, c.max_total_delay_s)
-    initial = initial_positions(net.n_nodes, cfg.fleet.size, cfg.fleet_seed)
+    initial = initial_positions(net.n_nodes, cfg.fleet.size, cfg.fleet_seed,
+                                requests.origin if cfg.fleet.start == "demand" else None)
     n_req = len(requests)
     fleet = new_fleet(np.full(cfg.fleet.size, cfg.fleet.capacity, np.int32), initial, cfg.dispatch.max_stops,
                       3 * n_req + 4 * cfg.fleet.size)
