@@ -128,6 +128,30 @@ def test_suite_of_grids_with_a_variant_axis(tmp_path: Path):
     assert "service_rate_pct (paper)" in table.columns  # the grid's [set] strategy finds the paper's row
 
 
+def test_tables_only_tabulate_the_finished_cells(tmp_path: Path):
+    """``run=False`` (``--tables-only``) runs nothing and tabulates the cells already finished."""
+    from starsplus.analysis.experiments import experiment_table
+
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "a.toml").write_text('name = "a"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\n'
+                                     '[axes]\n"fleet.size" = [5, 10]\n')
+    (tmp_path / "b.toml").write_text('name = "b"\nbase = "tiny.toml"\ncolumns = ["vmt_mi"]\n'
+                                     '[axes]\n"fleet.capacity" = [2]\n')
+    (tmp_path / "s.toml").write_text('name = "s"\nsuite = ["a.toml", "b.toml"]\n')
+    with pytest.raises(StarsError, match="no finished cell"):
+        run_experiment(str(tmp_path / "a.toml"), tmp_path / "out" / "a", say=lambda _m: None, run=False)
+    run_experiment(str(tmp_path / "a.toml"), tmp_path / "out" / "a", only=["fleet.size=5"], jobs=1,
+                   say=lambda _m: None)
+    said: list[str] = []
+    text = run_experiment(str(tmp_path / "a.toml"), tmp_path / "out" / "a", say=said.append, run=False).read_text()
+    assert text.count("\n| ") == 2 and "not run (tables only): size=10" in "\n".join(said)
+    assert not (tmp_path / "out" / "a" / "cells" / "size=10").exists()
+    report = run_experiment(str(tmp_path / "s.toml"), tmp_path / "out", say=lambda _m: None, run=False).read_text()
+    assert "## a" in report and "## b\n\n(no cell run yet)" in report
+    table = experiment_table(str(tmp_path / "s.toml"), tmp_path / "out", done_only=True)
+    assert list(table.index) == ["a/size=5"]
+
+
 def test_builtin_paper_suite_loads():
     grid, folder = load_grid("paper")
     for member in grid["suite"]:

@@ -417,7 +417,8 @@ def build_oracle(scenario: Scenario | str | os.PathLike | None = None, network: 
 
 def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = None, *, jobs: int = 2,
                overrides: Overrides = None, cluster: str | None = None,
-               log: Callable[[str], None] | None = print, only: list[str] | None = None) -> pd.DataFrame:
+               log: Callable[[str], None] | None = print, only: list[str] | None = None,
+               run: bool = True) -> pd.DataFrame:
     """Run (or resume) a grid of runs and return its table.
 
     Parameters
@@ -438,6 +439,9 @@ def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = 
     only : list of str, optional
         ``axis=value`` filters: run and tabulate only that slice of the grid (e.g.
         ``["max_walk_m=0"]``; in a suite they apply to the members that have the axis).
+    run : bool
+        False: run nothing, only write the tables and figures of the cells already finished (and
+        return those rows), e.g. to read a long suite while it is still running elsewhere.
 
     Returns
     -------
@@ -450,8 +454,8 @@ def experiment(name_or_path: str | os.PathLike, out: str | os.PathLike | None = 
     grid, _ = load_grid(ref)
     folder = Path(out) if out is not None else Path("runs/experiments") / grid["name"]
     path = run_experiment(ref, folder, jobs=jobs, extra=_assignments(overrides), say=log or (lambda _m: None),
-                          cluster=cluster, only=only)
-    table = experiment_table(ref, folder, only)
+                          cluster=cluster, only=only, run=run)
+    table = experiment_table(ref, folder, only, done_only=not run)
     table.attrs.update({"name": grid["name"], "out": str(folder), "markdown": str(path)})
     return table
 

@@ -199,12 +199,15 @@ def experiment(
                                                      "cells there instead of on local processes")] = None,
     only: Annotated[list[str] | None, typer.Option("--only", help="run only the cells with this axis value, "
                                                                   "e.g. --only max_walk_m=0 (repeatable)")] = None,
+    run: Annotated[bool, typer.Option("--run/--tables-only",
+                                      help="--tables-only: run nothing; write the tables of the cells already "
+                                           "finished")] = True,
 ) -> None:
     """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
     from starsplus import api
 
     table = api.experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs,
-                           overrides=set_ or [], cluster=cluster, log=_say, only=only or None)
+                           overrides=set_ or [], cluster=cluster, log=_say, only=only or None, run=run)
     path = Path(table.attrs["markdown"])
     out_console.print(path.read_text())
     out_console.print(f"table: {path}")

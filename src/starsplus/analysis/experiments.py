@@ -156,8 +156,11 @@ def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
 
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
                    say: Callable[[str], None] = print, cluster: str | None = None,
-                   only: list[str] | None = None, suite_member: bool = False) -> Path:
+                   only: list[str] | None = None, suite_member: bool = False, run: bool = True) -> Path:
     """Run (or resume) an experiment; returns the Markdown table's path.
+
+    ``run = False`` runs nothing: the table and figures are written from the cells already
+    finished (a partial table of a long grid); an error if none is.
 
     ``only``: ``KEY=VALUE`` filters that keep a slice of the grid (:func:`select_cells`); the
     table then holds that slice (in a suite, each member's cells that have the axis; members
@@ -169,7 +172,8 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     """
     grid, folder = load_grid(name_or_path)
     if "suite" in grid:
-        return run_suite(grid, folder, Path(out), jobs=jobs, extra=extra, say=say, cluster=cluster, only=only)
+        return run_suite(grid, folder, Path(out), jobs=jobs, extra=extra, say=say, cluster=cluster, only=only,
+                         run=run)
     base = str(scenario_file(grid["base"], base=folder))
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
@@ -180,6 +184,12 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
             if stale.exists():
                 shutil.rmtree(stale)
     say(f"experiment {grid['name']}: {len(cells)} cells, {len(cells) - len(todo)} already done")
+    if not run:
+        cells = [c for c in cells if c not in todo]
+        if not cells:
+            raise StarsError(f"no finished cell to tabulate in {out / 'cells'}", source=grid["name"])
+        say(f"  not run (tables only): {', '.join(c.key for c in todo) or 'none'}")
+        todo = []
     def finished(c: Cell) -> None:
         cell = out / "cells" / c.key
         cell.rmdir()
@@ -242,7 +252,7 @@ def _has_axis(cells: list[Cell], item: str) -> bool:
 
 def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: list[str] | None = None,
               say: Callable[[str], None] = print, cluster: str | None = None,
-              only: list[str] | None = None) -> Path:
+              only: list[str] | None = None, run: bool = True) -> Path:
     """Run (or resume) every grid of a suite into ``out/<grid name>/``; write ``out/<suite name>.md``.
 
     The report holds the suite's ``description`` and then each grid's table (ours beside the
@@ -252,8 +262,14 @@ def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: lis
     for ref in suite["suite"]:
         member = _suite_member(ref, folder)
         grid, _ = load_grid(member)
-        path = run_experiment(member, out / grid["name"], jobs=jobs, extra=extra, say=say, cluster=cluster,
-                              only=only, suite_member=True)
+        try:
+            path = run_experiment(member, out / grid["name"], jobs=jobs, extra=extra, say=say, cluster=cluster,
+                                  only=only, suite_member=True, run=run)
+        except StarsError:
+            if run:
+                raise
+            parts += [f"## {grid['name']}", "", "(no cell run yet)", ""]  # tables only: a member not started
+            continue
         text = path.read_text()
         parts += ["#" + text if text.startswith("# ") else text, ""]  # each table one level down
         note = str(grid.get("description", "")).strip()
@@ -427,7 +443,7 @@ def table_rows(grid: dict, cells: list[Cell], out: Path) -> list[dict[str, Any]]
 
 
 def experiment_table(name_or_path: str, out: str | os.PathLike, only: list[str] | None = None,
-                     suite_member: bool = False) -> pd.DataFrame:
+                     suite_member: bool = False, done_only: bool = False) -> pd.DataFrame:
     """The table of a finished experiment as a DataFrame (the values of its Markdown table).
 
     Parameters
@@ -438,6 +454,8 @@ def experiment_table(name_or_path: str, out: str | os.PathLike, only: list[str] 
         The experiment's output folder.
     only, suite_member
         The slice of the grid that was run (as for :func:`run_experiment`).
+    done_only
+        Only the cells that have finished (a partial experiment); else every cell must have.
 
     Returns
     -------
@@ -452,8 +470,18 @@ def experiment_table(name_or_path: str, out: str | os.PathLike, only: list[str] 
         for ref in grid["suite"]:
             member = _suite_member(ref, folder)
             sub, _ = load_grid(member)
-            t = experiment_table(member, Path(out) / sub["name"], only, True).reset_index()
-            frames.append(t.assign(cell=sub["name"] + "/" + t["cell"]))
-        return pd.concat(frames, ignore_index=True).set_index("cell")
+            t = experiment_table(member, Path(out) / sub["name"], only, True, done_only).reset_index()
+            if len(t):
+                frames.append(t.assign(cell=sub["name"] + "/" + t["cell"]))
+        return pd.concat(frames, ignore_index=True).set_index("cell") if frames else _no_rows()
     cells = grid_cells(grid, only, suite_member, str(name_or_path))
+    if done_only:
+        cells = [c for c in cells if (Path(out) / "cells" / c.key / "metrics.json").exists()]
+        if not cells:
+            return _no_rows()
     return pd.DataFrame(table_rows(grid, cells, Path(out))).set_index("cell")
+
+
+def _no_rows() -> pd.DataFrame:
+    """The table of an experiment with no finished cell."""
+    return pd.DataFrame({"cell": pd.Series([], dtype=str)}).set_index("cell")
