@@ -11,30 +11,16 @@ Usage: python benchmarks/cover_cluster_check.py [SCENARIO] [--workers 2] [--out 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import time
 from pathlib import Path
-
-
-def digest(folder: Path) -> dict[str, str]:
-    """sha256 of every file of a cache entry, its build time left out."""
-    out = {}
-    for p in sorted(folder.iterdir()):
-        if p.suffix == ".json":
-            meta = json.loads(p.read_text())
-            meta.pop("build_s", None)
-            meta.get("files", {}).pop("cache.json", None)  # the manifest: cache.json's size varies with build_s
-            out[p.name] = hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
-        else:
-            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return out
 
 
 def main() -> None:
     import distributed
 
     from starsplus import api
+    from starsplus.oracle.cover.store import content_digest
 
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario", nargs="?", default="manhattan_sunday")
@@ -55,7 +41,7 @@ def main() -> None:
             orc = api.build_oracle(sc, net, progress=False)
         took = time.perf_counter() - t0
         folder = next((root / "cover").iterdir())
-        res[how] = digest(folder)
+        res[how] = content_digest(folder)
         print(f"{how:8s} {took:8.1f} s  {net.n_nodes:,} nodes, {orc.info['partitions']} partitions, "
               f"{orc.nbytes / 1e6:,.1f} MB, {'loaded' if orc.cache_hit else 'built'}", flush=True)
     print(f"byte-identical: {res['local'] == res['cluster']} ({len(res['local'])} files)")

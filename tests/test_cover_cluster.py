@@ -17,6 +17,7 @@ from starsplus.errors import StarsError
 from starsplus.inputs.synthetic import manhattan_grid
 from starsplus.oracle.cover.build import build_partition, search_graph
 from starsplus.oracle.cover.partition import groups, spatial_partition
+from starsplus.oracle.cover.store import content_digest
 from starsplus.oracle.matrix import compute_matrices, network_key
 from starsplus.oracle.select import make_oracle
 
@@ -32,20 +33,6 @@ def cluster():
         yield lc.scheduler_address
 
 
-def _files(folder: Path) -> dict[str, bytes]:
-    """Every file of a cache entry, but its build time (``build_s`` in cache.json, and so that file's size)."""
-    out = {}
-    for p in sorted(folder.iterdir()):
-        if p.suffix == ".json":
-            meta = json.loads(p.read_text())
-            meta.pop("build_s", None)
-            meta.get("files", {}).pop("cache.json", None)  # the manifest: cache.json's size varies with build_s
-            out[p.name] = json.dumps(meta, sort_keys=True).encode()
-        else:
-            out[p.name] = p.read_bytes()
-    return out
-
-
 def _folder(cache: Path, net) -> Path:
     return cache / "cover" / f"{network_key(net)}-s{SIZE}-L{MIN_LEN}"
 
@@ -59,7 +46,7 @@ def test_cluster_build_is_byte_identical_to_the_local_build(tmp_path, cluster):
     assert not remote.cache_hit and remote.key == local.key
     n_parts = json.loads((_folder(tmp_path / "remote", net) / "cache.json").read_text())["partitions"]
     assert n_parts > 3 and calls[0] == (0, n_parts) and calls[-1] == (n_parts, n_parts)
-    a, b = _files(_folder(tmp_path / "local", net)), _files(_folder(tmp_path / "remote", net))
+    a, b = content_digest(_folder(tmp_path / "local", net)), content_digest(_folder(tmp_path / "remote", net))
     assert sorted(a) == sorted(b) and all(a[k] == b[k] for k in a), [k for k in a if a[k] != b.get(k)]
     n = net.n_nodes
     s, t = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -81,7 +68,7 @@ def test_interrupted_build_resumes_on_the_cluster(tmp_path, cluster):
     assert calls[0] == (1, len(dests)) and len(calls) == len(dests)  # the finished partition is not built again
     assert not parts.exists()
     local = make_oracle(net, "cache", cache=tmp_path / "local", partition_size=SIZE, min_len=MIN_LEN, jobs=1)
-    assert _files(folder) == _files(_folder(tmp_path / "local", net))
+    assert content_digest(folder) == content_digest(_folder(tmp_path / "local", net))
     assert make_oracle(net, "cache", cache=tmp_path, partition_size=SIZE, min_len=MIN_LEN, cluster=cluster).cache_hit
     assert resumed.key == local.key
 

@@ -13,7 +13,9 @@ temporary folder of the process instead.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -108,6 +110,24 @@ def _load(folder: Path, net: Network, key: str, t0: float, hit: bool) -> CoverOr
     kernel: CoverKernel | SourceCover = SourceCover(view, net.n_nodes) if source else view
     hops = CoverHops(kernel, net.indptr, net.indices, net.travel_time_s.astype(np.float64))
     return CoverOracle(kernel, hops, key, hit, time.perf_counter() - t0, meta, cache)
+
+
+def content_digest(folder: str | os.PathLike) -> dict[str, str]:
+    """sha256 of every file of a cover cache entry, its build time (``build_s``) aside.
+
+    Two builds of the same network and settings, local or on a cluster, resumed or not, give the
+    same digests (the manifest is read without cache.json's size, which varies with ``build_s``).
+    """
+    out = {}
+    for p in sorted(Path(folder).iterdir()):
+        if p.suffix == ".json":
+            meta = json.loads(p.read_text())
+            meta.pop("build_s", None)
+            meta.get("files", {}).pop("cache.json", None)
+            out[p.name] = hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
+        else:
+            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
 
 
 def build_cover_oracle(net: Network, folder: Path, *, partition_size: int = 500, min_len: int = 2, jobs: int = 2,
