@@ -151,3 +151,23 @@ def test_unwritable_cache_root_still_runs(tmp_path):
     out = _finish(_start(KERNEL, _env(blocker / "cache")))
     assert _value(out, "size") == "1 1.5 3"
     assert Path(_value(out, "path")).name == "oracle" and "starsplus-numba-" in _value(out, "path")
+
+
+def test_compile_notice_speaks_only_when_numba_compiles():
+    from numba import njit as plain_njit
+
+    from starsplus._jitcache import compile_notice
+
+    @plain_njit
+    def twice(x):
+        return 2 * x
+
+    said: list[str] = []
+    with compile_notice(said.append):
+        assert twice(3) == 6
+    assert len(said) == 2 and said[0].startswith("compiling the simulation kernels")
+    assert said[1].startswith("compiled 1 kernel in ")
+    said.clear()
+    with compile_notice(said.append):
+        assert twice(4) == 8  # compiled already: nothing to say
+    assert said == []

@@ -31,12 +31,15 @@ this module stays out of the way.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import fcntl
 import functools
 import os
 import re
 import shutil
 import tempfile
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from numba import njit
@@ -45,7 +48,7 @@ from numba.core import config as numba_config
 
 from starsplus.diskcache import cache_root, make_key
 
-__all__ = ["PackageLocator", "kernel_cache_dir", "njit", "sources_digest"]
+__all__ = ["PackageLocator", "compile_notice", "kernel_cache_dir", "njit", "sources_digest"]
 
 _ROOT = Path(__file__).resolve().parent
 _FORMAT = "numba-sources-v1"
@@ -191,3 +194,41 @@ def _register() -> None:
 
 
 _register()
+
+
+@contextlib.contextmanager
+def compile_notice(say: Callable[[str], None]) -> Iterator[None]:
+    """Say so when numba compiles kernels inside the block (the first run after an install or an edit).
+
+    A kernel loaded from the disk cache is not a compilation, so a warm run says nothing. The first
+    compilation prints one line at once, so the pause that follows is explained; the end of the
+    block prints how many kernels were compiled and how long they took.
+    """
+    from numba.core import event
+
+    state = {"depth": 0, "n": 0, "t0": 0.0, "spent": 0.0}
+
+    class _Listener(event.Listener):
+        def on_start(self, ev: event.Event) -> None:
+            if state["depth"] == 0:
+                if state["n"] == 0:
+                    say("compiling the simulation kernels (numba; the first run of this version only, "
+                        "later runs load them from the cache) ...")
+                state["t0"] = time.perf_counter()
+                state["n"] += 1
+            state["depth"] += 1
+
+        def on_end(self, ev: event.Event) -> None:
+            state["depth"] -= 1
+            if state["depth"] == 0:
+                state["spent"] += time.perf_counter() - state["t0"]
+
+    listener = _Listener()
+    event.register("numba:compile", listener)
+    try:
+        yield
+    finally:
+        event.unregister("numba:compile", listener)
+        if state["n"]:
+            kernels = "kernel" if state["n"] == 1 else "kernels"
+            say(f"compiled {state['n']} {kernels} in {state['spent']:.1f} s (cached for later runs)")

@@ -75,7 +75,10 @@ def run(
     if seed is not None:
         overrides.append(f"seed={seed}")
     scenario = api.Scenario.load(config, overrides, data_dir=data_dir)
-    result = api.simulate(scenario, progress=progress, log=_say)
+    from starsplus._jitcache import compile_notice
+
+    with compile_notice(_say):
+        result = api.simulate(scenario, progress=progress, log=_say)
     out_dir = result.save(out)
     cfg, metrics = result.config, result.metrics
     timings = result.run_info["timings_s"]

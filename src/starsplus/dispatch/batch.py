@@ -49,6 +49,7 @@ from starsplus.dispatch.meeting import (
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import K_ROAM, RequestState
 from starsplus.model.layouts import (
+    I64,
     P_C1,
     P_C2,
     P_INSERTION,
@@ -91,7 +92,7 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
         stats[ST_REQUESTS] += 1
         p = rq.pas[r]
         if p > max_cap:
-            reject(rq, r, R_CAPACITY)
+            reject(rq, I64(r), I64(R_CAPACITY))
             continue
         o, d = rq.origin[r], rq.dest[r]
         lp = rq.latest_pickup[r]
@@ -116,10 +117,10 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
                 k += 1
                 found += 1
         if cnt == 0:
-            reject(rq, r, R_NO_RANGE)
+            reject(rq, I64(r), I64(R_NO_RANGE))
             stats[ST_NO_RANGE] += 1
         elif found == 0:
-            reject(rq, r, R_INFEASIBLE)
+            reject(rq, I64(r), I64(R_INFEASIBLE))
             stats[ST_INFEASIBLE] += 1
     return k
 
@@ -137,7 +138,7 @@ def apply_matches(f, rq, time_to, out_i, out_f, chosen, t_dec, params, stats):
         rq.ready[r] = t_dec + out_f[k, 1] / walk_speed
         rq.direct[r] = tt(time_to, m_p, m_d)
         rq.latest_dropoff[r] = rq.time[r] + t_total + rq.direct[r]
-        apply_insertion(f, rq, v, i, j, r, t_dec)
+        apply_insertion(f, rq, I64(v), I64(i), I64(j), I64(r), t_dec)
         stats[ST_SERVED] += 1
 
 

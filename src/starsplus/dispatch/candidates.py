@@ -18,7 +18,7 @@ import numpy as np
 
 from starsplus._jitcache import njit
 from starsplus.model.fleet import K_ROAM, advance
-from starsplus.model.layouts import ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
+from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
 
 
@@ -138,6 +138,6 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
     for k in range(kept):
         v = out[k]
         if n_stops[v] > 0 and t_loc[v] <= t_now:
-            advance(f, rq, time_to, next_hop_to, v, t_now)  # only when something happened since
+            advance(f, rq, time_to, next_hop_to, I64(v), t_now)  # only when something happened since
             stats[ST_UPDATED] += 1
     return kept

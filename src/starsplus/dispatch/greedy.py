@@ -34,6 +34,7 @@ from starsplus.model.fleet import (
 )
 from starsplus.model.layouts import (
     ASSIGNED,
+    I64,
     P_C1,
     P_C2,
     P_CRUN,
@@ -62,13 +63,15 @@ R_CAPACITY = int(RejectReason.EXCEEDS_CAPACITY)
 def apply_insertion(f, rq, v, i, j, r, t_now):
     """Insert request ``r``'s pickup at ``i`` and dropoff at ``j`` (original positions) into ``v``."""
     if f.n_stops[v] > 0 and f.s_kind[v, 0] == K_ROAM:
-        depart(f, v, t_now)  # the rebalancing trip is overridden where the vehicle is now
-        pop_stop(f, v)
+        depart(f, I64(v), t_now)  # the rebalancing trip is overridden where the vehicle is now
+        pop_stop(f, I64(v))
     elif i == 0:
-        depart(f, v, t_now)
+        depart(f, I64(v), t_now)
     p = rq.pas[r]
-    insert_stop(f, v, j, rq.dropoff_node[r], K_DROPOFF, r, -p, -np.inf, rq.latest_dropoff[r])
-    insert_stop(f, v, i, rq.pickup_node[r], K_PICKUP, r, p, rq.ready[r], rq.latest_pickup[r])
+    insert_stop(f, I64(v), I64(j), I64(rq.dropoff_node[r]), I64(K_DROPOFF), I64(r), I64(-p), -np.inf,
+                rq.latest_dropoff[r])
+    insert_stop(f, I64(v), I64(i), I64(rq.pickup_node[r]), I64(K_PICKUP), I64(r), I64(p), rq.ready[r],
+                rq.latest_pickup[r])
     rq.status[r] = ASSIGNED
     rq.vehicle[r] = v
 
@@ -101,7 +104,7 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
         stats[ST_REQUESTS] += 1
         p = pas[r]
         if p > max_cap:
-            reject(rq, r, R_CAPACITY)
+            reject(rq, I64(r), I64(R_CAPACITY))
             continue
         t_now = rq.time[r] + crun
         o = rq.origin[r]
@@ -130,8 +133,8 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                                         s_earliest, v, time_to, t_now, scratch)
                 cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
                                                 s_earliest, s_latest, v, time_to, nn, t0, drive_old, hold_old,
-                                                pairs, 1, lp, p, max_extra, c1, c2, board_time, direct, scratch,
-                                                paper)
+                                                pairs, I64(1), lp, p, max_extra, c1, c2, board_time, direct,
+                                                scratch, paper)
                 m_p, m_d, wp, wd = o, d, 0.0, 0.0
             else:
                 cost, i, j, m_p, m_d, wp, wd = mp_insertion(
@@ -148,13 +151,13 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             rq.ready[r] = t_now + bwp / walk_speed
             rq.direct[r] = tt(time_to, bmp, bmd)  # the rider's own shortest ride
             rq.latest_dropoff[r] = base_d + rq.direct[r]
-            apply_insertion(f, rq, bv, bi, bj, r, t_now)
+            apply_insertion(f, rq, I64(bv), I64(bi), I64(bj), I64(r), t_now)
             stats[ST_SERVED] += 1
         elif cnt == 0:
-            reject(rq, r, R_NO_RANGE)
+            reject(rq, I64(r), I64(R_NO_RANGE))
             stats[ST_NO_RANGE] += 1
         else:
-            reject(rq, r, R_INFEASIBLE)
+            reject(rq, I64(r), I64(R_INFEASIBLE))
             stats[ST_INFEASIBLE] += 1
 
 

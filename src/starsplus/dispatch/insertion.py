@@ -59,6 +59,7 @@ import numpy as np
 
 from starsplus._jitcache import njit
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
+from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
 INF = np.inf
@@ -140,7 +141,7 @@ def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_al
     pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, ready_p, latest_d, direct_od
     cost, i, j, t_board, _ = insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all,
                                           s_req_all, s_pass_all, s_earliest_all, s_latest_all, v, time_to, n, t0,
-                                          drive_old, hold_old, pairs, 1, latest_p, p, max_extra, c1, c2,
+                                          drive_old, hold_old, pairs, I64(1), latest_p, p, max_extra, c1, c2,
                                           board_time, direct, scratch, paper)
     return cost, i, j, t_board
 

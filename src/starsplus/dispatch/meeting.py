@@ -25,6 +25,7 @@ import numpy as np
 
 from starsplus._jitcache import njit
 from starsplus.dispatch.insertion import SCRATCH_ROWS, insert_pairs, timetable
+from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
@@ -83,7 +84,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
     if n < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # stage 1 (or every pair): the pickup points the vehicle can reach in time, in set order
-    k = 0
+    k = I64(0)  # typed: a literal 0 here made numba compile insert_pairs once more, for npairs = 0
     kd_end = d1 if exhaustive else d0 + 1  # two-stage: the destination itself (first in M_d)
     for kp in range(p0, p1):
         m_p = mp_nodes[kp]
@@ -108,7 +109,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
         # stage 2: the best pickup point fixed, the best dropoff point
         m_p = mp_nodes[kp]
         ready = pairs[q, 2]
-        k = 0
+        k = I64(0)
         for kd2 in range(d0 + 1, d1):
             ride = tt(time_to, m_p, mp_nodes[kd2])
             pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd2], ready

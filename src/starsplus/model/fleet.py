@@ -26,6 +26,7 @@ from starsplus.model.layouts import (
     C_LOG_OVERFLOW,
     C_LOG_ROWS,
     DELIVERED,
+    I64,
     N_COUNTERS,
     ONBOARD,
 )
@@ -302,18 +303,18 @@ def advance(f, rq, time_to, next_hop_to, v, t):
             if t_loc[v] > t:
                 return  # still driving the last edge into the stop
             arrived[v] = 1
-            log_row(f, v, node0, kind, req, s_pass[v, 0], t_loc[v], np.nan)
+            log_row(f, I64(v), I64(node0), I64(kind), I64(req), I64(s_pass[v, 0]), t_loc[v], np.nan)
             if kind == K_PICKUP:
-                _set_state(f, v, K_WAIT_STOP)
+                _set_state(f, I64(v), I64(K_WAIT_STOP))
             elif kind == K_DROPOFF:
                 f.onboard[v] += s_pass[v, 0]
                 rq.drop_time[req] = t_loc[v]
                 rq.status[req] = DELIVERED
-                _set_state(f, v, K_DROPOFF)
+                _set_state(f, I64(v), I64(K_DROPOFF))
             elif kind == K_ROAM:
-                _set_state(f, v, K_IDLE)
+                _set_state(f, I64(v), I64(K_IDLE))
             elif kind == K_DEACTIVATE:
-                _set_state(f, v, K_DEACTIVATE)
+                _set_state(f, I64(v), I64(K_DEACTIVATE))
         dep = max(t_loc[v], s_earliest[v, 0])
         if dep > t:
             return  # holding: waiting for a rider, or offline
@@ -321,10 +322,10 @@ def advance(f, rq, time_to, next_hop_to, v, t):
             f.onboard[v] += s_pass[v, 0]
             rq.board_time[req] = dep
             rq.status[req] = ONBOARD
-            _set_state(f, v, K_PICKUP)
+            _set_state(f, I64(v), I64(K_PICKUP))
         elif kind == K_DEACTIVATE:
-            _set_state(f, v, K_IDLE)
-        pop_stop(f, v)
+            _set_state(f, I64(v), I64(K_IDLE))
+        pop_stop(f, I64(v))
         arrived[v] = 0
         t_loc[v] = dep
         if kind == K_DEACTIVATE:
@@ -333,7 +334,7 @@ def advance(f, rq, time_to, next_hop_to, v, t):
                 f.active[v] = 1
             if n_stops[v] == 0:
                 # back online but nothing to do: an 'idle' row carries the time it next leaves
-                log_row(f, v, node0, K_IDLE, -1, 0, dep, np.nan)
+                log_row(f, I64(v), I64(node0), I64(K_IDLE), I64(-1), I64(0), dep, np.nan)
         elif n_stops[v] > 0:
             f.log_dep[f.last_log[v]] = dep  # an idle vehicle's departure is set when it next leaves
 
@@ -342,7 +343,7 @@ def advance(f, rq, time_to, next_hop_to, v, t):
 def advance_all(f, rq, time_to, next_hop_to, t):
     """Bring every vehicle up to time ``t`` (seconds) with :func:`advance`."""
     for v in range(f.cap.shape[0]):
-        advance(f, rq, time_to, next_hop_to, v, t)
+        advance(f, rq, time_to, next_hop_to, I64(v), t)
 
 
 @njit(cache=True)
@@ -358,16 +359,16 @@ def depart(f, v, t_now):
         f.log_dep[last] = t_dep
         f.t_loc[v] = t_dep
         return t_dep
-    log_row(f, v, f.loc[v], K_WAYPOINT, -1, 0, f.t_loc[v], f.t_loc[v])
+    log_row(f, I64(v), I64(f.loc[v]), I64(K_WAYPOINT), I64(-1), I64(0), f.t_loc[v], f.t_loc[v])
     return f.t_loc[v]
 
 
 @njit(cache=True)
 def assign_roam(f, v, node, t_now):
     """Send idle vehicle ``v`` to ``node`` (a rebalancing stop)."""
-    depart(f, v, t_now)
-    insert_stop(f, v, 0, node, K_ROAM, -1, 0, -np.inf, np.inf)
-    _set_state(f, v, K_ROAM)
+    depart(f, I64(v), t_now)
+    insert_stop(f, I64(v), I64(0), I64(node), I64(K_ROAM), I64(-1), I64(0), -np.inf, np.inf)
+    _set_state(f, I64(v), I64(K_ROAM))
 
 
 @njit(cache=True)
@@ -383,10 +384,10 @@ def assign_deactivate(f, v, until_s, t_now):
         return
     if n == 0:
         node = f.loc[v]
-        depart(f, v, t_now)
+        depart(f, I64(v), t_now)
     else:
         node = f.s_node[v, n - 1]
-    insert_stop(f, v, f.n_stops[v], node, K_DEACTIVATE, -1, 0, until_s, np.inf)
+    insert_stop(f, I64(v), I64(f.n_stops[v]), I64(node), I64(K_DEACTIVATE), I64(-1), I64(0), until_s, np.inf)
 
 
 @njit(cache=True)

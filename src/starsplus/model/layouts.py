@@ -13,6 +13,13 @@ from enum import IntEnum
 
 import numpy as np
 
+#: The integer type of the kernels' helper arguments. Kernels pass ids, positions and codes to the
+#: small helpers (``insert_stop``, ``log_row``, ``reject``, ...) as ``I64(x)``: numba compiles a
+#: helper once per argument type, and a literal (``K_DROPOFF``, ``-1``) is a type of its own, so
+#: without it the first run compiled ``_set_state`` 11 times and ``insert_pairs`` 3 times (about
+#: half of the compilation time of the default scenario).
+I64 = np.int64
+
 #: The scenario's scalar parameters (float64 vector ``sim.params``), with their units.
 PARAM_NAMES = (
     "compute_delay_s",  # C_run: the decision is taken this long after the request

@@ -32,7 +32,7 @@ from starsplus.model.fleet import (
     K_WAYPOINT,
     depart,
 )
-from starsplus.model.layouts import C_LOG_ROWS
+from starsplus.model.layouts import C_LOG_ROWS, I64
 from starsplus.oracle.query import tt
 
 
@@ -121,7 +121,7 @@ def write_lists(f, homes, n_stops, s_node, s_kind, s_req, s_pass, s_earliest, s_
     for v in homes:
         n = n_stops[v]
         if n == 0 or s_node[v, 0] != f.s_node[v, 0]:
-            depart(f, v, t_dec)
+            depart(f, I64(v), t_dec)
         for q in range(n):
             f.s_node[v, q], f.s_kind[v, q], f.s_req[v, q] = s_node[v, q], s_kind[v, q], s_req[v, q]
             f.s_pass[v, q], f.s_earliest[v, q], f.s_latest[v, q] = s_pass[v, q], s_earliest[v, q], s_latest[v, q]

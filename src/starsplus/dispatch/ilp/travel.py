@@ -42,7 +42,7 @@ import numpy as np
 
 from starsplus._jitcache import njit
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
-from starsplus.model.layouts import ASSIGNED
+from starsplus.model.layouts import ASSIGNED, I64
 from starsplus.oracle.query import tt
 
 INF = np.inf
@@ -391,11 +391,11 @@ def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
     c_node, c_walk, order, cand = ws[2], ws[4], ws[5], ws[6]
     n = f.n_stops[v]
     if n > 0 and f.s_kind[v, 0] == K_ROAM:
-        depart(f, v, t_dec)  # the rebalancing trip is overridden where the vehicle is now
-        pop_stop(f, v)
+        depart(f, I64(v), t_dec)  # the rebalancing trip is overridden where the vehicle is now
+        pop_stop(f, I64(v))
         n = 0
     elif n == 0 or order[0] != 0:
-        depart(f, v, t_dec)  # a new first stop: the vehicle turns at loc
+        depart(f, I64(v), t_dec)  # a new first stop: the vehicle turns at loc
     m = write_route(ws, trip, n, k, f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
                     f.s_latest[v], f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
                     f.s_latest[v], rq.time, t_total, time_to)
