@@ -185,6 +185,48 @@ def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, 
     return n, t0, drive, hold
 
 
+@njit(cache=True, inline="always")  # inlined into both searches, like _paper_stage1
+def _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all, v, time_to, k0, n, node0, t_start,
+                 drive, hold, drive_old, hold_old, i, check_extra, max_extra, board_time, direct, scratch):
+    """Re-simulate original stops ``k0..n-1`` after a new stop at ``node0`` left at ``t_start`` (s).
+
+    The first leg is a lookup, the later ones are read off the timetable (a subtraction, not a
+    random read of the matrix). Stops back on the original timetable end the walk: the rest is
+    unchanged, and was feasible. ``drive`` and ``hold`` (s) are added to in the order of the walk,
+    so every caller sums the same floats. Fills ``scratch[5, k]`` with the new departures (for
+    :func:`_pickup_time_of`; ``i`` is the new pickup's position). Returns ``(feasible, drive,
+    hold, departure from the last stop)``.
+    """
+    cn = node0
+    ct = t_start
+    for k in range(k0, n):
+        node = s_node_all[v, k]
+        lg = tt(time_to, cn, node) if k == k0 else scratch[3, k] - scratch[3, k - 1]
+        a = ct + lg
+        dd = max(a, s_earliest_all[v, k])
+        if dd <= scratch[1, k]:
+            drive += lg + (drive_old - scratch[3, k])
+            hold += (dd - a) + (hold_old - scratch[4, k])
+            return True, drive, hold, scratch[1, n - 1]
+        kind = s_kind_all[v, k]
+        if kind == K_PICKUP and dd > s_latest_all[v, k]:
+            return False, drive, hold, ct
+        if kind == K_DROPOFF:
+            if a > s_latest_all[v, k]:
+                return False, drive, hold, ct
+            if check_extra:
+                rq = s_req_all[v, k]
+                pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
+                if a - pk - direct[rq] > max_extra:
+                    return False, drive, hold, ct
+        scratch[5, k] = dd
+        drive += lg
+        hold += dd - a
+        cn = node
+        ct = dd
+    return True, drive, hold, ct
+
+
 @njit(cache=True, inline="always")  # inlined: a call would incref and decref its 9 arrays
 def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all, v, time_to, n,
                   t0, drive_old, hold_old, i_lo, o, d, ready_p, latest_p, latest_d, direct_od, max_extra, c1, c2,
@@ -247,39 +289,9 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
                 bi = i
                 bboard = dP
             continue
-        cn = o
-        ct = dP
-        feasible = True
-        for k in range(i, n):
-            node = s_node_all[v, k]
-            lg = tt(time_to, cn, node) if k == i else scratch[3, k] - scratch[3, k - 1]
-            a = ct + lg
-            dd = max(a, s_earliest_all[v, k])
-            if dd <= scratch[1, k]:
-                # back on the original timetable: the rest is unchanged (and was feasible)
-                cdrive += lg + (drive_old - scratch[3, k])
-                chold += (dd - a) + (hold_old - scratch[4, k])
-                ct = scratch[1, n - 1]
-                break
-            kind = s_kind_all[v, k]
-            if kind == K_PICKUP and dd > s_latest_all[v, k]:
-                feasible = False
-                break
-            if kind == K_DROPOFF:
-                if a > s_latest_all[v, k]:
-                    feasible = False
-                    break
-                if check_extra:
-                    rq = s_req_all[v, k]
-                    pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
-                    if a - pk - direct[rq] > max_extra:
-                        feasible = False
-                        break
-            scratch[5, k] = dd
-            cdrive += lg
-            chold += dd - a
-            cn = node
-            ct = dd
+        feasible, cdrive, chold, ct = _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all,
+                                                   v, time_to, i, n, o, dP, cdrive, chold, drive_old, hold_old, i,
+                                                   check_extra, max_extra, board_time, direct, scratch)
         if not feasible:
             continue
         legd = leg_end if i < n else leg_od
@@ -397,44 +409,10 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
                 if check_extra and aD - dP - direct_od > max_extra:
                     break
                 # suffix: original stops j..n-1 after D, the new rider gone
-                feasible = True
-                sn = d
-                st = aD
-                sdrive = 0.0
-                shold = 0.0
-                for k in range(j, n):
-                    node = s_node_all[v, k]
-                    # after the first, the legs are the original ones: read them off the timetable
-                    # (a subtraction, not a random read of the matrix)
-                    lg = tt(time_to, sn, node) if k == j else scratch[3, k] - scratch[3, k - 1]
-                    a = st + lg
-                    dd = max(a, s_earliest_all[v, k])
-                    if dd <= scratch[1, k]:
-                        # back on the original timetable: the rest is unchanged (and was feasible)
-                        sdrive += lg + (drive_old - scratch[3, k])
-                        shold += (dd - a) + (hold_old - scratch[4, k])
-                        # numba kernel: int and np.int64 unify there; mypy sees two types
-                        sn = -1  # type: ignore[assignment]
-                        break
-                    kind = s_kind_all[v, k]
-                    if kind == K_PICKUP and dd > s_latest_all[v, k]:
-                        feasible = False
-                        break
-                    if kind == K_DROPOFF:
-                        if a > s_latest_all[v, k]:
-                            feasible = False
-                            break
-                        if check_extra:
-                            rq = s_req_all[v, k]
-                            pk = _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, rq, board_time)
-                            if a - pk - direct[rq] > max_extra:
-                                feasible = False
-                                break
-                    scratch[5, k] = dd
-                    sdrive += lg
-                    shold += dd - a
-                    sn = node
-                    st = dd
+                feasible, sdrive, shold, _ = _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all,
+                                                          s_latest_all, v, time_to, j, n, d, aD, 0.0, 0.0, drive_old,
+                                                          hold_old, i, check_extra, max_extra, board_time, direct,
+                                                          scratch)
                 if feasible:
                     cost = c1 * (cdrive + legd + sdrive - drive_old) + c2 * (chold + shold - hold_old)
                     if cost < best:
