@@ -153,6 +153,23 @@ class Requests:
         return int(self.request_time_s.shape[0])
 
 
+#: Resolution of edge travel times, in seconds: 2**-10 s (about 1 ms). Every edge time is a whole
+#: number of quanta (at least one), so every sum of edge times along a path is exact in float64, and
+#: exact in float32 too up to 2**24 quanta (16,384 s, 4.5 h). Both oracles then return the same
+#: number for every pair (the matrix stores the path's sum, the cover cache adds two of them), and
+#: the same vehicle wins every tie on either.
+TIME_QUANTUM_S = 2.0**-10
+
+
+def quantize_times(time_s: np.ndarray) -> np.ndarray:
+    """Edge times (s) rounded to whole :data:`TIME_QUANTUM_S`, at least one quantum (float64).
+
+    Idempotent; the rounding moves an edge by at most half a quantum (0.49 ms).
+    """
+    q = np.rint(np.asarray(time_s, dtype=np.float64) / TIME_QUANTUM_S)
+    return np.maximum(q, 1.0) * TIME_QUANTUM_S
+
+
 def max_speed_mps(net: Network) -> float:
     """Largest great-circle speed over the edges, haversine(u, v) / travel time, in m/s.
 

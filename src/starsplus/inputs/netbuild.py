@@ -15,7 +15,7 @@ from scipy.sparse.csgraph import connected_components
 
 from starsplus.errors import StarsError
 from starsplus.geo import mph_to_mps
-from starsplus.types import Network
+from starsplus.types import Network, quantize_times
 
 
 def build_network(name: str, node_ids, lat, lon, src, dst, length_m, edge_time_s=None, *,
@@ -90,6 +90,7 @@ def build_network(name: str, node_ids, lat, lon, src, dst, length_m, edge_time_s
         clamped = int((time < min_edge_time_s).sum())
         time = np.maximum(time, min_edge_time_s)
 
+    time = quantize_times(time)  # exact path sums: the same travel times on every oracle
     keep = src != dst
     self_loops = int(m - keep.sum())
     order = np.flatnonzero(keep)[np.lexsort((length[keep], time[keep], dst[keep], src[keep]))]

@@ -15,7 +15,7 @@ from scipy.sparse.csgraph import connected_components
 
 from starsplus.errors import StarsError
 from starsplus.geo import EARTH_RADIUS_M, haversine_m, mph_to_mps
-from starsplus.types import Network, Requests
+from starsplus.types import Network, Requests, quantize_times
 
 #: Group-size distribution when ``passengers="file"`` (sizes 1..4; NYC-taxi-like shares).
 PASSENGER_SHARES = np.array([0.72, 0.17, 0.06, 0.05])
@@ -125,7 +125,7 @@ def manhattan_grid(
     return Network(
         name="synthetic-grid", node_ids=np.arange(n, dtype=np.int64), lat=lat, lon=lon, indptr=indptr,
         indices=indices, length_m=length.astype(np.float64),
-        travel_time_s=(length / mph_to_mps(speed_mph)).astype(np.float64), info=info,
+        travel_time_s=quantize_times(length / mph_to_mps(speed_mph)), info=info,
     )
 
 

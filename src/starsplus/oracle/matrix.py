@@ -9,8 +9,10 @@ Rows are indexed by *target*: a vehicle walking towards one stop reads a single 
 pruning bound for one request origin reads a single row, both cache-friendly. Use
 :func:`travel_time` (``tt(a, b) = time_to[b, a]``) rather than indexing by hand.
 
-This first implementation is the full all-pairs matrix (scipy.sparse.csgraph Dijkstra on the
-reversed graph, so the predecessor tree of target ``t`` *is* the next-hop table towards ``t``).
+This implementation is the full all-pairs matrix: times by scipy.sparse.csgraph Dijkstra on the
+reversed graph, next hops by one rule shared with the cover cache (:func:`canonical_next_hops`),
+so that with exact path times (edge times in whole :data:`starsplus.types.TIME_QUANTUM_S`) a run
+is the same on either oracle.
 It is cached on disk (:mod:`starsplus.diskcache`) under a hash of the network and its weights,
 and refuses to start, before allocating anything, when the matrices would not fit in memory. The
 paper's cover cache for city scale will be a second implementation of the same interface.
@@ -27,12 +29,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.sparse.csgraph import dijkstra
 
+from starsplus._jitcache import njit
 from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.errors import StarsError
 from starsplus.oracle.query import shortest_path
 from starsplus.types import Network
 
-_FORMAT_VERSION = "matrix-v1"  # the key's version; entries without a diskcache manifest are rebuilt once
+_FORMAT_VERSION = "matrix-v2"  # the key's version (v2: canonical next hops); older entries are rebuilt once
 
 
 @dataclass
@@ -105,25 +108,49 @@ def check_fits(n: int, max_memory_gb: float | None = None) -> None:
         )
 
 
+@njit(cache=True)
+def canonical_next_hops(indptr, indices, weight, time_to, out):
+    """``out[t, s]``: the out-neighbour ``w`` of ``s`` minimising ``weight(s, w) + time_to[t, w]``, ties to the lowest id.
+
+    The rule both oracles follow (:func:`starsplus.oracle.cover.cache.cover_next_hop` is the same
+    loop on the cache), so with exact path times (:data:`starsplus.types.TIME_QUANTUM_S`) they give
+    the same paths, and a run is the same on either. ``out[t, t] = t``.
+    """
+    n = time_to.shape[0]
+    for t in range(n):
+        for s in range(n):
+            if s == t:
+                out[t, s] = t
+                continue
+            best = np.inf
+            bw = -1
+            for e in range(indptr[s], indptr[s + 1]):
+                w = indices[e]
+                x = weight[e] + np.float64(time_to[t, w])
+                if x < best or (x == best and w < bw):
+                    best = x
+                    bw = w
+            out[t, s] = bw
+
+
 def compute_matrices(net: Network, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
-    """All-pairs shortest travel times and next hops by Dijkstra on the reversed graph."""
+    """All-pairs shortest travel times (Dijkstra on the reversed graph) and canonical next hops."""
     n = net.n_nodes
     from starsplus.oracle.cover.build import (
         reversed_graph,  # keeps the fastest of parallel edges (scipy would add them)
     )
 
-    # Reversed graph: an edge u->v becomes v->u, so the tree rooted at t gives next hops to t.
+    # Reversed graph: an edge u->v becomes v->u, so the search rooted at t gives the times to t.
     rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, n)
     time_to = np.empty((n, n), dtype=np.float32)
-    next_hop_to = np.empty((n, n), dtype=hop_dtype(n))
     for lo in range(0, n, chunk):
         idx = np.arange(lo, min(n, lo + chunk))
-        dist, pred = dijkstra(rev, directed=True, indices=idx, return_predecessors=True)
+        dist = dijkstra(rev, directed=True, indices=idx)
         if not np.isfinite(dist).all():
             raise StarsError("network is not strongly connected; the oracle needs every pair reachable")
-        pred[np.arange(idx.size), idx] = idx
         time_to[idx] = dist
-        next_hop_to[idx] = pred
+    next_hop_to = np.empty((n, n), dtype=hop_dtype(n))
+    canonical_next_hops(net.indptr, net.indices, np.asarray(net.travel_time_s, np.float64), time_to, next_hop_to)
     return time_to, next_hop_to
 
 

@@ -148,7 +148,11 @@ def _cover_lookup(c, a, b):
 
 @njit(cache=True)
 def cover_next_hop(h, t, s):
-    """The node after ``s`` on a shortest path to ``t`` (``t`` itself at ``t``)."""
+    """The node after ``s`` on a shortest path to ``t`` (``t`` itself at ``t``).
+
+    The out-neighbour ``w`` minimising ``weight(s, w) + dist(w, t)``, ties to the lowest id: the
+    rule of :func:`starsplus.oracle.matrix.canonical_next_hops`, so both oracles give the same paths.
+    """
     if s == t:
         return t
     best = np.inf
@@ -156,7 +160,7 @@ def cover_next_hop(h, t, s):
     for e in range(h.indptr[s], h.indptr[s + 1]):
         w = h.indices[e]
         x = h.weight[e] + cover_lookup(h.cache, w, t)
-        if x < best:
+        if x < best or (x == best and w < bw):
             best = x
             bw = w
     return bw
