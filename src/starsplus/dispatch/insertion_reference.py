@@ -10,6 +10,7 @@ pruning or shortcuts.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -67,27 +68,48 @@ def _reference_setup(f, v, time_to, t_now, direct, direct_od) -> tuple[int, list
     return n, stops, start, imin, direct_ext
 
 
-def best_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
-                             max_extra, c1, c2, board_time, direct):
-    """Brute-force twin of :func:`best_insertion` with ``paper = 0`` (every ``(i, j)``, same result)."""
+def _pricer(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p, max_extra, c1, c2, board_time,
+            direct) -> tuple[int, int, np.ndarray, Callable[[int, int], tuple | None]] | None:
+    """``(n, imin, loads, price)``, or None when the list is full. ``price(i, j)`` rebuilds the route
+    with P before original stop ``i`` and D before ``j``, re-simulates it in full and returns
+    ``(cost, i, j, boarding time)`` against the vehicle's current plan, or None if infeasible;
+    ``loads[m]`` is the load before position ``m``."""
     setup = _reference_setup(f, v, time_to, t_now, direct, direct_od)
     if setup is None:
-        return math.inf, -1, -1, math.inf
+        return None
     n, stops, start, imin, direct_ext = setup
     old = _simulate(stops, start, board_time, direct_ext, max_extra)
     drive_old, hold_old = (old[0], old[1]) if old else (0.0, 0.0)
+    pick = (o, K_PICKUP, -1, p, ready_p, latest_p)
+    drop = (d, K_DROPOFF, -1, -p, -math.inf, latest_d)
+
+    def price(i: int, j: int) -> tuple | None:
+        res = _simulate(stops[:i] + [pick] + stops[i:j] + [drop] + stops[j:], start, board_time, direct_ext,
+                        max_extra)
+        return None if res is None else (c1 * (res[0] - drive_old) + c2 * (res[1] - hold_old), i, j, res[2][-1])
+
+    loads = np.cumsum([int(f.onboard[v])] + [s[3] for s in stops])
+    return n, imin, loads, price
+
+
+def _cheapest(priced) -> tuple:
+    """The first of the cheapest priced candidates (None for infeasible ones are skipped)."""
     best = (math.inf, -1, -1, math.inf)
-    for i in range(imin, n + 1):
-        for j in range(i, n + 1):
-            route = stops[:i] + [(o, K_PICKUP, -1, p, ready_p, latest_p)] + stops[i:j] \
-                + [(d, K_DROPOFF, -1, -p, -math.inf, latest_d)] + stops[j:]
-            res = _simulate(route, start, board_time, direct_ext, max_extra)
-            if res is None:
-                continue
-            cost = c1 * (res[0] - drive_old) + c2 * (res[1] - hold_old)
-            if cost < best[0]:
-                best = (cost, i, j, res[2][-1])
+    for res in priced:
+        if res is not None and res[0] < best[0]:
+            best = res
     return best
+
+
+def best_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                             max_extra, c1, c2, board_time, direct):
+    """Brute-force twin of :func:`best_insertion` with ``paper = 0`` (every ``(i, j)``, same result)."""
+    got = _pricer(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p, max_extra, c1, c2,
+                  board_time, direct)
+    if got is None:
+        return math.inf, -1, -1, math.inf
+    n, imin, _, price = got
+    return _cheapest(price(i, j) for i in range(imin, n + 1) for j in range(i, n + 1))
 
 
 def paper_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
@@ -100,32 +122,13 @@ def paper_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, lat
     index (the end included); ties to the lowest index. Each candidate route is rebuilt and
     re-simulated in full.
     """
-    setup = _reference_setup(f, v, time_to, t_now, direct, direct_od)
-    if setup is None:
+    got = _pricer(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p, max_extra, c1, c2,
+                  board_time, direct)
+    if got is None:
         return math.inf, -1, -1, math.inf
-    n, stops, start, imin, direct_ext = setup
-    old = _simulate(stops, start, board_time, direct_ext, max_extra)
-    drive_old, hold_old = (old[0], old[1]) if old else (0.0, 0.0)
-    loads = np.cumsum([int(f.onboard[v])] + [s[3] for s in stops])  # load before position m = 0..n
+    n, imin, loads, price = got
     i_cap = next((i for i in range(n + 1) if loads[i:].max() + p <= int(f.cap[v])), n + 1)
-    pick = (o, K_PICKUP, -1, p, ready_p, latest_p)
-    drop = (d, K_DROPOFF, -1, -p, -math.inf, latest_d)
-    stage1 = (math.inf, -1, -1, math.inf)
-    for i in range(max(imin, i_cap), n + 1):
-        res = _simulate(stops[:i] + [pick] + stops[i:] + [drop], start, board_time, direct_ext, max_extra)
-        if res is not None:
-            cost = c1 * (res[0] - drive_old) + c2 * (res[1] - hold_old)
-            if cost < stage1[0]:
-                stage1 = (cost, i, n, res[2][-1])
-    i = stage1[1]
+    i = _cheapest(price(i, n) for i in range(max(imin, i_cap), n + 1))[1]
     if i < 0:
         return math.inf, -1, -1, math.inf
-    best = (math.inf, -1, -1, math.inf)
-    for j in range(i, n + 1):
-        res = _simulate(stops[:i] + [pick] + stops[i:j] + [drop] + stops[j:], start, board_time, direct_ext,
-                        max_extra)
-        if res is not None:
-            cost = c1 * (res[0] - drive_old) + c2 * (res[1] - hold_old)
-            if cost < best[0]:
-                best = (cost, i, j, res[2][-1])
-    return best
+    return _cheapest(price(i, j) for j in range(i, n + 1))
