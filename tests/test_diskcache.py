@@ -258,7 +258,7 @@ def test_matrix_and_meeting_points_are_entries(tmp_path):
     first, again = build_oracle(net, cache=root), build_oracle(net, cache=root)
     assert not first.cache_hit and again.cache_hit and first.key == network_key(net)
     # the key is recorded in run.json (network.oracle_key): it is the one the caches always used
-    old = hashlib.sha256(b"matrix-v1" + b"".join(np.ascontiguousarray(a).tobytes()
+    old = hashlib.sha256(b"matrix-v2" + b"".join(np.ascontiguousarray(a).tobytes()
                                                  for a in (net.indptr, net.indices, net.travel_time_s)))
     assert first.key == old.hexdigest()[:32]
     assert np.array_equal(first.time_to, again.time_to) and np.array_equal(first.next_hop_to, again.next_hop_to)

@@ -119,6 +119,21 @@ def test_tiny_time_limit_returns_feasible_warm_start():
     assert cold.objective <= g_obj
 
 
+def test_node_limit_is_a_budget_not_a_clock():
+    """At ``node_limit`` HiGHS returns its incumbent, feasible and no worse than greedy, and the same
+    instance gives the same answer every time (the node count does not depend on the machine)."""
+    trips, veh, cost, n_req, n_veh = inst = random_instance(3)
+    g_obj = objective(greedy_assignment(*inst), trips, cost, n_req)
+    runs = [solve_assignment(*inst, node_limit=1) for _ in range(3)]
+    for res in runs:
+        assert res.status in {"node_limit", "optimal"} and res.nodes <= 1
+        assert feasible(res.chosen, trips, veh, n_req, n_veh)
+        assert res.objective <= g_obj
+    assert all(np.array_equal(r.chosen, runs[0].chosen) and r.objective == runs[0].objective for r in runs)
+    free = solve_assignment(*inst)
+    assert free.status == "optimal" and free.objective <= runs[0].objective
+
+
 def test_empty_edge_set():
     res = solve_assignment(np.empty((0, 4), dtype=np.int64), [], [], 3, 5)
     assert res.chosen.size == 0 and res.objective == 3 * PENALTY and res.status == "optimal"

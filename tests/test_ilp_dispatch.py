@@ -28,7 +28,7 @@ def test_ilp_runs_are_valid(tmp_path, walk, search):
     batches = pd.read_parquet(out / "batches.parquet")
     assert (batches["apply_failed"] == 0).all()  # every chosen route was replayed on the vehicle
     assert batches["assigned"].sum() == metrics["n_served"]
-    assert set(batches["ilp_status"]) <= {"optimal", "time_limit", "greedy"}
+    assert set(batches["ilp_status"]) <= {"optimal", "node_limit", "greedy"}  # no clock: no "time_limit"
     served = req[req["status"] == "served"]
     batch = np.floor((served["request_time"] + cfg.constraints.compute_delay_s) / cfg.rebalance.interval_s)
     # unlike the one-to-one batch dispatchers, a vehicle may take several requests of one batch

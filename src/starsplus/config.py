@@ -181,7 +181,12 @@ class IlpConfig(_Section):
     max_calls_per_vehicle: int = Field(
         2000, gt=0, description="RTV exploration budget per vehicle, in travel() calls (paper: 3 s of time)")
     max_trips_per_vehicle: int = Field(1000, gt=0, description="RTV: most trips kept per vehicle")
-    time_limit_s: float = Field(20.0, gt=0, description="assignment ILP time limit (paper: 20 s)")
+    node_limit: int = Field(
+        100, gt=0, description="assignment ILP: most branch-and-bound nodes HiGHS explores, a budget that makes "
+                               "the result the same on any machine")
+    time_limit_s: float | None = Field(
+        None, gt=0, description="assignment ILP wall-clock limit, s (the paper's: 20 s); a result the clock decides "
+                                "depends on the machine and its load, so none by default")
     mip_rel_gap: float = Field(1e-4, ge=0, description="HiGHS relative MIP gap")
     ignore_penalty_s: float = Field(1e5, gt=0, description="c_ko: cost of leaving a request unassigned")
     reassign: bool = Field(

@@ -58,7 +58,8 @@ import numpy as np
 from starsplus._jitcache import njit
 from starsplus.dispatch import highs
 
-_STATUS = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time_limit"}
+_STATUS = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time_limit",
+           highspy.HighsModelStatus.kSolutionLimit: "node_limit"}  # HiGHS reports mip_max_nodes as a solution limit
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,8 @@ class AssignmentResult:
         Wall seconds of the whole call (validation, greedy, model build, HiGHS).
     n_edges, n_requests : int
         Size of the instance (``E`` and ``n_req``).
+    nodes : int
+        Branch-and-bound nodes HiGHS explored (at most ``node_limit``).
     """
 
     chosen: np.ndarray
@@ -93,6 +96,7 @@ class AssignmentResult:
     solve_s: float
     n_edges: int
     n_requests: int
+    nodes: int = 0
 
 
 def _validate(trips, edge_vehicle, edge_cost, n_req: int, n_veh: int, vehicle_cost=None, required_edge=None):
@@ -285,9 +289,14 @@ def _model(tr, ev, marginal, c0, req, n_req: int, n_veh: int, penalty: float, in
     return model
 
 
-def _lp_reduced_costs(model: highspy.HighsLp, n_e: int, threads: int, time_limit_s: float):
+def _clock(time_limit_s: float | None) -> dict:
+    """HiGHS's wall-clock limit, when one is set (None: none, the run decided by budgets alone)."""
+    return {} if time_limit_s is None else {"time_limit": max(float(time_limit_s), 0.1)}
+
+
+def _lp_reduced_costs(model: highspy.HighsLp, n_e: int, threads: int, time_limit_s: float | None):
     """The LP relaxation's optimum (s), the edges' reduced costs and values, or None if it did not solve."""
-    h = highs.solver(threads, time_limit=float(time_limit_s), solver="simplex")
+    h = highs.solver(threads, solver="simplex", **_clock(time_limit_s))
     if h.passModel(model) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment LP")
     highs.run(h)
@@ -306,7 +315,8 @@ def solve_assignment(
     n_veh: int,
     *,
     ignore_penalty: float = 1e5,
-    time_limit_s: float = 20.0,
+    time_limit_s: float | None = None,
+    node_limit: int | None = None,
     mip_rel_gap: float = 1e-4,
     threads: int = 1,
     warm_start: bool = True,
@@ -323,8 +333,13 @@ def solve_assignment(
     ignore_penalty : float
         ``c_ko``, seconds per ignored request; must exceed every edge's marginal cost
         ``c_e - c0_{v_e}`` (else ValueError).
-    time_limit_s : float
-        HiGHS wall-clock limit in seconds; at the limit its incumbent is returned.
+    time_limit_s : float, optional
+        HiGHS wall-clock limit in seconds; at the limit its incumbent is returned. A result
+        decided by the clock depends on the machine and its load: None (the default) sets none.
+    node_limit : int, optional
+        Most branch-and-bound nodes HiGHS explores (``mip_max_nodes``), a budget: the same
+        instance gives the same result on any machine. At the limit its incumbent is returned
+        (``status`` "node_limit").
     mip_rel_gap : float
         Relative optimality gap at which HiGHS stops (0 for a proven optimum).
     threads : int
@@ -347,7 +362,7 @@ def solve_assignment(
         Always a feasible assignment (every required request served): HiGHS's, or the greedy one
         when HiGHS found none better (so ``objective``, which includes ``sum_j c0_j`` over the
         vehicles without a trip, never exceeds the greedy objective).
-        Deterministic for the same input unless the time limit binds.
+        Deterministic for the same input unless a wall-clock ``time_limit_s`` binds.
     """
     t0 = time.perf_counter()
     tr, ev, ec, c0, req = _validate(trips, edge_vehicle, edge_cost, n_req, n_veh, vehicle_cost, required_edge)
@@ -378,8 +393,9 @@ def solve_assignment(
     pos = np.full(n_e, -1, np.int64)
     pos[cols] = np.arange(cols.size)
     sub_req = np.where(req >= 0, pos[np.maximum(req, 0)], -1)
-    limit = float(time_limit_s) if lp is None else max(float(time_limit_s) - (time.perf_counter() - t0), 0.1)
-    h = highs.solver(threads, time_limit=limit, mip_rel_gap=float(mip_rel_gap), **TUNED)
+    limit = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - t0) * (lp is not None)
+    nodes = {} if node_limit is None else {"mip_max_nodes": int(node_limit)}
+    h = highs.solver(threads, mip_rel_gap=float(mip_rel_gap), **_clock(limit), **nodes, **TUNED)
     model = _model(tr[cols], ev[cols], marginal[cols], c0, sub_req, n_req, n_veh, ignore_penalty, True)
     if h.passModel(model) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment model")
@@ -415,4 +431,4 @@ def solve_assignment(
         gap = 0.0 if g_obj <= bound else (g_obj - bound) / g_obj if np.isfinite(bound) and g_obj > 0 else float("inf")
         if not (found and ms == highspy.HighsModelStatus.kOptimal and lp is None):
             status = "greedy"
-    return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req)
+    return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req, int(info.mip_node_count))
