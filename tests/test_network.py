@@ -23,7 +23,7 @@ from starsplus.inputs.network import (
     load_network,
     load_wallar,
 )
-from starsplus.types import max_speed_mps
+from starsplus.types import max_speed_mps, quantize_times
 
 # A 4-node square near Midtown: 1 <-> 2 <-> 3 <-> 4 <-> 1, about 100 m sides.
 LAT = [40.7500, 40.7500, 40.7509, 40.7509]
@@ -69,7 +69,7 @@ def test_build_network_dedup_selfloops_and_csr():
     assert net.length_m[edge_index(net, 1, 2)] == 40.0  # fastest parallel edge kept
     assert net.length_m[edge_index(net, 0, 1)] == 90.0
     assert edge_index(net, 1, 0) == -1
-    np.testing.assert_allclose(net.travel_time_s, net.length_m / mph_to_mps(17.5))
+    np.testing.assert_array_equal(net.travel_time_s, quantize_times(net.length_m / mph_to_mps(17.5)))  # whole quanta
     assert net.info["weights"] == "speed" and net.info["speed_mph"] == 17.5
 
 
@@ -97,7 +97,7 @@ def test_build_network_network_weights_clamp_and_pick_fastest():
 def test_build_network_speed_weights():
     net = build_network("t", [1, 2], LAT[:2], LON[:2], [0, 1], [1, 0], [100.0, 200.0], [5.0, 5.0],
                         speed_mph=10.0)
-    np.testing.assert_allclose(net.travel_time_s, [100.0 / mph_to_mps(10.0), 200.0 / mph_to_mps(10.0)])
+    np.testing.assert_array_equal(net.travel_time_s, quantize_times([100.0 / mph_to_mps(10.0), 200.0 / mph_to_mps(10.0)]))
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -343,7 +343,7 @@ def test_dimacs_time_file(tmp_path):
     hav = haversine_m(net.lat[net.edge_sources], net.lon[net.edge_sources], net.lat[net.indices],
                       net.lon[net.indices])
     np.testing.assert_allclose(net.length_m, hav)
-    np.testing.assert_allclose(net.length_m.sum() / net.travel_time_s.sum(), mph_to_mps(20.0))
+    np.testing.assert_allclose(net.length_m.sum() / net.travel_time_s.sum(), mph_to_mps(20.0), rtol=1e-4)  # quanta
     assert net.info["dimacs_weight"] == "time" and net.info["dimacs_time_scale"] > 0
 
 

@@ -67,6 +67,7 @@ def test_real_manhattan_rebalancers_differ(shared_data, tmp_path):
     assert rebalance_stops["none"] == 0 and none["vmt_rebalance_mi"] == 0
     assert rebalance_stops["stars+"] > 0 and stars["vmt_rebalance_mi"] > 0
     # the morning peak with a small fleet: moving idle vehicles towards demand serves clearly more
-    # riders (81.9 % vs 93.6 % today) at the price of more miles (12.6 vs 15.7 mi per vehicle)
-    assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"] + 5
+    # riders (80.96 % vs 85.54 % today: the paper's rebalancer moves only the vehicles that got idle
+    # in the interval) at the price of more miles
+    assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"] + 3
     assert stars["vmt_mi"] > none["vmt_mi"]

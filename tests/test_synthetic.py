@@ -15,6 +15,7 @@ from starsplus.inputs.synthetic import (
     gravity_zones,
     manhattan_grid,
 )
+from starsplus.types import quantize_times
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +88,7 @@ def test_geometry_lengths_and_times(scenario):
     straight = haversine_m(net.lat[src], net.lon[src], net.lat[net.indices], net.lon[net.indices])
     ratio = net.length_m / straight
     assert np.all(ratio >= 1.0) and np.all(ratio <= 1.05)
-    assert np.allclose(net.travel_time_s, net.length_m / mph_to_mps(17.5))
+    assert np.array_equal(net.travel_time_s, quantize_times(net.length_m / mph_to_mps(17.5)))  # whole quanta
     assert set(np.round(straight, 0)) == {80.0, 250.0}
     # two-way blocks have the same length both ways; lengths are otherwise (almost surely) distinct
     lengths = dict(zip(zip(src.tolist(), net.indices.tolist()), net.length_m.tolist()))
