@@ -6,7 +6,9 @@
 * **RR edges** (request-request): a hypothetical empty vehicle starting at either origin at the
   decision time can serve both.
 * **RTV edges** (trip-vehicle); ``travel`` of a trip is the full search (:func:`trip_route`) or,
-  with meeting points by default, insertion along the trip (:func:`chain_route`): per vehicle, trips of size 1 are its RV edges; a trip of size
+  with meeting points by default, insertion along the trip (each member in turn into the route of the
+  members before it; a trip's route is kept, so its extensions cost one insertion each): per
+  vehicle, trips of size 1 are its RV edges; a trip of size
   ``k`` is grown from one of size ``k - 1`` by a request with a higher index that is RR-linked to
   every member and whose every ``(k - 1)``-subset is already a feasible trip of that vehicle (the
   clique condition), and is kept when ``travel`` finds it feasible. The paper's per-vehicle time
@@ -56,13 +58,9 @@ def unpack(key, out):
     return k
 
 
-def virtual_row(max_stops: int):
-    """A one-vehicle copy of the fleet arrays for :func:`chain_route`."""
-    return _virtual_row(max_stops)
-
-
 @njit(cache=True)
 def _virtual_row(max_stops):
+    """A one-vehicle copy of the fleet arrays (``cap``, ``loc``, ... ``s_latest``), for a route in the making."""
     s = max_stops
     return (np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int32),
             np.zeros(1, np.int8), np.zeros((1, s), np.int32), np.zeros((1, s), np.int8), np.zeros((1, s), np.int32),
@@ -70,25 +68,55 @@ def _virtual_row(max_stops):
 
 
 @njit(cache=True)
-def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                v, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-                mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow):
-    """``travel(v, T)`` by insertion along the trip: its first request with the full search, then each
-    next one (with its meeting points) into the route so far, the earlier stops kept in order.
+def _route_store(slab, max_stops):
+    """Per-trip routes of one vehicle's slab: ``(stops, node, kind, req, pass, earliest, latest, plan)``;
+    ``stops[t] = 0`` while trip ``t``'s route is not built yet, ``-1`` when it is infeasible."""
+    s = max_stops
+    return (np.zeros(slab, np.int64), np.empty((slab, s), np.int32), np.empty((slab, s), np.int8),
+            np.empty((slab, s), np.int32), np.empty((slab, s), np.int32), np.empty((slab, s)), np.empty((slab, s)),
+            np.empty(slab))
 
-    The route of ``T`` is thus built from the route of ``T`` minus its last member, the order in
-    which the RTV graph grows trips, and :func:`starsplus.dispatch.ilp.dispatcher.apply_trips` replays the
-    same steps on the vehicle. Returns ``(duration_s, added_s, truncated)`` like :func:`trip_route`.
-    """
-    one = np.empty(1, np.int64)
-    one[0] = trip[0]
-    dur, added, trunc = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                   s_earliest, s_latest, v, 0, one, 1, rq_origin, rq_dest, rq_pas, rq_latest_p,
-                                   rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
-                                   insertion, time_to, budget, 0, ws)
-    if dur == np.inf or k == 1:
-        return dur, added, trunc
-    plan = dur - added
+
+@njit(cache=True)
+def _save(vrow, store, t):
+    """Keep the virtual row's route as trip ``t``'s."""
+    n = vrow[3][0]
+    store[0][t] = n
+    store[1][t, :n] = vrow[6][0, :n]
+    store[2][t, :n] = vrow[7][0, :n]
+    store[3][t, :n] = vrow[8][0, :n]
+    store[4][t, :n] = vrow[9][0, :n]
+    store[5][t, :n] = vrow[10][0, :n]
+    store[6][t, :n] = vrow[11][0, :n]
+
+
+@njit(cache=True)
+def _load(vrow, store, t):
+    """Put trip ``t``'s route back in the virtual row."""
+    n = store[0][t]
+    vrow[3][0] = n
+    vrow[6][0, :n] = store[1][t, :n]
+    vrow[7][0, :n] = store[2][t, :n]
+    vrow[8][0, :n] = store[3][t, :n]
+    vrow[9][0, :n] = store[4][t, :n]
+    vrow[10][0, :n] = store[5][t, :n]
+    vrow[11][0, :n] = store[6][t, :n]
+
+
+@njit(cache=True)
+def _chain_root(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                v, r, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
+                mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow, one):
+    """First step of ``travel(v, T)`` by insertion along the trip: request ``r`` alone into vehicle
+    ``v``'s list (the full search). Returns ``(duration_s, plan_s)``; when feasible its route is
+    left in the virtual row ``vrow`` for the next members."""
+    one[0] = r
+    dur, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                               s_earliest, s_latest, v, 0, one, 1, rq_origin, rq_dest, rq_pas, rq_latest_p,
+                               rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
+                               insertion, time_to, budget, 0, ws)
+    if dur == np.inf:
+        return dur, np.inf
     vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl = vrow
     n_old = n_stops[v]
     if n_old > 0 and s_kind[v, 0] == K_ROAM:
@@ -98,17 +126,24 @@ def chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_re
     varr[0] = arrived[v] if n_old > 0 else 0
     vn[0] = write_route(ws, one, n_old, 1, s_node[v], s_kind[v], s_req[v], s_pass[v], s_earliest[v], s_latest[v],
                         vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
-    for j in range(1, k):
-        one[0] = trip[j]
-        dur, _, trunc = trip_route(vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl, 0, 0, one, 1,
-                                   rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
-                                   walk_speed, mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
-        if dur == np.inf:
-            return np.inf, np.inf, trunc
-        if j < k - 1:
-            vn[0] = write_route(ws, one, vn[0], 1, vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], vnode[0],
-                                vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
-    return dur, dur - plan, trunc
+    return dur, dur - added
+
+
+@njit(cache=True)
+def _chain_step(vrow, r, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
+                mp_indptr, mp_nodes, mp_dist, time_to, budget, ws, one, keep):
+    """Next step: request ``r`` inserted into the route in ``vrow``, the earlier stops kept in order.
+    Returns the route's duration (s, ``inf`` if infeasible); with ``keep`` the new route replaces
+    the one in ``vrow``."""
+    vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl = vrow
+    one[0] = r
+    dur, _, _ = trip_route(vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl, 0, 0, one, 1,
+                           rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
+                           walk_speed, mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
+    if keep and dur < np.inf:
+        vn[0] = write_route(ws, one, vn[0], 1, vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], vnode[0],
+                            vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
+    return dur
 
 
 @njit(parallel=True, cache=True)
@@ -197,6 +232,8 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
         v = vehicles[iv]
         ws = workspace(s_node.shape[1], max_trip, max_set)
         vrow = _virtual_row(s_node.shape[1])
+        store = _route_store(slab if chain else 1, s_node.shape[1])
+        one = np.empty(1, np.int64)
         members = np.empty(MAX_TRIP, np.int64)
         sub = np.empty(MAX_TRIP, np.int64)
         trip = np.empty(MAX_TRIP, np.int64)
@@ -251,10 +288,30 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                         trip[q] = reqs[members[q]]
                     trip[k] = reqs[r]
                     if chain:
-                        _, added, _ = chain_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
-                                                  s_pass, s_earliest, s_latest, v, trip, k + 1, rq_origin, rq_dest,
-                                                  rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-                                                  mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow)
+                        # the trip's route is its parent's (this trip less r, kept when the parent was
+                        # made; a single request's made here) with r inserted: one travel() per trip
+                        if store[0][t] == 0:
+                            d1, plan = _chain_root(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind,
+                                                   s_req, s_pass, s_earliest, s_latest, v, trip[0], rq_origin,
+                                                   rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
+                                                   walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to,
+                                                   budget, ws, vrow, one)
+                            store[0][t] = -1
+                            if d1 < np.inf:
+                                _save(vrow, store, t)
+                                store[7][t] = plan
+                        added = np.inf
+                        if store[0][t] > 0:
+                            _load(vrow, store, t)
+                            keep = k + 1 < max_trip
+                            dur = _chain_step(vrow, trip[k], rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time,
+                                              rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
+                                              time_to, budget, ws, one, keep)
+                            if dur < np.inf:
+                                added = dur - store[7][t]
+                                if keep:
+                                    _save(vrow, store, n_t)
+                                    store[7][n_t] = store[7][t]
                     else:
                         _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                                                  s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
