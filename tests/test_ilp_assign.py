@@ -134,6 +134,20 @@ def test_node_limit_is_a_budget_not_a_clock():
     assert free.status == "optimal" and free.objective <= runs[0].objective
 
 
+def test_lp_iteration_limit_takes_the_greedy_assignment():
+    """A large batch's LP relaxation over its iteration budget: the greedy assignment, by the budget
+    alone (the same on any machine); within it, the window's result is feasible and not worse."""
+    trips, veh, cost, n_req, n_veh = inst = random_instance(4)
+    greedy = greedy_assignment(*inst)
+    cut = solve_assignment(*inst, reduced_cost_window=100.0, lp_iteration_limit=1)
+    assert cut.status == "lp_limit" and cut.lp_iterations >= 1
+    assert np.array_equal(np.sort(cut.chosen), np.sort(greedy))
+    full = solve_assignment(*inst, reduced_cost_window=100.0, lp_iteration_limit=10**6)
+    assert full.status != "lp_limit" and 1 <= full.lp_iterations < 10**6
+    assert feasible(full.chosen, trips, veh, n_req, n_veh)
+    assert full.objective <= objective(greedy, trips, cost, n_req)
+
+
 def test_empty_edge_set():
     res = solve_assignment(np.empty((0, 4), dtype=np.int64), [], [], 3, 5)
     assert res.chosen.size == 0 and res.objective == 3 * PENALTY and res.status == "optimal"

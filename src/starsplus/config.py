@@ -184,6 +184,9 @@ class IlpConfig(_Section):
     node_limit: int = Field(
         100, gt=0, description="assignment ILP: most branch-and-bound nodes HiGHS explores, a budget that makes "
                                "the result the same on any machine")
+    lp_iteration_limit: int = Field(
+        20000, gt=0, description="assignment ILP of a large batch: most simplex iterations of its LP relaxation, a "
+                                 "budget; over it the batch takes the greedy assignment (ilp_status lp_limit)")
     time_limit_s: float | None = Field(
         None, gt=0, description="assignment ILP wall-clock limit, s (the paper's: 20 s); a result the clock decides "
                                 "depends on the machine and its load, so none by default")

@@ -76,7 +76,9 @@ class AssignmentResult:
         ``"optimal"`` (within ``mip_rel_gap``), ``"time_limit"`` (HiGHS's incumbent at the time
         limit), another HiGHS stop reason, ``"restricted"`` (optimal on the edges within
         ``reduced_cost_window``, not proven for the rest; ``mip_gap`` is then to the LP bound), or
-        ``"greedy"`` (HiGHS had nothing better than greedy).
+        ``"greedy"`` (HiGHS had nothing better than greedy), ``"node_limit"`` (HiGHS's incumbent at
+        ``node_limit``) or ``"lp_limit"`` (the greedy assignment: the LP relaxation did not finish
+        within ``lp_iteration_limit``).
     mip_gap : float
         Relative gap ``(objective - dual bound) / objective`` as HiGHS reports it (0 when proved
         optimal; at most ``mip_rel_gap`` when ``status == "optimal"``; ``inf`` without a bound).
@@ -87,6 +89,8 @@ class AssignmentResult:
         Size of the instance (``E`` and ``n_req``).
     nodes : int
         Branch-and-bound nodes HiGHS explored (at most ``node_limit``).
+    lp_iterations : int
+        Simplex iterations of the LP relaxation (with ``reduced_cost_window``; at most ``lp_iteration_limit``).
     """
 
     chosen: np.ndarray
@@ -97,6 +101,7 @@ class AssignmentResult:
     n_edges: int
     n_requests: int
     nodes: int = 0
+    lp_iterations: int = 0
 
 
 def _validate(trips, edge_vehicle, edge_cost, n_req: int, n_veh: int, vehicle_cost=None, required_edge=None):
@@ -294,17 +299,21 @@ def _clock(time_limit_s: float | None) -> dict:
     return {} if time_limit_s is None else {"time_limit": max(float(time_limit_s), 0.1)}
 
 
-def _lp_reduced_costs(model: highspy.HighsLp, n_e: int, threads: int, time_limit_s: float | None):
-    """The LP relaxation's optimum (s), the edges' reduced costs and values, or None if it did not solve."""
-    h = highs.solver(threads, solver="simplex", **_clock(time_limit_s))
+def _lp_reduced_costs(model: highspy.HighsLp, n_e: int, threads: int, time_limit_s: float | None,
+                      iteration_limit: int | None):
+    """The LP relaxation's optimum (s), the edges' reduced costs and values (None where it did not
+    solve within its limits), and the simplex iterations it took."""
+    its = {} if iteration_limit is None else {"simplex_iteration_limit": int(iteration_limit)}
+    h = highs.solver(threads, solver="simplex", **_clock(time_limit_s), **its)
     if h.passModel(model) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment LP")
     highs.run(h)
+    n_it = int(h.getInfo().simplex_iteration_count)
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-        return None
+        return None, n_it
     sol = h.getSolution()
     return (float(h.getInfo().objective_function_value), np.asarray(sol.col_dual)[:n_e],
-            np.asarray(sol.col_value)[:n_e])
+            np.asarray(sol.col_value)[:n_e]), n_it
 
 
 def solve_assignment(
@@ -317,6 +326,7 @@ def solve_assignment(
     ignore_penalty: float = 1e5,
     time_limit_s: float | None = None,
     node_limit: int | None = None,
+    lp_iteration_limit: int | None = None,
     mip_rel_gap: float = 1e-4,
     threads: int = 1,
     warm_start: bool = True,
@@ -340,6 +350,10 @@ def solve_assignment(
         Most branch-and-bound nodes HiGHS explores (``mip_max_nodes``), a budget: the same
         instance gives the same result on any machine. At the limit its incumbent is returned
         (``status`` "node_limit").
+    lp_iteration_limit : int, optional
+        Most simplex iterations of the LP relaxation (with ``reduced_cost_window``), a budget too.
+        A relaxation that does not finish within it is the MIP's root as well, so the greedy
+        assignment is returned (``status`` "lp_limit").
     mip_rel_gap : float
         Relative optimality gap at which HiGHS stops (0 for a proven optimum).
     threads : int
@@ -376,10 +390,15 @@ def solve_assignment(
         return AssignmentResult(greedy, g_obj, "optimal", 0.0, time.perf_counter() - t0, 0, n_req)
 
     cols = np.arange(n_e)  # the edges the ILP sees
-    lp = None
+    lp, lp_its = None, 0
     if reduced_cost_window is not None:
-        lp = _lp_reduced_costs(_model(tr, ev, marginal, c0, req, n_req, n_veh, ignore_penalty, False), n_e,
-                               threads, time_limit_s)
+        lp, lp_its = _lp_reduced_costs(_model(tr, ev, marginal, c0, req, n_req, n_veh, ignore_penalty, False), n_e,
+                                       threads, time_limit_s, lp_iteration_limit)
+        if lp is None and lp_iteration_limit is not None and lp_its >= lp_iteration_limit:
+            # over its budget the relaxation, which is the MIP's root too, would not finish in the
+            # MIP either: the greedy assignment, decided by the budget alone (reproducible)
+            return AssignmentResult(greedy, g_obj, "lp_limit", float("inf"), time.perf_counter() - t0, n_e, n_req,
+                                    0, lp_its)
         if lp is not None:
             # the greedy assignment led by the LP's values (most of them 0 or 1), when better, is the start
             veh_fallback = np.full(n_veh, -1, np.int64)
@@ -431,4 +450,5 @@ def solve_assignment(
         gap = 0.0 if g_obj <= bound else (g_obj - bound) / g_obj if np.isfinite(bound) and g_obj > 0 else float("inf")
         if not (found and ms == highspy.HighsModelStatus.kOptimal and lp is None):
             status = "greedy"
-    return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req, int(info.mip_node_count))
+    return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req, int(info.mip_node_count),
+                            lp_its)

@@ -379,7 +379,7 @@ class IlpDispatcher(BatchDispatcher):
         # assignment ILP
         res = solve_assignment(trips, edge_vehicle, edge_cost, reqs.size, vehicles.size,
                                ignore_penalty=cfg.ignore_penalty_s, time_limit_s=cfg.time_limit_s,
-                               node_limit=cfg.node_limit,
+                               node_limit=cfg.node_limit, lp_iteration_limit=cfg.lp_iteration_limit,
                                mip_rel_gap=cfg.mip_rel_gap, vehicle_cost=vehicle_cost, required_edge=required,
                                reduced_cost_window=_WINDOW_S if olds.size and keys.size > _WINDOW_EDGES else None)
         t_ilp = time.perf_counter()
@@ -437,7 +437,7 @@ class IlpDispatcher(BatchDispatcher):
             "vehicles": int(vehicles.size), "truncated_vehicles": int(out_trunc.sum()),
             "assigned": int(np.count_nonzero((rq.status[new] == RequestStatus.ASSIGNED))),
             "apply_failed": int(failed),
-            "ilp_status": res.status, "mip_gap": float(res.mip_gap), "mip_nodes": res.nodes,
+            "ilp_status": res.status, "mip_gap": float(res.mip_gap), "mip_nodes": res.nodes, "lp_iterations": res.lp_iterations,
             "objective": float(res.objective),
             "candidates_s": t_cand - t_start, "rv_s": t_rv - t_cand, "rr_s": t_rr - t_rv, "rtv_s": t_rtv - t_rr,
             "ilp_s": t_ilp - t_rtv, "apply_s": t_end - t_ilp, "total_s": t_end - t_start,
