@@ -240,8 +240,7 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
         n_t = 0
         for e in range(vr_ptr[iv], vr_ptr[iv + 1]):  # size 1: the RV edges
             if n_t < slab:
-                one = np.empty(1, np.int64)
-                one[0] = vr_req[e]
+                one[0] = vr_req[e]  # the vehicle's scratch key, not a new array per edge
                 out_key[iv, n_t] = pack(one, 1)
                 out_cost[iv, n_t] = vr_cost[e]
                 n_t += 1
