@@ -3,7 +3,7 @@
 Per batch (the requests whose decision time falls in one interval of Δ seconds, decided at its
 end, as for the batch dispatchers): candidate vehicles -> RV graph (best ``ilp.rv_vehicles`` per
 request) -> RR edges -> RTV graph -> assignment ILP (HiGHS, warm-started from the greedy
-assignment, time limit) -> each chosen trip's route becomes its vehicle's stop list. Requests the
+assignment, node and iteration budgets) -> each chosen trip's route becomes its vehicle's stop list. Requests the
 ILP leaves out are rejected (``not_matched``), or, with ``dispatch.batch_carry_over``, stay in the
 pool and are retried in the next batches while their pickup window allows. The paper's
 rebalancing LP is the rebalancer ``lp``.
