@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 from pathlib import Path
 
 import pandas as pd
+from _machine import cpu_name
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
@@ -39,17 +39,6 @@ def summary(run: Path) -> dict:
     out["ilp_status"] = b["ilp_status"].value_counts().to_dict()
     out["audit_ok"] = bool(audit_run(run).ok)
     return out
-
-
-def cpu_name() -> str:
-    """The CPU's model name (figures are only comparable on one machine)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def main() -> None:

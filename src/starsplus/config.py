@@ -185,11 +185,19 @@ class IlpConfig(_Section):
         100, gt=0, description="assignment ILP: most branch-and-bound nodes HiGHS explores, a budget that makes "
                                "the result the same on any machine")
     lp_iteration_limit: int = Field(
-        20000, gt=0, description="assignment ILP of a large batch: most simplex iterations of its LP relaxation, a "
-                                 "budget; over it the batch takes the greedy assignment (ilp_status lp_limit)")
+        100000, gt=0, description="assignment ILP of a large batch: most simplex iterations of its LP relaxation "
+                                  "(all its column-generation rounds), a budget; over it the batch takes the greedy "
+                                  "assignment (ilp_status lp_limit)")
     time_limit_s: float | None = Field(
         None, gt=0, description="assignment ILP wall-clock limit, s (the paper's: 20 s); a result the clock decides "
                                 "depends on the machine and its load, so none by default")
+    reduced_cost_window_s: float | None = Field(
+        20.0, gt=0, description="re-assignment batches of more than `reduced_cost_window_edges` RTV edges: solve "
+                                 "the LP relaxation first, then the ILP only on the edges whose LP reduced cost is "
+                                 "within this many seconds (optimal when the result is within it of the LP bound, "
+                                 "else ilp_status restricted); none: the whole ILP")
+    reduced_cost_window_edges: int = Field(
+        20000, ge=0, description="RTV edges above which a re-assignment batch uses `reduced_cost_window_s`")
     mip_rel_gap: float = Field(1e-4, ge=0, description="HiGHS relative MIP gap")
     ignore_penalty_s: float = Field(1e5, gt=0, description="c_ko: cost of leaving a request unassigned")
     reassign: bool = Field(

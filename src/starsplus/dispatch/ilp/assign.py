@@ -37,7 +37,7 @@ touches (by vehicle or by request), it serves all of that fallback's requests, a
 the fallback edges still untouched.
 
 Large instances (``reduced_cost_window``; re-assignment makes them ten times larger): the LP
-relaxation first (simplex, a few seconds; these LPs are almost integral), then the ILP on the
+relaxation first (by column generation, :mod:`starsplus.dispatch.ilp.relaxation`), then the ILP on the
 edges whose reduced cost is within the window, warm-started from the better of the greedy and
 the greedy led by the LP's values. An edge of reduced cost ``d`` is in no solution better than
 ``LP + d``: a result within the window of the LP bound is the optimum.
@@ -57,6 +57,7 @@ import numpy as np
 
 from starsplus._jitcache import njit
 from starsplus.dispatch import highs
+from starsplus.dispatch.ilp.relaxation import edge_columns, lp_by_columns
 
 _STATUS = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time_limit",
            highspy.HighsModelStatus.kSolutionLimit: "node_limit"}  # HiGHS reports mip_max_nodes as a solution limit
@@ -91,6 +92,10 @@ class AssignmentResult:
         Branch-and-bound nodes HiGHS explored (at most ``node_limit``).
     lp_iterations : int
         Simplex iterations of the LP relaxation (with ``reduced_cost_window``; at most ``lp_iteration_limit``).
+    lp_s : float
+        Wall seconds of the LP relaxation (0 without ``reduced_cost_window``).
+    mip_edges : int
+        Edges (columns) of the ILP HiGHS solved: all ``n_edges``, or those within the window.
     """
 
     chosen: np.ndarray
@@ -102,6 +107,8 @@ class AssignmentResult:
     n_requests: int
     nodes: int = 0
     lp_iterations: int = 0
+    lp_s: float = 0.0
+    mip_edges: int = 0
 
 
 def _validate(trips, edge_vehicle, edge_cost, n_req: int, n_veh: int, vehicle_cost=None, required_edge=None):
@@ -279,10 +286,9 @@ def _model(tr, ev, marginal, c0, req, n_req: int, n_veh: int, penalty: float, in
     """The model of the module docstring. Columns: eps_0..eps_{E-1}, then x_0..x_{n_req-1}; rows:
     vehicles 0..n_veh-1, then requests."""
     n_e = ev.shape[0]
-    mask = np.concatenate([np.ones((n_e, 1), dtype=bool), tr >= 0], axis=1)
-    rows = np.concatenate([ev[:, None], tr + n_veh], axis=1)[mask]
-    rows = np.concatenate([rows, n_veh + np.arange(n_req)])
-    col_start = np.concatenate([[0], np.cumsum(mask.sum(axis=1)), rows.shape[0] - n_req + np.arange(1, n_req + 1)])
+    edge_rows, edge_start = edge_columns(tr, ev, n_veh, np.arange(n_e))
+    rows = np.concatenate([edge_rows, n_veh + np.arange(n_req)])  # x_k: one entry, in row n_veh + k
+    col_start = np.concatenate([edge_start, edge_rows.size + np.arange(n_req + 1)])
     lower = np.concatenate([np.full(n_veh, -highspy.kHighsInf), np.ones(n_req)])
     cost = np.concatenate([marginal, np.full(n_req, float(penalty))])
     model = highs.column_lp(cost, rows, col_start, lower, np.ones(n_veh + n_req), integer)
@@ -294,26 +300,14 @@ def _model(tr, ev, marginal, c0, req, n_req: int, n_veh: int, penalty: float, in
     return model
 
 
+def _restrict(req: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The required requests' fallback edges as positions in ``cols`` (sorted, holding them all)."""
+    return np.where(req >= 0, np.searchsorted(cols, np.maximum(req, 0)), -1)
+
+
 def _clock(time_limit_s: float | None) -> dict:
     """HiGHS's wall-clock limit, when one is set (None: none, the run decided by budgets alone)."""
     return {} if time_limit_s is None else {"time_limit": max(float(time_limit_s), 0.1)}
-
-
-def _lp_reduced_costs(model: highspy.HighsLp, n_e: int, threads: int, time_limit_s: float | None,
-                      iteration_limit: int | None):
-    """The LP relaxation's optimum (s), the edges' reduced costs and values (None where it did not
-    solve within its limits), and the simplex iterations it took."""
-    its = {} if iteration_limit is None else {"simplex_iteration_limit": int(iteration_limit)}
-    h = highs.solver(threads, solver="simplex", **_clock(time_limit_s), **its)
-    if h.passModel(model) == highspy.HighsStatus.kError:
-        raise RuntimeError("HiGHS rejected the assignment LP")
-    highs.run(h)
-    n_it = int(h.getInfo().simplex_iteration_count)
-    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-        return None, n_it
-    sol = h.getSolution()
-    return (float(h.getInfo().objective_function_value), np.asarray(sol.col_dual)[:n_e],
-            np.asarray(sol.col_value)[:n_e]), n_it
 
 
 def solve_assignment(
@@ -390,15 +384,22 @@ def solve_assignment(
         return AssignmentResult(greedy, g_obj, "optimal", 0.0, time.perf_counter() - t0, 0, n_req)
 
     cols = np.arange(n_e)  # the edges the ILP sees
-    lp, lp_its = None, 0
+    lp, lp_its, lp_s = None, 0, 0.0
     if reduced_cost_window is not None:
-        lp, lp_its = _lp_reduced_costs(_model(tr, ev, marginal, c0, req, n_req, n_veh, ignore_penalty, False), n_e,
-                                       threads, time_limit_s, lp_iteration_limit)
+        t_lp = time.perf_counter()
+
+        def model_of(subset: np.ndarray) -> highspy.HighsLp:
+            return _model(tr[subset], ev[subset], marginal[subset], c0, _restrict(req, subset), n_req, n_veh,
+                          ignore_penalty, False)
+
+        lp, lp_its = lp_by_columns(model_of, tr, ev, marginal, n_req, n_veh, np.concatenate([greedy, req[req >= 0]]),
+                                   threads=threads, clock=_clock(time_limit_s), iteration_limit=lp_iteration_limit)
+        lp_s = time.perf_counter() - t_lp
         if lp is None and lp_iteration_limit is not None and lp_its >= lp_iteration_limit:
-            # over its budget the relaxation, which is the MIP's root too, would not finish in the
-            # MIP either: the greedy assignment, decided by the budget alone (reproducible)
+            # over its budget the relaxation gives no window: the greedy assignment, decided by the
+            # budget alone (reproducible)
             return AssignmentResult(greedy, g_obj, "lp_limit", float("inf"), time.perf_counter() - t0, n_e, n_req,
-                                    0, lp_its)
+                                    0, lp_its, lp_s)
         if lp is not None:
             # the greedy assignment led by the LP's values (most of them 0 or 1), when better, is the start
             veh_fallback = np.full(n_veh, -1, np.int64)
@@ -409,9 +410,7 @@ def solve_assignment(
             if led_obj < g_obj:
                 greedy, g_obj = led, led_obj
             cols = np.unique(np.concatenate([np.flatnonzero(lp[1] <= reduced_cost_window), greedy, req[req >= 0]]))
-    pos = np.full(n_e, -1, np.int64)
-    pos[cols] = np.arange(cols.size)
-    sub_req = np.where(req >= 0, pos[np.maximum(req, 0)], -1)
+    sub_req = _restrict(req, cols)
     limit = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - t0) * (lp is not None)
     nodes = {} if node_limit is None else {"mip_max_nodes": int(node_limit)}
     h = highs.solver(threads, mip_rel_gap=float(mip_rel_gap), **_clock(limit), **nodes, **TUNED)
@@ -421,7 +420,7 @@ def solve_assignment(
     n_c = cols.size
     if warm_start:
         start = np.zeros(n_c + n_req)
-        start[pos[greedy]] = 1.0
+        start[np.searchsorted(cols, greedy)] = 1.0
         start[n_c:] = 1.0
         start[n_c + tr[greedy][tr[greedy] >= 0]] = 0.0
         sol = highspy.HighsSolution()
@@ -451,4 +450,4 @@ def solve_assignment(
         if not (found and ms == highspy.HighsModelStatus.kOptimal and lp is None):
             status = "greedy"
     return AssignmentResult(chosen, obj, status, gap, time.perf_counter() - t0, n_e, n_req, int(info.mip_node_count),
-                            lp_its)
+                            lp_its, lp_s, int(n_c))

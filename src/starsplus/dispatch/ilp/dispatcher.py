@@ -134,14 +134,6 @@ def apply_trips(f, rq, rq_origin, rq_dest, rq_fixed, keys, vehicles, reqs, t_dec
 _FleetArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                      np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 _MAX_BATCH = 0xFFFF - 1  # requests a batch may hold: trip keys pack batch indices + 1 in 16 bits
-# With re-assignment the busiest batches of the Manhattan night have about 100k RTV edges, whose
-# root HiGHS does not finish in 20 s (cut rounds of 5-10 s each on 100k columns; the greedy start
-# is 15-20 % above the optimum). Their LP relaxation is almost integral (within 0.6 % of the ILP)
-# and solves in 3-4 s: the ILP is then solved on the edges whose LP reduced cost is within
-# _WINDOW_S (a few thousand), which found solutions within 0.3-0.7 % of the LP bound in 8-12 s
-# (measured on two such batches; optimal 0.15 % below the first one's).
-_WINDOW_S = 100.0
-_WINDOW_EDGES = 20000
 
 
 def _top_n(req_idx: np.ndarray, veh: np.ndarray, cost: np.ndarray, n: int) -> np.ndarray:
@@ -376,12 +368,16 @@ class IlpDispatcher(BatchDispatcher):
             m = (keys >> np.int64(16 * (MAX_TRIP - 1 - i))) & 0xFFFF
             trips[:, i] = np.where(m > 0, m - 1, -1)
         t_rtv = time.perf_counter()
-        # assignment ILP
+        # assignment ILP. With re-assignment the busiest batches have 100k-400k RTV edges, whose root
+        # HiGHS cannot finish in a window's time: the ILP is then solved on the edges of small LP
+        # reduced cost only (at 1x the LP is within 0.6 % of the ILP; at 3.5x it is far from integral
+        # and the window is a heuristic, measured in docs/benchmarks.md)
+        window = cfg.reduced_cost_window_s if olds.size and keys.size > cfg.reduced_cost_window_edges else None
         res = solve_assignment(trips, edge_vehicle, edge_cost, reqs.size, vehicles.size,
                                ignore_penalty=cfg.ignore_penalty_s, time_limit_s=cfg.time_limit_s,
                                node_limit=cfg.node_limit, lp_iteration_limit=cfg.lp_iteration_limit,
                                mip_rel_gap=cfg.mip_rel_gap, vehicle_cost=vehicle_cost, required_edge=required,
-                               reduced_cost_window=_WINDOW_S if olds.size and keys.size > _WINDOW_EDGES else None)
+                               reduced_cost_window=window)
         t_ilp = time.perf_counter()
         chosen = res.chosen
         apply = (f, rq, origin, dest, fixed)
@@ -438,7 +434,7 @@ class IlpDispatcher(BatchDispatcher):
             "assigned": int(np.count_nonzero((rq.status[new] == RequestStatus.ASSIGNED))),
             "apply_failed": int(failed),
             "ilp_status": res.status, "mip_gap": float(res.mip_gap), "mip_nodes": res.nodes, "lp_iterations": res.lp_iterations,
-            "objective": float(res.objective),
+            "lp_s": res.lp_s, "mip_edges": res.mip_edges, "objective": float(res.objective),
             "candidates_s": t_cand - t_start, "rv_s": t_rv - t_cand, "rr_s": t_rr - t_rv, "rtv_s": t_rtv - t_rr,
             "ilp_s": t_ilp - t_rtv, "apply_s": t_end - t_ilp, "total_s": t_end - t_start,
         })
