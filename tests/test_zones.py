@@ -37,6 +37,8 @@ def write_zip(tmp_path: Path, prj: str | None = CRS.from_epsg(2263).to_wkt("WKT1
     """Three zones: A (a square), B (a square; deleted when ``delete=1``), C (a square with a hole
     and an island in the hole: shapefile rings, exteriors clockwise, the hole counter-clockwise)."""
     base = tmp_path / "zones"
+    for ext in ("shp", "shx", "dbf"):  # a second call in one test: pyshp 3.2 appends to an existing .dbf
+        base.with_suffix(f".{ext}").unlink(missing_ok=True)
     w = shapefile.Writer(str(base), shapeType=shapefile.POLYGON)
     w.field("LocationID", "N", 4, 0)
     w.field("zone", "C", 40)
