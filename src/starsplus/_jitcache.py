@@ -48,7 +48,7 @@ from numba.core import config as numba_config
 
 from starsplus.diskcache import cache_root, make_key
 
-__all__ = ["PackageLocator", "compile_notice", "kernel_cache_dir", "njit", "sources_digest"]
+__all__ = ["PackageLocator", "compile_notice", "helper_compiled", "kernel_cache_dir", "njit", "sources_digest"]
 
 _ROOT = Path(__file__).resolve().parent
 _FORMAT = "numba-sources-v1"
@@ -196,29 +196,52 @@ def _register() -> None:
 _register()
 
 
+_HELPER = {"n": 0, "spent": 0.0}  # compilations reported by helper processes (starsplus.sim.ahead)
+
+
+def helper_compiled(n: int, spent_s: float) -> None:
+    """Count ``n`` kernels that a helper process compiled into the cache in ``spent_s`` seconds."""
+    _HELPER["n"] += n
+    _HELPER["spent"] += spent_s
+
+
 @contextlib.contextmanager
-def compile_notice(say: Callable[[str], None]) -> Iterator[None]:
+def compile_notice(say: Callable[[str], None], every_s: float = 4.0) -> Iterator[None]:
     """Say so when numba compiles kernels inside the block (the first run after an install or an edit).
 
     A kernel loaded from the disk cache is not a compilation, so a warm run says nothing. The first
-    compilation prints one line at once, so the pause that follows is explained; the end of the
-    block prints how many kernels were compiled and how long they took.
+    compilation prints one line at once, so the pause that follows is explained; while compiling
+    goes on, a line at most every ``every_s`` seconds names the kernel being compiled and the time so
+    far; the end of the block prints how many kernels were compiled (here and in a helper process,
+    :mod:`starsplus.sim.ahead`) and how long it took.
     """
     from numba.core import event
 
-    state = {"depth": 0, "n": 0, "t0": 0.0, "spent": 0.0}
+    pid = os.getpid()
+    state = {"depth": 0, "n": 0, "t0": 0.0, "spent": 0.0, "first": 0.0, "said": 0.0}
+    helper0 = dict(_HELPER)
 
     class _Listener(event.Listener):
         def on_start(self, ev: event.Event) -> None:
+            if os.getpid() != pid:
+                return  # a forked helper: it prints nothing
+            now = time.perf_counter()
             if state["depth"] == 0:
                 if state["n"] == 0:
                     say("compiling the simulation kernels (numba; the first run of this version only, "
                         "later runs load them from the cache) ...")
-                state["t0"] = time.perf_counter()
+                    state["first"] = state["said"] = now
+                state["t0"] = now
                 state["n"] += 1
+            elif now - state["said"] >= every_s:
+                name = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__name__", "?")
+                say(f"  ... compiling {name} ({now - state['first']:.0f} s so far)")
+                state["said"] = now
             state["depth"] += 1
 
         def on_end(self, ev: event.Event) -> None:
+            if os.getpid() != pid:
+                return
             state["depth"] -= 1
             if state["depth"] == 0:
                 state["spent"] += time.perf_counter() - state["t0"]
@@ -230,5 +253,8 @@ def compile_notice(say: Callable[[str], None]) -> Iterator[None]:
     finally:
         event.unregister("numba:compile", listener)
         if state["n"]:
-            kernels = "kernel" if state["n"] == 1 else "kernels"
-            say(f"compiled {state['n']} {kernels} in {state['spent']:.1f} s (cached for later runs)")
+            n_helper = _HELPER["n"] - helper0["n"]
+            total = state["n"] + n_helper
+            kernels = "kernel" if total == 1 else "kernels"
+            helper = f", {n_helper} of them in a second process" if n_helper else ""
+            say(f"compiled {total} {kernels} in {state['spent']:.1f} s{helper} (cached for later runs)")

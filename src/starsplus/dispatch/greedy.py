@@ -76,6 +76,19 @@ def apply_insertion(f, rq, v, i, j, r, t_now):
     rq.vehicle[r] = v
 
 
+@njit(cache=True, inline="always")  # inlined at both call sites: a call would incref its arrays
+def _pair_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d):
+    """The cheapest insertion of the one pair ``pairs[0]`` = (o, d) into ``v`` (no walking), as
+    :func:`starsplus.dispatch.meeting.mp_insertion` returns it."""
+    nn, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass, s_earliest, v,
+                                            time_to, t_now, scratch)
+    cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                                    v, time_to, nn, t0, drive_old, hold_old, pairs, I64(1), lp, p, max_extra, c1, c2,
+                                    board_time, direct, scratch, paper)
+    return cost, i, j, o, d, 0.0, 0.0
+
+
 @njit(cache=True)
 def reject(rq, r, reason):
     """Mark request ``r`` rejected with ``reason`` (one of the ``R_*`` codes)."""
@@ -126,16 +139,18 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
             args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]
-            if singleton:
-                # RP (D_w = 0): the only pair is (o, d); skip the meeting-point loop and its call,
-                # whose array arguments numba would incref and decref for every candidate
-                nn, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass,
-                                                        s_earliest, v, time_to, t_now, scratch)
-                cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                                s_earliest, s_latest, v, time_to, nn, t0, drive_old, hold_old,
-                                                pairs, I64(1), lp, p, max_extra, c1, c2, board_time, direct,
-                                                scratch, paper)
-                m_p, m_d, wp, wd = o, d, 0.0, 0.0
+            if mp_dist is None:
+                # RP (every meeting-point set is the node itself): numba prunes the other branches
+                # at compile time, so an RP run never compiles mp_insertion
+                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(
+                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d)
+            elif singleton:
+                # no walking at either end: the only pair is (o, d); skip the meeting-point loop and its
+                # call, whose array arguments numba would incref and decref for every candidate
+                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(
+                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d)
             else:
                 cost, i, j, m_p, m_d, wp, wd = mp_insertion(
                     cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
@@ -175,9 +190,11 @@ class GreedyDispatcher(DispatcherBase):
         (or rejected) at its request time; ``t_grid`` (seconds) starts the interval.
         """
         g, mp = sim.grid, sim.meeting_points
+        # None: every node's set is the node alone (RP), so greedy_window is compiled without meeting points
+        mp_dist = None if mp.nodes.shape[0] == mp.indptr.shape[0] - 1 else mp.dist_m
         greedy_window(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
                       sim.node_y, lo, hi, t_grid, sim.params, sim.stats, self.prune, sim.cand, mp.indptr, mp.nodes,
-                      mp.dist_m, self.exhaustive)
+                      mp_dist, self.exhaustive)
 
 
 __all__ = ["K_PICKUP", "GreedyDispatcher", "apply_insertion", "greedy_window"]

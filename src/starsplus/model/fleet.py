@@ -30,7 +30,7 @@ from starsplus.model.layouts import (
     N_COUNTERS,
     ONBOARD,
 )
-from starsplus.oracle.query import next_hop, tt
+from starsplus.oracle.query import next_hop, path_length, tt
 from starsplus.types import StopKind, VehicleState
 
 # Integer constants for the kernels (numba reads module globals as compile-time constants).
@@ -394,3 +394,46 @@ def assign_deactivate(f, v, until_s, t_now):
 def finish(f, rq, time_to, next_hop_to):
     """Run every vehicle to the end of its stop list (after the last request)."""
     advance_all(f, rq, time_to, next_hop_to, np.inf)
+
+
+@njit(cache=True)
+def leg_lengths(next_hop_to, indptr, indices, length_m, veh, node, kind, pas, arr, dep, n_vehicles):
+    """Per vehicle: distance, occupied distance, passenger distance, rebalancing distance (m), hold (s).
+
+    Rows must be grouped by vehicle in driving order. Each leg between consecutive rows is a
+    shortest path (the simulator logs a waypoint wherever a vehicle changed course).
+    """
+    out = np.zeros((n_vehicles, 5))
+    onboard = 0
+    for k in range(veh.shape[0]):
+        v = veh[k]
+        if k == 0 or veh[k - 1] != v:
+            onboard = 0
+        else:
+            d = path_length(next_hop_to, indptr, indices, length_m, node[k - 1], node[k])
+            out[v, 0] += d
+            if onboard > 0:
+                out[v, 1] += d
+                out[v, 2] += d * onboard
+            elif kind[k] == K_ROAM:
+                out[v, 3] += d
+        if kind[k] == K_PICKUP and dep[k] == dep[k]:
+            out[v, 4] += dep[k] - arr[k]
+        if kind[k] == K_PICKUP or kind[k] == K_DROPOFF:
+            onboard += pas[k]
+    return out
+
+
+def log_order(f: Fleet) -> np.ndarray:
+    """The permutation of the stop log's rows that groups them by vehicle, each in driving order."""
+    n = int(f.counters[C_LOG_ROWS])
+    return np.argsort(f.log_veh[:n], kind="stable")  # rows of one vehicle are logged in driving order
+
+
+def vehicle_legs(f: Fleet, next_hop_to, indptr: np.ndarray, indices: np.ndarray, length_m: np.ndarray,
+                 order: np.ndarray) -> np.ndarray:
+    """:func:`leg_lengths` of every vehicle's logged route, ``order`` from :func:`log_order`."""
+    n = order.shape[0]
+    sel = lambda a: a[:n][order]  # noqa: E731
+    return leg_lengths(next_hop_to, indptr, indices, length_m, sel(f.log_veh), sel(f.log_node), sel(f.log_kind),
+                       sel(f.log_pass), sel(f.log_arr), sel(f.log_dep), f.cap.shape[0])

@@ -17,44 +17,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from starsplus._jitcache import njit
 from starsplus.config import ScenarioConfig
 from starsplus.datadir import resolve_path
-from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
+from starsplus.model.fleet import K_PICKUP, log_order, vehicle_legs
 from starsplus.model.layouts import C_LOG_ROWS, RequestStatus
-from starsplus.oracle.query import path_length
 from starsplus.rundir.metrics import compute_metrics
 from starsplus.sim.pipeline import ScenarioRun, simulate_scenario
 from starsplus.sim.simulate import Simulation
 from starsplus.types import REJECT_REASON_NAMES, STOP_KIND_NAMES, Network, Requests
-
-
-@njit(cache=True)
-def leg_lengths(next_hop_to, indptr, indices, length_m, veh, node, kind, pas, arr, dep, n_vehicles):
-    """Per vehicle: distance, occupied distance, passenger distance, rebalancing distance (m), hold (s).
-
-    Rows must be grouped by vehicle in driving order. Each leg between consecutive rows is a
-    shortest path (the simulator logs a waypoint wherever a vehicle changed course).
-    """
-    out = np.zeros((n_vehicles, 5))
-    onboard = 0
-    for k in range(veh.shape[0]):
-        v = veh[k]
-        if k == 0 or veh[k - 1] != v:
-            onboard = 0
-        else:
-            d = path_length(next_hop_to, indptr, indices, length_m, node[k - 1], node[k])
-            out[v, 0] += d
-            if onboard > 0:
-                out[v, 1] += d
-                out[v, 2] += d * onboard
-            elif kind[k] == K_ROAM:
-                out[v, 3] += d
-        if kind[k] == K_PICKUP and dep[k] == dep[k]:
-            out[v, 4] += dep[k] - arr[k]
-        if kind[k] == K_PICKUP or kind[k] == K_DROPOFF:
-            onboard += pas[k]
-    return out
 
 
 def request_table(sim: Simulation, net: Network, requests: Requests) -> pd.DataFrame:
@@ -106,7 +76,7 @@ def stop_table(sim: Simulation, net: Network, requests: Requests) -> tuple[pd.Da
     """
     f = sim.fleet
     n = int(f.counters[C_LOG_ROWS])
-    order = np.argsort(f.log_veh[:n], kind="stable")  # rows of one vehicle are logged in driving order
+    order = log_order(f)
     veh = f.log_veh[:n][order]
     req = f.log_req[:n][order]
     kinds = np.array([STOP_KIND_NAMES[k] for k in sorted(STOP_KIND_NAMES)], dtype=object)
@@ -136,10 +106,7 @@ def vehicle_table(sim: Simulation, net: Network, order: np.ndarray) -> pd.DataFr
     ``order`` is the log-row order returned by :func:`stop_table`.
     """
     f = sim.fleet
-    n = int(f.counters[C_LOG_ROWS])
-    sel = lambda a: a[:n][order]
-    legs = leg_lengths(sim.next_hop_to, net.indptr, net.indices, net.length_m, sel(f.log_veh), sel(f.log_node),
-                       sel(f.log_kind), sel(f.log_pass), sel(f.log_arr), sel(f.log_dep), f.cap.shape[0])
+    legs = vehicle_legs(f, sim.next_hop_to, net.indptr, net.indices, net.length_m, order)
     served = np.bincount(sim.rq.vehicle[sim.rq.status == RequestStatus.DELIVERED], minlength=f.cap.shape[0])
     return pd.DataFrame({
         "vehicle_id": np.arange(f.cap.shape[0], dtype=np.int32),

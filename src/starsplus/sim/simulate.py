@@ -50,6 +50,7 @@ from starsplus.model.layouts import (
 )
 from starsplus.oracle.protocol import NextHops, Oracle, TravelTimes
 from starsplus.oracle.walking import MeetingPoints, meeting_points
+from starsplus.sim.ahead import compile_ahead
 from starsplus.sim.rebalance import make_rebalancer
 from starsplus.types import Network, Requests, max_speed_mps
 
@@ -160,27 +161,30 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     log_per_vehicle = cfg.dispatch.max_stops + 4
     t_setup = time.perf_counter()
     t_dispatch = t_advance = t_rebalance = 0.0
-    for k in range(n_ticks):
-        t_lo, t_hi = k * dt, (k + 1) * dt
-        lo, hi = int(bounds[k]), int(bounds[k + 1])
-        sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + log_per_vehicle * cfg.fleet.size)
-        while shifts and shifts[0].start_s < t_hi:
-            s = shifts.pop(0)
-            for v in shift_rng.permutation(cfg.fleet.size)[: s.vehicles]:
-                assign_deactivate(sim.fleet, int(v), max(s.end_s, t_lo), t_lo)
-        a = time.perf_counter()
-        dispatcher.dispatch_window(sim, lo, hi, t_lo)
-        b = time.perf_counter()
-        advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
-        c_ = time.perf_counter()
-        rebalancer.rebalance(sim, t_hi, lo, hi)
-        sim.grid = _grid(node_x, node_y, sim.fleet.loc, geom)
-        d = time.perf_counter()
-        t_dispatch += b - a
-        t_advance += c_ - b
-        t_rebalance += d - c_
-        if progress is not None:
-            progress(hi, n_req, t_hi)
+    with compile_ahead(sim, rebalancer, net, dt) as ahead:  # a first run: a second process compiles too
+        for k in range(n_ticks):
+            t_lo, t_hi = k * dt, (k + 1) * dt
+            lo, hi = int(bounds[k]), int(bounds[k + 1])
+            sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + log_per_vehicle * cfg.fleet.size)
+            while shifts and shifts[0].start_s < t_hi:
+                s = shifts.pop(0)
+                for v in shift_rng.permutation(cfg.fleet.size)[: s.vehicles]:
+                    assign_deactivate(sim.fleet, int(v), max(s.end_s, t_lo), t_lo)
+            a = time.perf_counter()
+            dispatcher.dispatch_window(sim, lo, hi, t_lo)
+            b = time.perf_counter()
+            if k == 0:
+                ahead.wait()  # its kernels are in the cache now
+            advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
+            c_ = time.perf_counter()
+            rebalancer.rebalance(sim, t_hi, lo, hi)
+            sim.grid = _grid(node_x, node_y, sim.fleet.loc, geom)
+            d = time.perf_counter()
+            t_dispatch += b - a
+            t_advance += c_ - b
+            t_rebalance += d - c_
+            if progress is not None:
+                progress(hi, n_req, t_hi)
     dispatcher.close(sim)  # dispatchers that hold requests back (batch carry-over) settle them
     sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
     finish(sim.fleet, rq, time_to, next_hop_to)

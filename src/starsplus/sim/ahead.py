@@ -1,0 +1,190 @@
+"""Compile the kernels of the rest of a run in a second process while this one compiles the dispatcher's.
+
+On the first run of a version numba compiles each kernel on its first call, one after the other, so
+a new user waits for all of them (about 20 s for the default scenario). The dispatcher's kernels
+are the longest chain and come first; the others (bringing the fleet up to date, the rebalancer,
+the candidate grid, the last vehicles' runs, the distances of the vehicle table) do not depend on
+them. When those kernels are not in the on-disk cache yet, :func:`compile_ahead` forks a child
+that calls each of them once on its copy-on-write copy of the state, which compiles them into the
+shared cache (numba writes its cache files by atomic rename); the parent compiles the dispatcher
+meanwhile, waits for the child before its first fleet update, and then loads the rest from the
+cache. On two cores this takes their compile time off the first run.
+
+The child writes nothing but cache files and ends with :func:`os._exit`; its output goes to
+``/dev/null`` and any error in it is ignored (the parent then compiles those kernels itself, as it
+would without the child). So results are the same whether or not the child ran. There is no child
+where ``os.fork`` is missing, inside a child, or when the kernels are cached already (the warm
+runs). ``STARSPLUS_COMPILE_AHEAD=0`` turns it off.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+import warnings
+from typing import TYPE_CHECKING
+
+from numba.core import event
+from numba.core.compiler_lock import global_compiler_lock
+
+from starsplus._jitcache import helper_compiled
+from starsplus.dispatch.candidates import build_grid
+from starsplus.model.fleet import (
+    advance_all,
+    finish,
+    leg_lengths,
+    log_order,
+    vehicle_legs,
+)
+
+if TYPE_CHECKING:
+    from starsplus.dispatch.protocol import SimState
+    from starsplus.sim.rebalance import Rebalancer
+    from starsplus.types import Network
+
+#: How long the parent waits for the child (seconds) before it kills it and compiles by itself.
+WAIT_S = 120.0
+_IN_CHILD = False
+
+
+def _cached(kernel: object) -> bool:
+    """True when numba has an on-disk cache index for ``kernel`` (or no cache to speak of)."""
+    cache = getattr(kernel, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    return index is None or os.path.exists(index)
+
+
+class CompileAhead:
+    """The child compiling ahead (``pid`` None when there is none); :meth:`wait` before using its kernels."""
+
+    def __init__(self, pid: int | None = None, report_fd: int | None = None) -> None:
+        self.pid, self.report_fd = pid, report_fd
+
+    def wait(self, timeout_s: float = WAIT_S) -> None:
+        """Wait for the child to end (killed after ``timeout_s`` seconds); then its kernels are cached."""
+        if self.pid is None:
+            return
+        pid, self.pid = self.pid, None
+        deadline = time.monotonic() + timeout_s
+        try:
+            while os.waitpid(pid, os.WNOHANG)[0] == 0:
+                if time.monotonic() > deadline:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                    break
+                time.sleep(0.005)
+        except BaseException:  # interrupted: the child must not outlive the run
+            _kill(pid)
+            raise
+        self._read_report()
+
+    def _read_report(self) -> None:
+        if self.report_fd is None:
+            return
+        with os.fdopen(self.report_fd, "rb") as f:
+            words = f.read().split()
+        self.report_fd = None
+        if len(words) == 2:
+            helper_compiled(int(words[0]), float(words[1]))
+
+    def __enter__(self) -> CompileAhead:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pid is not None:
+            _kill(self.pid)
+            self.pid = None
+        if self.report_fd is not None:
+            os.close(self.report_fd)
+            self.report_fd = None
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+    except OSError:
+        pass
+
+
+def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float) -> CompileAhead:
+    """Fork a child that compiles the fleet, rebalancer, grid and vehicle-table kernels (module docstring).
+
+    Parameters
+    ----------
+    sim : SimState
+        The state before the first interval (the child works on its copy).
+    rebalancer : Rebalancer
+        The run's rebalancer (its kernels are compiled by one call on the copy).
+    net : Network
+        The network (its edges, for the vehicle table's distances).
+    t_first : float
+        End of the first interval (seconds): the time the child brings its copy up to.
+
+    Returns
+    -------
+    CompileAhead
+        Use it as a context manager around the run and call ``wait()`` before the first fleet update.
+    """
+    if (_IN_CHILD or not hasattr(os, "fork") or os.environ.get("STARSPLUS_COMPILE_AHEAD", "1") == "0"
+            or (_cached(advance_all) and _cached(leg_lengths))):
+        return CompileAhead()
+    read_fd, write_fd = os.pipe()
+    try:
+        # numba's compiler lock, held across the fork, guarantees no other thread is compiling
+        # (its copy would stay locked in the child); Python >= 3.12 warns about fork with threads
+        with global_compiler_lock, warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+    except OSError:
+        os.close(read_fd)
+        os.close(write_fd)
+        return CompileAhead()
+    if pid == 0:
+        os.close(read_fd)
+        _child(sim, rebalancer, net, t_first, write_fd)  # never returns
+    os.close(write_fd)
+    return CompileAhead(pid, read_fd)
+
+
+def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, report_fd: int) -> None:
+    global _IN_CHILD
+    _IN_CHILD = True
+    try:
+        null = os.open(os.devnull, os.O_RDWR)
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        # fresh objects: another thread of the parent (a progress bar) may have held the old ones' locks
+        sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (the process ends with os._exit)
+        warnings.simplefilter("ignore")
+        counter = _Counter()
+        event.register("numba:compile", counter)
+        t0 = time.perf_counter()
+        f, rq = sim.fleet, sim.rq
+        advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
+        # a few requests of the first interval count as unserved, so the rebalancer has targets
+        rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))
+        build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
+        finish(f, rq, sim.time_to, sim.next_hop_to)
+        vehicle_legs(f, sim.next_hop_to, net.indptr, net.indices, net.length_m, log_order(f))
+        os.write(report_fd, f"{counter.n} {time.perf_counter() - t0:.3f}".encode())
+    except BaseException:  # noqa: BLE001,S110 (a failed child changes nothing: the parent compiles)
+        pass
+    finally:
+        os._exit(0)
+
+
+class _Counter(event.Listener):
+    """A numba event listener counting top-level compilations (``n``)."""
+
+    def __init__(self) -> None:
+        self.n = self.depth = 0
+
+    def on_start(self, ev: event.Event) -> None:
+        self.n += self.depth == 0
+        self.depth += 1
+
+    def on_end(self, ev: event.Event) -> None:
+        self.depth -= 1

@@ -1,0 +1,113 @@
+"""The first run's second compiling process (:mod:`starsplus.sim.ahead`) and the compile notice.
+
+The child must never change results, never outlive the run, and be skipped on warm runs; the
+subprocess test runs one cold first run (about half a minute on 2 cores) and a warm one, and
+compares them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from starsplus import _jitcache
+from starsplus.sim import ahead
+
+ROOT = Path(__file__).resolve().parents[1]
+LIGHT = ["demand.n_requests=300", "fleet.size=40", "demand.duration_s=1800"]
+
+RUN = """
+import json, sys
+from starsplus._jitcache import compile_notice
+from starsplus.config import load_config
+from starsplus.rundir.write import run_scenario
+cfg, base = load_config(None, sys.argv[2:])
+with compile_notice(print):
+    metrics, out = run_scenario(cfg, base, sys.argv[1], log=print)
+print("metrics", json.dumps(metrics, sort_keys=True))
+"""
+
+
+def _fork(body) -> int:
+    pid = os.fork()
+    if pid == 0:
+        try:
+            body()
+        finally:
+            os._exit(0)
+    return pid
+
+
+def test_wait_kills_a_child_that_runs_past_the_timeout():
+    pid = _fork(lambda: time.sleep(60))
+    t0 = time.monotonic()
+    ahead.CompileAhead(pid).wait(timeout_s=0.2)
+    assert time.monotonic() - t0 < 5
+    with pytest.raises(ChildProcessError):  # reaped: no zombie left
+        os.waitpid(pid, os.WNOHANG)
+
+
+def test_leaving_the_block_kills_a_child_never_waited_for():
+    pid = _fork(lambda: time.sleep(60))
+    with ahead.CompileAhead(pid):
+        pass
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+
+
+def test_wait_reads_the_childs_report_into_the_notice():
+    read_fd, write_fd = os.pipe()
+    pid = _fork(lambda: os.write(write_fd, b"5 1.250"))
+    os.close(write_fd)
+    said: list[str] = []
+    with _jitcache.compile_notice(said.append, every_s=0.0):
+        from numba import njit as plain_njit
+
+        @plain_njit
+        def inner(x):
+            return x + 1
+
+        @plain_njit
+        def outer(x):
+            return inner(x) * 2
+
+        assert outer(1) == 4
+        ahead.CompileAhead(pid, read_fd).wait()
+    assert said[0].startswith("compiling the simulation kernels")
+    assert any(line.startswith("  ... compiling inner") for line in said)  # progress names the kernel
+    assert said[-1].startswith("compiled 6 kernels in ") and "5 of them in a second process" in said[-1]
+
+
+def test_no_child_when_turned_off_or_cached(monkeypatch):
+    monkeypatch.setenv("STARSPLUS_COMPILE_AHEAD", "0")
+    assert ahead.compile_ahead(None, None, None, 0.0).pid is None  # type: ignore[arg-type]
+    monkeypatch.delenv("STARSPLUS_COMPILE_AHEAD")
+    monkeypatch.setattr(ahead, "_cached", lambda kernel: True)
+    assert ahead.compile_ahead(None, None, None, 0.0).pid is None  # type: ignore[arg-type]
+
+
+def _run(tmp: Path, name: str, **env: str) -> tuple[str, dict]:
+    e = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    e.update(STARSPLUS_CACHE=str(tmp / "cache"), PYTHONPATH=str(ROOT / "src"), **env)
+    proc = subprocess.run([sys.executable, "-c", RUN, str(tmp / name), *LIGHT], env=e, capture_output=True,
+                          text=True, timeout=600, cwd=str(ROOT))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("metrics "))
+    metrics = json.loads(line.split(" ", 1)[1])
+    for key in [k for k in metrics if k.startswith("t_exe") or k.startswith("t_iteration")]:
+        del metrics[key]  # wall-clock times
+    return proc.stdout, metrics
+
+
+def test_a_cold_first_run_compiles_in_two_processes_and_gives_the_same_results(tmp_path):
+    cold, m_cold = _run(tmp_path, "cold")
+    assert "of them in a second process" in cold
+    warm, m_warm = _run(tmp_path, "warm")
+    assert "compil" not in warm  # everything loaded from the cache, no child
+    assert m_cold == m_warm
