@@ -22,3 +22,12 @@ def require(shared: Path, rel: str) -> Path:
     if not p.exists():
         pytest.skip(f"real data file missing: {p}")
     return p
+
+
+@pytest.fixture(scope="module")
+def module_cache(tmp_path_factory):
+    """A private ``STARSPLUS_CACHE`` for one test module (subprocesses inherit it): the oracle's
+    and numba's caches stay out of the home folder."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("STARSPLUS_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield

@@ -16,6 +16,7 @@ from starsplus.audit.report import (
     CHECK_NAMES,
     CONTINUITY,
     DISTANCES,
+    FILES,
     METRICS,
     STOPS,
     TIME_WINDOWS,
@@ -178,7 +179,8 @@ def test_metrics_service_rate_tampered(copy):
     m["service_rate_pct"] += 0.5
     (copy / "metrics.json").write_text(json.dumps(m))
     report = audit_run(copy)
-    assert _failing(report) == {METRICS}
+    assert _failing(report) == {FILES, METRICS}  # FILES: metrics.json is not the file the run wrote
+    assert report.check(FILES).violations == ["metrics.json: not the file this run wrote (sha256 differs from run.json's)"]
     assert any("service_rate_pct" in v for v in report.check(METRICS).violations)
 
 

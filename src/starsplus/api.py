@@ -375,11 +375,13 @@ def load(run_dir: str | os.PathLike) -> Result:
     Raises
     ------
     StarsError
-        When a file is missing or damaged; the message names it.
+        When a file is missing or damaged, or the folder is not one complete run; the message names the file.
     """
     run = RunDir(Path(run_dir))
     batches = read_table(run.path, "batches.parquet", ()) if (run.path / "batches.parquet").is_file() else None
-    return Result(run.requests, run.stops, run.vehicles, run.nodes, run.edges, batches, run.metrics, run.run,
+    # "files" describes the folder (the manifest checked on reading), not the run: save() writes it anew
+    info = {k: v for k, v in run.run.items() if k != "files"}
+    return Result(run.requests, run.stops, run.vehicles, run.nodes, run.edges, batches, run.metrics, info,
                   parse_config(run.config, str(run.path / "run.json")))
 
 

@@ -44,6 +44,7 @@ import pandas as pd
 
 from starsplus.config import load_config, read_toml, scenario_file
 from starsplus.datadir import data_dir, resolve_path
+from starsplus.diskcache import write_atomic
 from starsplus.errors import StarsError
 
 DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
@@ -214,10 +215,11 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
                 finished(futures[fut])
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
-    path.write_text(table)
+    write_atomic(path, lambda tmp: tmp.write_text(table))
     if grid.get("regions"):
         by_region = out / f"{grid['name']}_by_region.md"
-        by_region.write_text(tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder)))
+        text = tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder))
+        write_atomic(by_region, lambda tmp: tmp.write_text(text))
         say(f"  by region: {by_region}")
     rows = [(c.values, cell_values(out / "cells" / c.key)) for c in cells]
     # matplotlib.pyplot takes 0.8 s to import: only an experiment's figures need it
@@ -277,7 +279,8 @@ def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: lis
             parts += [note, ""]
     report = out / f"{suite['name']}.md"
     out.mkdir(parents=True, exist_ok=True)
-    report.write_text("\n".join(parts).rstrip() + "\n")
+    text = "\n".join(parts).rstrip() + "\n"
+    write_atomic(report, lambda tmp: tmp.write_text(text))
     return report
 
 

@@ -14,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display needed
 import matplotlib.pyplot as plt
 
+from starsplus.diskcache import write_atomic
+
 
 def _numeric(values: list) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
@@ -50,7 +52,7 @@ def plot_experiment(name: str, axes: dict[str, list], rows: list[tuple[dict, dic
         ax.grid(alpha=0.3)
         fig.tight_layout()
         path = out / f"{name}_{col}.png"
-        fig.savefig(path)
+        write_atomic(path, fig.savefig)
         plt.close(fig)
         paths.append(path)
     return paths

@@ -7,6 +7,8 @@ simulator (fleet, insertion, dispatch, simulate, oracle, output): a bug there ca
 
 Checks (each one :class:`Check`, in this order):
 
+0. ``files as written``: every file ``run.json`` lists (its ``files`` manifest) is there with the
+   sha256 the run wrote: the folder holds one complete run, not a mix of two.
 1. ``accounting``: one row per request (``run.json`` demand and ``metrics.json`` agree), unique
    ids, valid status, a reject reason exactly for rejected rows, served rows carry their vehicle,
    nodes and times and rejected rows carry none.

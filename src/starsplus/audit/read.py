@@ -8,6 +8,7 @@ columns the audit reads from each table; :data:`STOP_KINDS` are the valid ``kind
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Iterable
 from pathlib import Path
@@ -102,3 +103,26 @@ def _ints(s: pd.Series) -> tuple[np.ndarray, np.ndarray]:
 
 def _strings(s: pd.Series) -> np.ndarray:
     return s.astype(object).where(s.notna(), None).to_numpy(dtype=object)
+
+
+def file_violations(run_dir: Path, run_info: dict) -> list[str]:
+    """The files ``run.json`` lists (``files``: bytes and sha256) that are missing or changed.
+
+    The audit's own check, independent of the reader's (which compares sizes only): one line per
+    file that is not the one the run wrote. A run directory written before the manifest existed
+    lists nothing and passes.
+    """
+    files = run_info.get("files") or {}
+    bad = []
+    for name, want in sorted(files.items()):
+        path = run_dir / name
+        if not path.is_file():
+            bad.append(f"{name}: listed in run.json but missing")
+            continue
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        if h.hexdigest() != want.get("sha256"):
+            bad.append(f"{name}: not the file this run wrote (sha256 differs from run.json's)")
+    return bad

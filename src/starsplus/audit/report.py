@@ -14,6 +14,7 @@ import numpy as np
 
 MAX_LISTED = 1000  #: violations of one kind listed per check (the rest are only counted)
 
+FILES = "files as written"
 ACCOUNTING = "accounting"
 TIME_WINDOWS = "time windows"
 WALKING = "walking"
@@ -22,7 +23,7 @@ CONTINUITY = "route continuity"
 CAPACITY = "capacity"
 DISTANCES = "distances"
 METRICS = "metrics"
-CHECK_NAMES = (ACCOUNTING, TIME_WINDOWS, WALKING, STOPS, CONTINUITY, CAPACITY, DISTANCES, METRICS)
+CHECK_NAMES = (FILES, ACCOUNTING, TIME_WINDOWS, WALKING, STOPS, CONTINUITY, CAPACITY, DISTANCES, METRICS)
 
 
 @dataclass

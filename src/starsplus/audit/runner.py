@@ -14,10 +14,11 @@ from starsplus.audit.read import (
     STOP_COLUMNS,
     VEHICLE_COLUMNS,
     _number,
+    file_violations,
     read_json,
     read_table,
 )
-from starsplus.audit.report import AuditReport
+from starsplus.audit.report import FILES, AuditReport
 from starsplus.errors import StarsError
 
 
@@ -48,6 +49,7 @@ def audit_run(run_dir: str | Path) -> AuditReport:
 
     index, net = _build_graph(nodes_df, edges_df, run_dir)
     a = _Audit(req_df, stops_df, veh_df, index, net, limits, max_extra, n_demand, metrics, met_path)
+    a.checks[FILES].violations.extend(file_violations(run_dir, run_info))  # one run, each file as written
     checks = a.run()
     summary = (f"{len(req_df):,} requests, {len(veh_df):,} vehicles, {len(stops_df):,} stops checked "
                f"({a.n_legs:,} legs, network of {net.n:,} nodes)")

@@ -1,7 +1,7 @@
 """Fingerprints of run directories: which outputs are the same, timings and settings aside.
 
 Two runs are *the same run* when every output file hashes the same here. Wall-clock timings are
-left out (``run.json``'s ``timings_s`` and ``t_exe*`` / ``t_iteration*`` keys, the time columns of
+left out (``run.json``'s ``timings_s``, its ``files`` manifest, and ``t_exe*`` / ``t_iteration*`` keys, the time columns of
 ``batches.parquet``: ``t_*`` and ``*_s``), and so is the output folder. Settings that must not
 change the outcome can be left out too: :data:`ORACLE_SETTINGS` are the oracle's kind, its cache
 settings and its key, so a run on the matrix and the same run on the cover cache compare equal
@@ -45,7 +45,7 @@ def file_digest(path: Path, ignore: Iterable[str] = ()) -> str:
     to leave out as well (a trailing ``*`` matches a prefix)."""
     if path.name == "run.json":
         d = _strip(json.loads(path.read_text()))
-        for key in ("config.output.dir", *ignore):
+        for key in ("config.output.dir", "files", *ignore):  # files: the others' hashes, batches' timings in them
             _drop(d, key)
         data = json.dumps(d, sort_keys=True).encode()
     elif path.name == "batches.parquet":

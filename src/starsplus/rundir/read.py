@@ -2,7 +2,8 @@
 
 Everything in :mod:`starsplus.analysis.report` works from run directories alone (the seam of the
 design): a run made today can be reported or compared next year. Missing or damaged files
-raise :class:`~starsplus.errors.StarsError` naming the file (the audit's readers).
+raise :class:`~starsplus.errors.StarsError` naming the file (the audit's readers); so does a folder
+that is not one complete run (:func:`starsplus.rundir.atomic.check_complete`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from starsplus.rundir.atomic import check_complete
 from starsplus.rundir.schema import (
     EDGE_COLUMNS,
     REQUEST_COLUMNS,
@@ -47,6 +49,7 @@ class RunDir:
             from starsplus.errors import StarsError
 
             raise StarsError("not a run directory (no such folder)", source=str(self.path))
+        check_complete(self.path, self.run)  # one complete run, or a one-line error naming the files
         if not self.label:
             self.label = str(self.run.get("config", {}).get("name") or self.path.name)
 

@@ -3,12 +3,14 @@
 Files (see the README, 'Outputs'): ``requests.parquet``, ``stops.parquet``, ``vehicles.parquet``,
 ``nodes.parquet``, ``edges.parquet``, ``metrics.json``, ``run.json``. Node ids in the tables are
 the network's own ids (``nodes.parquet``), times are seconds since the scenario start. Writing is
-deterministic: the same run gives byte-identical files (timings live only in ``run.json``).
+deterministic: the same run gives byte-identical files (timings live only in ``run.json``), and
+atomic: a folder holds one complete run or what it held before (:mod:`starsplus.rundir.atomic`).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,6 +23,7 @@ from starsplus.config import ScenarioConfig
 from starsplus.datadir import resolve_path
 from starsplus.model.fleet import K_PICKUP, log_order, vehicle_legs
 from starsplus.model.layouts import C_LOG_ROWS, RequestStatus
+from starsplus.rundir.atomic import manifest, partial_dir, refuse_foreign, replace_dir
 from starsplus.rundir.metrics import compute_metrics
 from starsplus.sim.pipeline import ScenarioRun, simulate_scenario
 from starsplus.sim.simulate import Simulation
@@ -181,31 +184,44 @@ def run_tables(run: ScenarioRun) -> RunTables:
 
 
 def write_tables(out_dir: str | Path, tables: RunTables) -> Path:
-    """Write a run directory; returns its path.
+    """Write a run directory, whole or not at all; returns its path.
 
-    The same tables give byte-identical files. ``run.json``'s ``timings_s`` ``output`` and ``total``
-    also count the time spent writing (seconds); ``tables.run_info`` itself is left as it is.
+    The files are written into a hidden sibling and moved into place when complete, replacing an
+    earlier run there (:mod:`starsplus.rundir.atomic`): a run killed while writing leaves the
+    folder as it was. ``run.json``, written last, lists the other files with their sizes and
+    sha256. The same tables give byte-identical files. ``run.json``'s ``timings_s`` ``output`` and
+    ``total`` also count the time spent writing (seconds); ``tables.run_info`` is left as it is.
+
+    Raises
+    ------
+    StarsError
+        When ``out_dir`` exists and is not a run directory (it would be replaced).
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _write(tables.requests, out / "requests.parquet")
-    if tables.batches is not None:  # per-batch ILP records; they carry timings, so (like run.json) they vary
-        _write(tables.batches, out / "batches.parquet")
-    else:  # an earlier ILP run saved here must not leave its batches beside this run's tables
-        (out / "batches.parquet").unlink(missing_ok=True)
-    _write(tables.stops, out / "stops.parquet")
-    _write(tables.vehicles, out / "vehicles.parquet")
-    _write(tables.nodes, out / "nodes.parquet")
-    _write(tables.edges, out / "edges.parquet")
-    (out / "metrics.json").write_text(json.dumps(tables.metrics, indent=2, sort_keys=True) + "\n")
-    info = dict(tables.run_info)
-    timings = dict(info.get("timings_s", {}))
-    spent = time.perf_counter() - t_start
-    for key in ("output", "total"):
-        timings[key] = timings.get(key, 0.0) + spent
-    info["timings_s"] = timings
-    (out / "run.json").write_text(run_json_text(info))  # the only file that carries timings
+    refuse_foreign(out)
+    tmp = partial_dir(out)
+    try:
+        _write(tables.requests, tmp / "requests.parquet")
+        if tables.batches is not None:  # per-batch ILP records; they carry timings, so (like run.json) they vary
+            _write(tables.batches, tmp / "batches.parquet")
+        _write(tables.stops, tmp / "stops.parquet")
+        _write(tables.vehicles, tmp / "vehicles.parquet")
+        _write(tables.nodes, tmp / "nodes.parquet")
+        _write(tables.edges, tmp / "edges.parquet")
+        (tmp / "metrics.json").write_text(json.dumps(tables.metrics, indent=2, sort_keys=True) + "\n")
+        info = dict(tables.run_info)
+        info["files"] = manifest(tmp)
+        timings = dict(info.get("timings_s", {}))
+        spent = time.perf_counter() - t_start
+        for key in ("output", "total"):
+            timings[key] = timings.get(key, 0.0) + spent
+        info["timings_s"] = timings
+        (tmp / "run.json").write_text(run_json_text(info))  # the only file that carries timings
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return out
 
 
@@ -231,5 +247,6 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
         The metrics and the run directory.
     """
     out = Path(out_dir) if out_dir is not None else resolve_path(cfg.output.dir, base=Path.cwd())
+    refuse_foreign(out)  # before simulating, not after
     tables = run_tables(simulate_scenario(cfg, base, progress, log))
     return tables.metrics, write_tables(out, tables)

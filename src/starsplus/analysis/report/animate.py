@@ -30,6 +30,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from starsplus.analysis.report.series import STATES, stop_states
+from starsplus.diskcache import write_atomic
 from starsplus.errors import StarsError
 from starsplus.rundir.read import RunDir
 
@@ -379,5 +380,6 @@ def write_animation(run_dir: str | Path, out_path: str | Path | None = None, sta
     data = build_animation_data(run_dir, start_s=start_s, duration_s=duration_s, max_vehicles=max_vehicles)
     out = Path(out_path) if out_path is not None else Path(run_dir) / "animation.html"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render_html(data, basemap=basemap), encoding="utf-8")
+    page = render_html(data, basemap=basemap)
+    write_atomic(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
     return out

@@ -21,6 +21,7 @@ import pandas as pd
 
 from starsplus import __version__
 from starsplus.analysis.report import maps, plots
+from starsplus.diskcache import write_atomic
 from starsplus.rundir.metrics import metrics_by_region, region_of
 from starsplus.rundir.read import RunDir, load_runs
 
@@ -74,7 +75,7 @@ def _figure(fig, folder: Path, name: str) -> str:
     fig.savefig(buf, format="png", metadata={"Software": None})
     plt.close(fig)
     data = buf.getvalue()
-    (folder / f"{name}.png").write_bytes(data)
+    write_atomic(folder / f"{name}.png", lambda tmp: tmp.write_bytes(data))
     return f'<img alt="{name}" src="data:image/png;base64,{base64.b64encode(data).decode()}">'
 
 
@@ -233,7 +234,7 @@ def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Pa
     out = Path(out) if out else run.path / "report.html"
     folder = out.with_name(out.stem + "_files")
     page = _page(f"starsplus run: {run.label}", _summary([run]), [run], folder, regions=regions_of([run], regions))
-    out.write_text(page, encoding="utf-8")
+    write_atomic(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
     return out
 
 
@@ -250,5 +251,5 @@ def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html
     after = "<h2>Settings that differ</h2>" + _differences(runs) + "<h2>Runs</h2>" + _summary(runs)
     out.parent.mkdir(parents=True, exist_ok=True)
     page = _page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after, regions_of(runs, regions))
-    out.write_text(page, encoding="utf-8")
+    write_atomic(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
     return out
