@@ -236,6 +236,10 @@ def main() -> None:
     except KeyboardInterrupt:
         console.print("interrupted")
         sys.exit(130)
+    except SystemExit as exc:
+        if exc.code == 130:  # typer turns Ctrl-C into a silent exit 130: say why
+            console.print("interrupted")
+        raise
 
 
 if __name__ == "__main__":

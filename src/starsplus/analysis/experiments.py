@@ -179,6 +179,11 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = grid_cells(grid, only, suite_member, str(name_or_path))
+    for c in cells:  # a cell run and audited whose move into place was interrupted: it is done
+        done = out / "cells" / f"{c.key}.done"
+        if (done / "metrics.json").exists() and not (out / "cells" / c.key / "metrics.json").exists():
+            shutil.rmtree(out / "cells" / c.key, ignore_errors=True)
+            os.replace(done, out / "cells" / c.key)
     todo = [c for c in cells if not (out / "cells" / c.key / "metrics.json").exists()]
     for c in todo:  # leftovers of an interrupted cell
         for stale in (out / "cells" / c.key, out / "cells" / f"{c.key}.done"):

@@ -1,0 +1,91 @@
+"""Faults of real processes: an experiment killed with SIGKILL resumes to the same table, and
+Ctrl-C stops a run at once with status 130, one line, and nothing half-written."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_experiments import SCENARIO  # the tiny synthetic city of the experiment tests
+
+from starsplus.rundir.digest import run_digests
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = "import sys; from starsplus.cli import main; sys.argv = ['starsplus', *sys.argv[1:]]; main()"
+GRID = ('name = "k"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct", "vmt_mi", "t_wait_s"]\n'
+        '[axes]\n"fleet.size" = [8, 12, 16]\n')
+
+pytestmark = pytest.mark.usefixtures("module_cache")
+
+
+def _start(*args: str, cwd: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    return subprocess.Popen([sys.executable, "-c", CLI, *args], cwd=str(cwd), env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def _finish(proc: subprocess.Popen, timeout: float = 600) -> str:
+    out, _ = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, out[-3000:]
+    return out
+
+
+def _done(cells: Path) -> int:
+    """Cells finished: in place, or run and audited but not yet moved there (``KEY.done``)."""
+    if not cells.is_dir():
+        return 0
+    return sum((p / "metrics.json").exists() and not p.name.startswith(".") for p in cells.iterdir())
+
+
+def test_an_experiment_killed_with_sigkill_resumes_to_the_same_table(tmp_path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "grid.toml").write_text(GRID)
+    whole = _finish(_start("experiment", "grid.toml", "--out", "whole", "--jobs", "1", cwd=tmp_path))
+    assert "3 cells, 0 already done" in whole
+    cells = tmp_path / "killed" / "cells"
+    proc = _start("experiment", "grid.toml", "--out", "killed", "--jobs", "1", cwd=tmp_path)
+    deadline = time.monotonic() + 300
+    while _done(cells) == 0 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the experiment and its worker processes, mid-way
+    proc.communicate(timeout=60)
+    done = _done(cells)
+    assert 1 <= done < 3, "the kill came too late to test anything"
+    resumed = _finish(_start("experiment", "grid.toml", "--out", "killed", "--jobs", "1", cwd=tmp_path))
+    assert f"3 cells, {done} already done" in resumed
+    table = (tmp_path / "killed" / "k.md").read_text()
+    assert table == (tmp_path / "whole" / "k.md").read_text().replace("`whole/cells`", "`killed/cells`")
+    assert run_digests(tmp_path / "killed" / "cells") == run_digests(tmp_path / "whole" / "cells")
+    leftovers = [p.name for p in cells.iterdir() if p.name.startswith(".")]
+    assert leftovers == [], leftovers  # the killed cell's partial folder was swept when it ran again
+
+
+def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tmp_path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    _finish(_start("run", "tiny.toml", "--out", "run", "--no-progress", cwd=tmp_path))
+    before = run_digests(tmp_path / "run")
+    # a run long enough to be interrupted in the middle of simulating
+    proc = _start("run", "tiny.toml", "--out", "run", "--no-progress", "--set", "demand.n_requests=200000",
+                  "--set", "demand.duration_s=86400", "--set", "fleet.size=300", cwd=tmp_path)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("oracle:"):
+            break  # the simulation starts next
+    time.sleep(1.0)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    t0 = time.monotonic()
+    os.kill(proc.pid, signal.SIGINT)
+    proc.wait(timeout=60)
+    waited = time.monotonic() - t0
+    out = proc.stdout.read()  # not communicate(): with a timeout it skips what the loop above buffered
+    assert proc.returncode == 130, out[-3000:]
+    assert out.strip().splitlines()[-1] == "interrupted"
+    assert "Traceback" not in out
+    assert waited < 5, f"{waited:.1f} s from Ctrl-C to exit"  # about a tenth of a second here; CI is slower
+    assert run_digests(tmp_path / "run") == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]
