@@ -264,7 +264,7 @@ def load_node_trips(
     tval = tlc.numeric(trips[cols["time"]])
     clean.drop("bad_datetime", ~(tval >= 0))
     nlon, nlat = tlc.numeric(nodes[ncols["lon"]]), tlc.numeric(nodes[ncols["lat"]])
-    node_ok = np.isfinite(nlon) & np.isfinite(nlat)
+    node_ok = (np.abs(nlon) <= 180.0) & (np.abs(nlat) <= 90.0)  # NaN, inf and off the globe: missing
     clean.drop("missing_coordinates", ~node_ok[node_idx["origin"]] | ~node_ok[node_idx["destination"]])
     clean.drop(
         "zero_coordinates",

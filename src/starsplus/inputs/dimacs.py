@@ -21,7 +21,7 @@ from starsplus.errors import StarsError
 from starsplus.geo import haversine_m, mph_to_mps
 from starsplus.inputs.netbuild import build_network
 from starsplus.inputs.netfiles import (
-    _READ_ERRORS,
+    READ_ERRORS,
     PathLike,
     _check_unique,
     _existing,
@@ -36,7 +36,7 @@ def _dimacs_read(path: Path, tag: bytes) -> tuple[list[bytes], Callable[[int], i
     try:
         with (gzip.open(path, "rb") if _is_gz(path) else open(path, "rb")) as fh:
             lines = fh.read().splitlines()
-    except _READ_ERRORS as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"cannot read DIMACS file: {exc}", source=str(path)) from None
     header = next((ln.split() for ln in lines if ln[:2] == b"p "), [b"p"])
     body = [ln for ln in lines if ln[:2] == tag]
@@ -48,7 +48,7 @@ def _dimacs_read(path: Path, tag: bytes) -> tuple[list[bytes], Callable[[int], i
         return header, line_of, np.zeros((0, 3), dtype=np.int64)
     try:
         df = pd.read_csv(io.BytesIO(b"\n".join(body)), sep=r"\s+", header=None, usecols=[1, 2, 3], dtype=np.int64)
-    except _READ_ERRORS as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"malformed {tag.decode().strip()!r} line: {exc}", source=str(path)) from None
     return header, line_of, df.to_numpy()
 

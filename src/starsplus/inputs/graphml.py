@@ -19,7 +19,7 @@ import pandas as pd
 from starsplus.errors import StarsError
 from starsplus.inputs.netbuild import build_network
 from starsplus.inputs.netfiles import (
-    _READ_ERRORS,
+    READ_ERRORS,
     PathLike,
     _check_unique,
     _existing,
@@ -68,7 +68,7 @@ def load_graphml(path: PathLike, *, name: str | None = None, **kw) -> Network:
                         if el.get("directed", "false" if undirected else "true") == "false":
                             edges.append((t, s, data))
                     el.clear()
-    except _READ_ERRORS as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"cannot parse GraphML: {exc}", source=where) from None
     node_attrs = sorted({keys.get(k, k) for _, d in nodes for k in d})
     edge_attrs = sorted({keys.get(k, k) for _, _, d in edges for k in d})

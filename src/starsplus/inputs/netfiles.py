@@ -19,7 +19,8 @@ import pandas as pd
 from starsplus.errors import StarsError
 
 PathLike = str | os.PathLike
-_READ_ERRORS = (OSError, EOFError, zlib.error, UnicodeDecodeError, ValueError, pd.errors.ParserError,
+#: what reading a damaged input file raises (a gzip cut short: EOFError or zlib.error), turned into a StarsError
+READ_ERRORS = (OSError, EOFError, OverflowError, zlib.error, UnicodeDecodeError, ValueError, pd.errors.ParserError,
                 pd.errors.EmptyDataError, ET.ParseError)
 
 
@@ -38,12 +39,14 @@ def _is_gz(path: Path) -> bool:
 def _read_csv(path: Path, **kw) -> pd.DataFrame:
     try:
         return pd.read_csv(path, compression="gzip" if _is_gz(path) else None, **kw)
-    except _READ_ERRORS as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"cannot read CSV: {exc}", source=str(path)) from None
 
 
 def _positions(node_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """Positional index of every id of ``ids`` in ``node_ids`` (-1 where unknown)."""
+    if node_ids.shape[0] == 0:
+        return np.full(ids.shape[0], -1, dtype=np.int64)
     order = np.argsort(node_ids, kind="stable")
     sorted_ids = node_ids[order]
     pos = np.minimum(np.searchsorted(sorted_ids, ids), sorted_ids.shape[0] - 1)
@@ -73,7 +76,8 @@ def _column(df: pd.DataFrame, col, path: Path, header_lines: int, integer: bool 
     if integer and pd.api.types.is_integer_dtype(df[col]):
         return df[col].to_numpy(dtype=np.int64)
     vals = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=np.float64)
-    bad = np.isnan(vals) | ((vals % 1 != 0) if integer else False)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(vals) | (((vals % 1 != 0) | (np.abs(vals) >= 2.0**62)) if integer else False)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise StarsError(f"line {i + 1 + header_lines}: column {col!r} must hold "

@@ -168,6 +168,8 @@ def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, ed
     _need(nd, ("node_id", "lat", "lon"), nf)
     _need(ed, ("source", "target", "length_m"), ef)
     node_ids = _column(nd, "node_id", nf, 1, integer=True)
+    if node_ids.shape[0] == 0:
+        raise StarsError("no node rows (a header only)", source=str(nf))
     _check_unique(node_ids, nf, lambda i: i + 2)
     lat, lon = _column(nd, "lat", nf, 1), _column(nd, "lon", nf, 1)
     src = _map_edges(node_ids, _column(ed, "source", ef, 1, integer=True), ef, lambda i: i + 2, "source")

@@ -32,6 +32,7 @@ import pandas as pd
 
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m
+from starsplus.inputs.netfiles import READ_ERRORS
 
 #: Canonical field -> accepted normalised header names, in order of preference.
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -87,7 +88,7 @@ def read_header(path: Path) -> list[str]:
         return [str(c) for c in pd.read_csv(path, nrows=0, **_CSV_OPTS).columns]
     except pd.errors.EmptyDataError:
         raise StarsError("file is empty (no header row)", source=str(path)) from None
-    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"cannot read the file: {exc}", source=str(path)) from None
 
 
@@ -121,7 +122,7 @@ def read_columns(
             pass
         dtype = {c: str for c in str_columns if c in columns}
         return pd.read_csv(path, usecols=columns, dtype=dtype, low_memory=False, **_CSV_OPTS)
-    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+    except READ_ERRORS as exc:
         raise StarsError(f"cannot read columns {columns}: {exc}", source=str(path)) from None
 
 
@@ -319,7 +320,7 @@ class TlcRows:
 
 def numeric(values: pd.Series) -> np.ndarray:
     """Column as float64, unparseable values as NaN."""
-    return pd.to_numeric(values, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+    return pd.to_numeric(values, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan, copy=True)
 
 
 def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float) -> TlcRows:
@@ -341,6 +342,9 @@ def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float
         drop_ns, drop_ok = parse_datetimes(frame["dropoff_datetime"])
         bad_time = bad_time | ~drop_ok
     plon, plat, dlon, dlat = (numeric(frame[f]) for f in ("pickup_lon", "pickup_lat", "dropoff_lon", "dropoff_lat"))
+    for lon, lat in ((plon, plat), (dlon, dlat)):  # off the globe (inf, 1e308, lat 91) counts as missing
+        off = ~((np.abs(lon) <= 180.0) & (np.abs(lat) <= 90.0))
+        lon[off] = lat[off] = np.nan
     checks = [
         ("bad_datetime", bad_time),
         ("missing_coordinates", np.isnan(plon) | np.isnan(plat) | np.isnan(dlon) | np.isnan(dlat)),

@@ -1,0 +1,240 @@
+"""Fuzzed input: damaged TLC files, networks and configs give a clean result or one clear error.
+
+Every generated case must end in one of two ways: a result in which every input row is counted
+(``input_rows`` = ``kept`` + the rows dropped per reason), or a :class:`StarsError` (the CLI's one
+line and exit status 2). Any other exception is a bug: a traceback from deep inside.
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+import os
+
+import numpy as np
+import pandas as pd
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from starsplus.config import parse_config
+from starsplus.errors import StarsError
+from starsplus.inputs.demand import load_tlc
+from starsplus.inputs.dimacs import load_dimacs
+from starsplus.inputs.network import load_csv_network
+from starsplus.inputs.synthetic import manhattan_grid
+
+NET = manhattan_grid(n_avenues=4, n_streets=6)
+LAT, LON = float(np.mean(NET.lat)), float(np.mean(NET.lon))
+#: examples per property (``STARSPLUS_FUZZ_EXAMPLES`` for a longer hunt than CI's)
+FUZZ = settings(max_examples=int(os.environ.get("STARSPLUS_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                       HealthCheck.too_slow])
+
+#: headers of the TLC schemas the loader knows (pickup, dropoff, passengers, coordinates)
+SCHEMAS = [
+    ["vendor_id", "pickup_datetime", "dropoff_datetime", "passenger_count", "pickup_longitude", "pickup_latitude",
+     "dropoff_longitude", "dropoff_latitude"],
+    ["VendorID", "tpep_pickup_datetime", "tpep_dropoff_datetime", "passenger_count", "pickup_longitude",
+     "pickup_latitude", "dropoff_longitude", "dropoff_latitude"],
+    ["VendorID", "lpep_pickup_datetime", "Lpep_dropoff_datetime", "Passenger_count", "Pickup_longitude",
+     "Pickup_latitude", "Dropoff_longitude", "Dropoff_latitude"],
+    ["vendor_name", "Trip_Pickup_DateTime", "Trip_Dropoff_DateTime", "Passenger_Count", "Start_Lon", "Start_Lat",
+     "End_Lon", "End_Lat"],
+    [" medallion", " hack_license", " pickup_datetime", " dropoff_datetime", " passenger_count",
+     " pickup_longitude", " pickup_latitude", " dropoff_longitude", " dropoff_latitude"],
+]
+
+_times = st.one_of(
+    st.integers(0, 86_400 * 2).map(lambda s: str(pd.Timestamp("2013-05-05") + pd.Timedelta(seconds=s))),
+    st.integers(0, 86_400).map(lambda s: (pd.Timestamp("2013-05-05") + pd.Timedelta(seconds=s))
+                               .strftime("%m/%d/%Y %I:%M:%S %p")),
+    st.sampled_from(["", "NaT", "not a time", "2013-13-45 25:61:00", "0", "-1", "1e400", "2013-05-05"]),
+)
+_lon = st.one_of(st.floats(LON - 0.01, LON + 0.01).map(lambda x: f"{x:.6f}"),
+                 st.sampled_from(["0", "0.0", "", "nan", "inf", "-73.99x", "181", "-1e308"]))
+_lat = st.one_of(st.floats(LAT - 0.01, LAT + 0.01).map(lambda x: f"{x:.6f}"),
+                 st.sampled_from(["0", "", "nan", "-inf", "91", "abc"]))
+_count = st.one_of(st.integers(-2, 9).map(str), st.sampled_from(["", "1.5", "x", "1e9"]))
+
+
+def _value(name: str):
+    n = name.strip().lower()
+    if "datetime" in n:
+        return _times
+    if n.endswith(("_lon", "longitude")):
+        return _lon
+    if n.endswith(("_lat", "latitude")):
+        return _lat
+    if "passenger" in n:
+        return _count
+    return st.sampled_from(["1", "CMT", "", "VTS"])
+
+
+@st.composite
+def tlc_files(draw) -> bytes:
+    header = list(draw(st.sampled_from(SCHEMAS)))
+    if draw(st.booleans()):  # a column missing, or renamed to something unknown
+        i = draw(st.integers(0, len(header) - 1))
+        if draw(st.booleans()):
+            del header[i]
+        else:
+            header[i] = draw(st.sampled_from(["pickup", "x", "", "PULocationID", header[(i + 1) % len(header)]]))
+    n = draw(st.integers(0, 12))
+    rows = [[draw(_value(h)) for h in header] for _ in range(n)]
+    if rows and draw(st.booleans()):  # a row with too many or too few fields
+        r = draw(st.integers(0, n - 1))
+        rows[r] = rows[r][: draw(st.integers(0, len(header)))] + draw(st.lists(st.just("9"), max_size=2))
+    if rows and draw(st.booleans()):
+        rows.append(list(rows[0]))  # a duplicate row
+    newline = draw(st.sampled_from(["\n", "\r\n"]))
+    text = newline.join(",".join(r) for r in [header, *rows]) + (newline if draw(st.booleans()) else "")
+    if draw(st.booleans()):
+        text = "\ufeff" + text
+    data = text.encode()
+    if draw(st.integers(0, 9)) == 0:
+        data = b""  # an empty file
+    return data
+
+
+def _accounted(cleaning: dict) -> None:
+    dropped = sum(v for k, v in cleaning.items() if k not in ("input_rows", "kept"))
+    assert cleaning["input_rows"] == cleaning["kept"] + dropped, cleaning
+
+
+@FUZZ
+@given(data=tlc_files(), gz=st.sampled_from(["no", "whole", "cut"]))
+def test_fuzzed_tlc_files(tmp_path_factory, data, gz):
+    tmp = tmp_path_factory.mktemp("tlc")
+    if gz == "no":
+        path = tmp / "trips.csv"
+        path.write_bytes(data)
+    else:
+        packed = gzip.compress(data)
+        path = tmp / "trips.csv.gz"
+        path.write_bytes(packed[: max(1, len(packed) // 2)] if gz == "cut" else packed)
+    try:
+        req = load_tlc(path, NET, passengers="file" if b"assenger" in data[:200] else "one")
+    except StarsError as exc:
+        assert str(path) in str(exc)  # names the file
+        return
+    _accounted(req.cleaning)
+    assert len(req.time) == req.cleaning["kept"]
+    assert np.all(np.isfinite(req.time)) and np.all(np.diff(req.time) >= 0)
+
+
+_ids = st.one_of(st.integers(-3, 8).map(str), st.sampled_from(["a", "", "1.5", "nan", "9999999999999999999999"]))
+_len = st.one_of(st.floats(-10, 500, allow_nan=False).map(lambda x: f"{x:.2f}"),
+                 st.sampled_from(["0", "-1", "", "nan", "inf", "x"]))
+
+
+@st.composite
+def csv_networks(draw) -> tuple[str, str]:
+    nodes = [["node_id", "lat", "lon"]]
+    for k in range(draw(st.integers(0, 7))):
+        nid = draw(_ids) if draw(st.integers(0, 5)) == 0 else str(k)
+        lat = draw(_lat) if draw(st.integers(0, 5)) == 0 else f"{LAT + 0.001 * k:.6f}"
+        nodes.append([nid, lat, f"{LON + 0.001 * (k % 3):.6f}"])
+    edges = [["source", "target", "length_m"]]
+    for _ in range(draw(st.integers(0, 14))):
+        edges.append([draw(_ids), draw(_ids), draw(_len)])  # self-loops, duplicates, unknown nodes included
+    if draw(st.booleans()):
+        del edges[0][draw(st.integers(0, 2))]  # a missing column
+    return "\n".join(",".join(r) for r in nodes), "\n".join(",".join(r) for r in edges)
+
+
+@FUZZ
+@given(net=csv_networks())
+def test_fuzzed_csv_networks(tmp_path_factory, net):
+    tmp = tmp_path_factory.mktemp("net")
+    (tmp / "nodes.csv").write_text(net[0])
+    (tmp / "edges.csv").write_text(net[1])
+    try:
+        out = load_csv_network(tmp)
+    except StarsError as exc:
+        assert "nodes.csv" in str(exc) or "edges.csv" in str(exc) or str(tmp) in str(exc), str(exc)
+        return
+    assert out.node_ids.shape[0] >= 1
+    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+    assert np.all(out.length_m >= 0)
+
+
+_tok = st.one_of(st.integers(-2, 9).map(str), st.sampled_from(["x", "", "1.5", "99999999999999999999", "-0"]))
+
+
+@st.composite
+def dimacs_pairs(draw) -> tuple[str, str]:
+    n = draw(st.integers(0, 5))
+    arcs = [[draw(_tok) if draw(st.integers(0, 6)) == 0 else str(draw(st.integers(1, n + 1))) for _ in range(2)]
+            + [draw(_tok) if draw(st.integers(0, 6)) == 0 else str(draw(st.integers(0, 900)))]
+            for _ in range(draw(st.integers(0, 8)))]
+    m = len(arcs) + draw(st.sampled_from([0, 0, 0, 1, -1]))
+    gr = [draw(st.sampled_from([f"p sp {n} {m}", f"p sp {n}", "p xx 1 1", f"p sp {n} {m} extra", ""]))]
+    gr += ["c a comment"] + ["a " + " ".join(a) for a in arcs]
+    verts = [f"v {k + 1} {int((LON + 0.001 * k) * 1e6)} {int(LAT * 1e6) + draw(st.integers(-500, 500))}"
+             for k in range(n + draw(st.sampled_from([0, 0, 1])))]
+    if verts and draw(st.booleans()):
+        verts[0] = draw(st.sampled_from(["v 1 x y", "v 1", verts[-1], "v 1 -181000000 95000000"]))
+    co = [f"p aux sp co {n}", *verts]
+    return "\n".join(gr), "\n".join(co)
+
+
+@FUZZ
+@given(files=dimacs_pairs())
+def test_fuzzed_dimacs_networks(tmp_path_factory, files):
+    tmp = tmp_path_factory.mktemp("dimacs")
+    (tmp / "g-d.fuzz.gr").write_text(files[0])
+    (tmp / "g-d.fuzz.co").write_text(files[1])
+    try:
+        out = load_dimacs(tmp / "g-d.fuzz.gr")
+    except StarsError as exc:
+        assert ".gr" in str(exc) or ".co" in str(exc), str(exc)
+        return
+    assert out.node_ids.shape[0] >= 1
+    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+
+
+SECTIONS = {
+    "network": ["speed_mph", "format", "n_avenues", "oracle", "max_memory_gb"],
+    "demand": ["n_requests", "duration_s", "start", "end", "format", "scale"],
+    "fleet": ["size", "capacity", "start"],
+    "constraints": ["max_wait_s", "max_total_delay_s", "max_walk_m", "compute_delay_s", "walk_speed_mps"],
+    "dispatch": ["strategy", "interval_s", "max_stops"],
+    "rebalance": ["strategy"],
+    "nonsense": ["x"],
+}
+_values = st.one_of(st.integers(-5, 10**7), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+                    st.booleans(), st.none(), st.lists(st.integers(), max_size=2),
+                    st.sampled_from(["17:00", "08:00", "25:00", "stars+", "none", "matrix", "synthetic"]))
+
+
+@FUZZ
+@given(changes=st.lists(st.tuples(st.sampled_from(sorted(SECTIONS)), st.data()), max_size=4), data=st.data())
+def test_fuzzed_configs(changes, data):
+    cfg: dict = {}
+    for section, d in changes:
+        key = d.draw(st.sampled_from(SECTIONS[section]))
+        value = d.draw(_values)
+        if value is not None:
+            cfg.setdefault(section, {})[key] = value
+    if data.draw(st.booleans()):
+        cfg[data.draw(st.sampled_from(["name", "seed", "unknown_top"]))] = data.draw(_values)
+    try:
+        parsed = parse_config(cfg, "fuzz.toml")
+    except StarsError as exc:
+        assert str(exc).startswith("fuzz.toml"), str(exc)
+        assert "\n" not in str(exc).strip() or len(str(exc).splitlines()) <= 12
+        return
+    c = parsed.constraints
+    assert c.compute_delay_s < c.max_wait_s and parsed.fleet.size >= 1
+    assert all(math.isfinite(v) for v in (c.max_wait_s, c.max_total_delay_s, c.max_walk_m))
+
+
+def test_the_fuzz_strategies_make_loadable_cases_too(tmp_path):
+    """A valid file through the same path: the fuzz is not all errors."""
+    rows = ["pickup_datetime,dropoff_datetime,pickup_longitude,pickup_latitude,dropoff_longitude,dropoff_latitude"]
+    for k in range(5):
+        rows.append(f"2013-05-05 00:0{k}:00,2013-05-05 00:1{k}:00,{NET.lon[k]},{NET.lat[k]},{NET.lon[-k - 1]},"
+                    f"{NET.lat[-k - 1]}")
+    (tmp_path / "t.csv").write_bytes(("\ufeff" + "\r\n".join(rows)).encode())
+    req = load_tlc(tmp_path / "t.csv", NET)
+    _accounted(req.cleaning)
+    assert req.cleaning["kept"] >= 1
