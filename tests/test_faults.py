@@ -89,3 +89,33 @@ def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tm
     assert waited < 5, f"{waited:.1f} s from Ctrl-C to exit"  # about a tenth of a second here; CI is slower
     assert run_digests(tmp_path / "run") == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]
+
+
+def _line(log: str, start: str) -> str:
+    return next((x for x in log.splitlines() if x.startswith(start)), "")
+
+
+def test_processes_started_at_once_on_a_cold_machine_pay_each_cache_once(tmp_path):
+    """Four runs at once on an empty cache folder (oracle, meeting points and numba's kernels): all
+    succeed, each cache is built by one of them, and the same scenario gives the same files."""
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update(STARSPLUS_CACHE=str(tmp_path / "cold"), PYTHONPATH=str(ROOT / "src"))
+    runs = {"rp1": [], "rp2": [], "mp1": ["--set", "constraints.max_walk_m=150"],
+            "mp2": ["--set", "constraints.max_walk_m=150"]}
+    procs = {name: subprocess.Popen([sys.executable, "-c", CLI, "run", "tiny.toml", "--out", name, "--no-progress",
+                                     *extra], cwd=str(tmp_path), env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True)
+             for name, extra in runs.items()}
+    logs = {name: _finish(p, timeout=900) for name, p in procs.items()}
+    oracle = [name for name, log in logs.items() if "computed in" in _line(log, "oracle:")]
+    assert len(oracle) == 1, logs  # one built the matrix, three waited and loaded it
+    mps = [name for name in ("mp1", "mp2") if "(computed in" in _line(logs[name], "meeting points:")]
+    assert len(mps) == 1, logs
+    assert run_digests(tmp_path / "rp1") == run_digests(tmp_path / "rp2")
+    assert run_digests(tmp_path / "mp1") == run_digests(tmp_path / "mp2")
+    again = _finish(subprocess.Popen([sys.executable, "-c", CLI, "run", "tiny.toml", "--out", "again",
+                                      "--no-progress", *runs["mp1"]], cwd=str(tmp_path), env=env,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    assert "compiling" not in again and "from cache" in again and "(from cache)" in again  # every cache valid
+    assert run_digests(tmp_path / "again") == run_digests(tmp_path / "mp1")
