@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 import pandas as pd
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from starsplus.config import parse_config
@@ -43,54 +43,74 @@ SCHEMAS = [
      " pickup_longitude", " pickup_latitude", " dropoff_longitude", " dropoff_latitude"],
 ]
 
-_times = st.one_of(
-    st.integers(0, 86_400 * 2).map(lambda s: str(pd.Timestamp("2013-05-05") + pd.Timedelta(seconds=s))),
-    st.integers(0, 86_400).map(lambda s: (pd.Timestamp("2013-05-05") + pd.Timedelta(seconds=s))
-                               .strftime("%m/%d/%Y %I:%M:%S %p")),
-    st.sampled_from(["", "NaT", "not a time", "2013-13-45 25:61:00", "0", "-1", "1e400", "2013-05-05"]),
-)
-_lon = st.one_of(st.floats(LON - 0.01, LON + 0.01).map(lambda x: f"{x:.6f}"),
-                 st.sampled_from(["0", "0.0", "", "nan", "inf", "-73.99x", "181", "-1e308"]))
-_lat = st.one_of(st.floats(LAT - 0.01, LAT + 0.01).map(lambda x: f"{x:.6f}"),
-                 st.sampled_from(["0", "", "nan", "-inf", "91", "abc"]))
-_count = st.one_of(st.integers(-2, 9).map(str), st.sampled_from(["", "1.5", "x", "1e9"]))
+_BAD = {
+    "time": ["", "NaT", "not a time", "2013-13-45 25:61:00", "0", "-1", "1e400", "2013-05-05"],
+    "lon": ["0", "0.0", "", "nan", "inf", "-73.99x", "181", "-1e308"],
+    "lat": ["0", "", "nan", "-inf", "91", "abc"],
+    "count": ["", "0", "-2", "1.5", "x", "1e9"],
+    "other": ["", "CMT", "x,y"],
+}
 
 
-def _value(name: str):
+def _kind(name: str) -> str:
     n = name.strip().lower()
     if "datetime" in n:
-        return _times
+        return "time"
     if n.endswith(("_lon", "longitude")):
-        return _lon
+        return "lon"
     if n.endswith(("_lat", "latitude")):
-        return _lat
-    if "passenger" in n:
-        return _count
-    return st.sampled_from(["1", "CMT", "", "VTS"])
+        return "lat"
+    return "count" if "passenger" in n else "other"
+
+
+@st.composite
+def _row(draw, header: list[str]) -> list[str]:
+    """A plausible trip (a pickup in the day, a ride of 1-40 minutes, ends in the city), then, in
+    about one row of three, one field replaced by a damaged value."""
+    t = pd.Timestamp("2013-05-05") + pd.Timedelta(seconds=draw(st.integers(0, 86_399)))
+    times = [t, t + pd.Timedelta(seconds=draw(st.integers(60, 2400)))]
+    us = draw(st.booleans())  # the 2009 files' US format
+    row = []
+    for h in header:
+        k = _kind(h)
+        if k == "time":
+            when = times[0] if "pickup" in h.lower() else times[1]
+            row.append(when.strftime("%m/%d/%Y %I:%M:%S %p") if us else str(when))
+        elif k in ("lon", "lat"):
+            centre, spread = (LON, 0.004) if k == "lon" else (LAT, 0.003)
+            row.append(f"{centre + draw(st.floats(-spread, spread)):.6f}")
+        else:
+            row.append(str(draw(st.integers(1, 4))) if k == "count" else "1")
+    if header and draw(st.integers(0, 2)) == 0:
+        i = draw(st.integers(0, len(header) - 1))
+        row[i] = draw(st.sampled_from(_BAD[_kind(header[i])]))
+    return row
 
 
 @st.composite
 def tlc_files(draw) -> bytes:
     header = list(draw(st.sampled_from(SCHEMAS)))
-    if draw(st.booleans()):  # a column missing, or renamed to something unknown
+    if draw(st.integers(0, 3)) == 0:  # a column missing, or renamed to something unknown
         i = draw(st.integers(0, len(header) - 1))
         if draw(st.booleans()):
             del header[i]
         else:
             header[i] = draw(st.sampled_from(["pickup", "x", "", "PULocationID", header[(i + 1) % len(header)]]))
     n = draw(st.integers(0, 12))
-    rows = [[draw(_value(h)) for h in header] for _ in range(n)]
-    if rows and draw(st.booleans()):  # a row with too many or too few fields
+    rows = [draw(_row(header)) for _ in range(n)]
+    if rows and draw(st.integers(0, 3)) == 0:  # a row with too many or too few fields
         r = draw(st.integers(0, n - 1))
         rows[r] = rows[r][: draw(st.integers(0, len(header)))] + draw(st.lists(st.just("9"), max_size=2))
     if rows and draw(st.booleans()):
         rows.append(list(rows[0]))  # a duplicate row
+    if len(rows) > 1 and draw(st.booleans()):
+        rows.reverse()  # times out of order
     newline = draw(st.sampled_from(["\n", "\r\n"]))
     text = newline.join(",".join(r) for r in [header, *rows]) + (newline if draw(st.booleans()) else "")
     if draw(st.booleans()):
         text = "\ufeff" + text
     data = text.encode()
-    if draw(st.integers(0, 9)) == 0:
+    if draw(st.integers(0, 14)) == 0:
         data = b""  # an empty file
     return data
 
@@ -101,7 +121,7 @@ def _accounted(cleaning: dict) -> None:
 
 
 @FUZZ
-@given(data=tlc_files(), gz=st.sampled_from(["no", "whole", "cut"]))
+@given(data=tlc_files(), gz=st.sampled_from(["no", "no", "whole", "cut"]))
 def test_fuzzed_tlc_files(tmp_path_factory, data, gz):
     tmp = tmp_path_factory.mktemp("tlc")
     if gz == "no":
@@ -115,12 +135,15 @@ def test_fuzzed_tlc_files(tmp_path_factory, data, gz):
         req = load_tlc(path, NET, passengers="file" if b"assenger" in data[:200] else "one")
     except StarsError as exc:
         assert str(path) in str(exc)  # names the file
+        event("refused: " + str(exc).split(": ", 1)[1][:40])
         return
+    event("loaded")
     _accounted(req.cleaning)
-    assert len(req.time) == req.cleaning["kept"]
-    assert np.all(np.isfinite(req.time)) and np.all(np.diff(req.time) >= 0)
+    assert len(req.request_time_s) == req.cleaning["kept"]
+    assert np.all(np.isfinite(req.request_time_s)) and np.all(np.diff(req.request_time_s) >= 0)
 
 
+_lat = st.one_of(st.floats(LAT - 0.01, LAT + 0.01).map(lambda x: f"{x:.6f}"), st.sampled_from(_BAD["lat"]))
 _ids = st.one_of(st.integers(-3, 8).map(str), st.sampled_from(["a", "", "1.5", "nan", "9999999999999999999999"]))
 _len = st.one_of(st.floats(-10, 500, allow_nan=False).map(lambda x: f"{x:.2f}"),
                  st.sampled_from(["0", "-1", "", "nan", "inf", "x"]))
@@ -134,9 +157,15 @@ def csv_networks(draw) -> tuple[str, str]:
         lat = draw(_lat) if draw(st.integers(0, 5)) == 0 else f"{LAT + 0.001 * k:.6f}"
         nodes.append([nid, lat, f"{LON + 0.001 * (k % 3):.6f}"])
     edges = [["source", "target", "length_m"]]
-    for _ in range(draw(st.integers(0, 14))):
-        edges.append([draw(_ids), draw(_ids), draw(_len)])  # self-loops, duplicates, unknown nodes included
-    if draw(st.booleans()):
+    n = len(nodes) - 1
+
+    def end() -> str:
+        return draw(_ids) if n == 0 or draw(st.integers(0, 7)) == 0 else str(draw(st.integers(0, n - 1)))
+
+    for _ in range(draw(st.integers(0, 14))):  # self-loops, duplicates, unknown nodes, bad lengths included
+        length = draw(_len) if draw(st.integers(0, 4)) == 0 else f"{draw(st.floats(1, 400)):.1f}"
+        edges.append([end(), end(), length])
+    if draw(st.integers(0, 5)) == 0:
         del edges[0][draw(st.integers(0, 2))]  # a missing column
     return "\n".join(",".join(r) for r in nodes), "\n".join(",".join(r) for r in edges)
 
@@ -151,7 +180,9 @@ def test_fuzzed_csv_networks(tmp_path_factory, net):
         out = load_csv_network(tmp)
     except StarsError as exc:
         assert "nodes.csv" in str(exc) or "edges.csv" in str(exc) or str(tmp) in str(exc), str(exc)
+        event("refused")
         return
+    event("loaded")
     assert out.node_ids.shape[0] >= 1
     assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
     assert np.all(out.length_m >= 0)
@@ -187,7 +218,9 @@ def test_fuzzed_dimacs_networks(tmp_path_factory, files):
         out = load_dimacs(tmp / "g-d.fuzz.gr")
     except StarsError as exc:
         assert ".gr" in str(exc) or ".co" in str(exc), str(exc)
+        event("refused")
         return
+    event("loaded")
     assert out.node_ids.shape[0] >= 1
     assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
 
@@ -222,7 +255,9 @@ def test_fuzzed_configs(changes, data):
     except StarsError as exc:
         assert str(exc).startswith("fuzz.toml"), str(exc)
         assert "\n" not in str(exc).strip() or len(str(exc).splitlines()) <= 12
+        event("refused")
         return
+    event("valid")
     c = parsed.constraints
     assert c.compute_delay_s < c.max_wait_s and parsed.fleet.size >= 1
     assert all(math.isfinite(v) for v in (c.max_wait_s, c.max_total_delay_s, c.max_walk_m))

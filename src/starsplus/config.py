@@ -51,7 +51,7 @@ class NetworkConfig(_Section):
         "kmeans", description="cover cache partitions: k-means regions, or the NYC taxi zones (the paper)")
     cache_zones: str = Field("{data}/zones/taxi_zones.zip", description="taxi zones shapefile (zip)")
     cache_dir: str | None = Field(None, description="oracle cache folder (default $STARSPLUS_CACHE or ~/.cache/starsplus)")
-    max_memory_gb: float | None = Field(None, gt=0, description="memory budget for the oracle (default: 80% available)")
+    max_memory_gb: float | None = Field(None, gt=0, description="memory budget of the oracle and the run (default: 80% available)")
     # synthetic grid
     n_avenues: int = Field(12, ge=2)
     n_streets: int = Field(40, ge=2)

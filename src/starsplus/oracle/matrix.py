@@ -73,7 +73,8 @@ def network_key(net: Network) -> str:
     return make_key(_FORMAT_VERSION, net.indptr, net.indices, net.travel_time_s)
 
 
-def _available_bytes() -> int:
+def available_bytes() -> int:
+    """Bytes of memory available now (``MemAvailable``; else the physical memory)."""
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -97,7 +98,7 @@ def matrix_bytes(n: int) -> int:
 def check_fits(n: int, max_memory_gb: float | None = None) -> None:
     """Raise :class:`StarsError` when the full matrices for ``n`` nodes would not fit."""
     need = matrix_bytes(n)
-    avail = _available_bytes() if max_memory_gb is None else int(max_memory_gb * 1e9)
+    avail = available_bytes() if max_memory_gb is None else int(max_memory_gb * 1e9)
     budget = int(avail * 0.8) if max_memory_gb is None else avail
     if need > budget:
         raise StarsError(
