@@ -15,6 +15,7 @@ import pytest
 
 from starsplus.diskcache import (
     MANIFEST,
+    CacheRebuilt,
     Entry,
     cache_root,
     entry,
@@ -273,3 +274,41 @@ def test_matrix_and_meeting_points_are_entries(tmp_path):
         orc, mp = build_oracle(net, cache=bad), meeting_points(net, 150.0, cache=bad)
         assert not orc.cache_hit and not mp.cache_hit
         assert np.array_equal(orc.time_to, first.time_to) and np.array_equal(mp.nodes, mp1.nodes)
+
+
+def test_a_changed_end_of_file_is_caught_by_the_checksum_and_said_once(tmp_path):
+    counter = tmp_path / "builds"
+    where = entry("demo", "k1", tmp_path / "cache")
+    get_or_build(where, _counting_build(counter), _save, _load)
+    data = where.folder / "data.npy"
+    raw = bytearray(data.read_bytes())
+    raw[-1] ^= 0xFF  # same size, last value damaged: the loader would not notice
+    data.write_bytes(bytes(raw))
+    assert where.is_complete() and "checksum" in (where.damage() or "")
+    with pytest.warns(CacheRebuilt, match=r"data.npy differs from what was written \(checksum\); building it again"):
+        value, hit = get_or_build(where, _counting_build(counter), _save, _load)
+    assert not hit and _builds(counter) == 2 and np.array_equal(value, DATA) and where.damage() is None
+
+
+def test_an_older_format_is_rebuilt_and_said(tmp_path):
+    counter = tmp_path / "builds"
+    where = entry("demo", "k1", tmp_path / "cache")
+    get_or_build(where, _counting_build(counter), _save, _load)
+    man = json.loads((where.folder / "manifest.json").read_text())
+    man["format"] = "starsplus-diskcache-v0"
+    (where.folder / "manifest.json").write_text(json.dumps(man))
+    with pytest.warns(CacheRebuilt, match="older version"):
+        _, hit = get_or_build(where, _counting_build(counter), _save, _load)
+    assert not hit and _builds(counter) == 2 and where.damage() is None
+
+
+def test_an_entry_without_checksums_is_still_served(tmp_path):
+    """Entries written before the checksums existed stay valid (sizes are still checked)."""
+    counter = tmp_path / "builds"
+    where = entry("demo", "k1", tmp_path / "cache")
+    get_or_build(where, _counting_build(counter), _save, _load)
+    man = json.loads((where.folder / "manifest.json").read_text())
+    del man["checksums"]
+    (where.folder / "manifest.json").write_text(json.dumps(man))
+    _, hit = get_or_build(where, _counting_build(counter), _save, _load)
+    assert hit and _builds(counter) == 1

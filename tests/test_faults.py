@@ -119,3 +119,16 @@ def test_processes_started_at_once_on_a_cold_machine_pay_each_cache_once(tmp_pat
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
     assert "compiling" not in again and "from cache" in again and "(from cache)" in again  # every cache valid
     assert run_digests(tmp_path / "again") == run_digests(tmp_path / "mp1")
+
+
+def test_a_truncated_cache_file_is_rebuilt_and_said_once(tmp_path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    _finish(_start("run", "tiny.toml", "--out", "first", "--no-progress", cwd=tmp_path))
+    cache = Path(os.environ["STARSPLUS_CACHE"])
+    times = sorted(cache.glob("oracle/*/time_to.npy"), key=lambda p: p.stat().st_mtime)[-1]
+    times.write_bytes(times.read_bytes()[:-100])  # cut short behind the cache's back
+    out = _finish(_start("run", "tiny.toml", "--out", "second", "--no-progress", cwd=tmp_path))
+    notes = [x for x in out.splitlines() if x.startswith("note: cache entry")]
+    assert len(notes) == 1 and "truncated" in notes[0], out
+    assert "computed in" in _line(out, "oracle:") and "Traceback" not in out
+    assert run_digests(tmp_path / "first") == run_digests(tmp_path / "second")

@@ -221,8 +221,26 @@ def _say(message: str) -> None:
     console.print(message, markup=False, highlight=False)
 
 
+def _one_line_notes() -> None:
+    """Print the warnings meant for users (a damaged cache entry rebuilt) as one line each."""
+    import warnings
+
+    from starsplus.diskcache import CacheRebuilt
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001 (warnings' signature)
+        if issubclass(category, CacheRebuilt):
+            console.print(f"note: {message}", markup=False, highlight=False, soft_wrap=True)  # one line
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+
+
 def main() -> None:
     """Entry point: run the app, turning user errors into one line and exit status 2."""
+    _one_line_notes()
     try:
         app()
     except StarsError as exc:

@@ -17,6 +17,10 @@ The protocol, so that many processes may start on one cache at once:
   wants the same entry waits for the lock, then finds the entry complete and loads it: nobody
   computes twice. Readers of a complete entry take no lock. A builder killed half-way leaves only a
   temporary folder (removed by the next builder) and its lock is released by the kernel.
+- **Damage is found and said.** The manifest also holds a checksum of each file's ends (size,
+  first and last 64 KiB: cheap on GB files). An entry whose manifest is missing or of another
+  format, or whose file is missing, of another size or fails its checksum, is built again, and a
+  :class:`CacheRebuilt` warning says so once (the CLI prints it as one ``note:`` line).
 - **Read-only is fine.** When the root cannot be written, the value is computed and not stored.
 
 The usual call is :func:`get_or_build`; :class:`Entry` gives the pieces (lock, building, scratch)
@@ -50,6 +54,23 @@ MANIFEST = "manifest.json"
 _MANIFEST_FORMAT = "starsplus-diskcache-v1"
 #: what a damaged or foreign entry raises when it is read; such an entry is rebuilt
 DAMAGED = (OSError, ValueError, KeyError, EOFError)
+_EDGE_BYTES = 1 << 16  # a file's checksum covers its first and last 64 KiB (and its size): cheap on GB files
+
+
+class CacheRebuilt(UserWarning):
+    """An entry was found damaged (truncated, changed, or of an older format) and built again."""
+
+
+def edge_checksum(path: Path) -> str:
+    """sha256 of a file's size, first and last 64 KiB: catches truncation and damaged ends at no cost."""
+    size = path.stat().st_size
+    h = hashlib.sha256(str(size).encode())
+    with open(path, "rb") as f:
+        h.update(f.read(_EDGE_BYTES))
+        if size > _EDGE_BYTES:
+            f.seek(max(_EDGE_BYTES, size - _EDGE_BYTES))
+            h.update(f.read(_EDGE_BYTES))
+    return h.hexdigest()
 
 T = TypeVar("T")
 KeyPart = bytes | str | int | float | np.ndarray
@@ -199,6 +220,31 @@ class Entry:
             return None
         return data if isinstance(data, dict) and data.get("format") == _MANIFEST_FORMAT else None
 
+    def damage(self) -> str | None:
+        """Why the folder in place is not a usable entry (None when it is complete, or absent).
+
+        Checks the manifest (format), every file's size and, where the manifest has them, the
+        checksums of the files' ends (:func:`edge_checksum`).
+        """
+        if not self.folder.exists():
+            return None
+        man = self.manifest()
+        if man is None:
+            return "no manifest of this format (an older version's cache, or a write cut short)"
+        try:
+            for name, size in man["files"].items():
+                path = self.folder / name
+                if not path.is_file():
+                    return f"{name} missing"
+                if path.stat().st_size != size:
+                    return f"{name} has {path.stat().st_size:,} bytes, the manifest says {size:,} (truncated?)"
+                want = man.get("checksums", {}).get(name)
+                if want is not None and edge_checksum(path) != want:
+                    return f"{name} differs from what was written (checksum)"
+        except (OSError, KeyError, AttributeError) as exc:
+            return f"unreadable ({exc})"
+        return None
+
     def is_complete(self) -> bool:
         """Whether a complete entry is in place (its manifest exists and every file has its size)."""
         man = self.manifest()
@@ -272,12 +318,14 @@ class Entry:
         old: Path | None = None
         try:
             yield tmp
-            files = {}
+            files, sums = {}, {}
             for p in sorted(tmp.rglob("*")):
                 if p.is_file():
                     _fsync_path(p)
                     files[p.relative_to(tmp).as_posix()] = p.stat().st_size
-            manifest = {"format": _MANIFEST_FORMAT, "key": self.key, "files": files, "meta": meta or {}}
+                    sums[p.relative_to(tmp).as_posix()] = edge_checksum(p)
+            manifest = {"format": _MANIFEST_FORMAT, "key": self.key, "files": files, "checksums": sums,
+                        "meta": meta or {}}
             write_atomic(tmp / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=1) + "\n"))
             _fsync_path(tmp, directory=True)
             if self.folder.exists():  # a folder cannot be renamed over a non-empty one: move it aside first
@@ -294,6 +342,14 @@ class Entry:
         finally:
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
+
+
+def said_rebuilt(where: Entry, damage: str) -> None:
+    """Say, once per entry and reason, that a damaged entry is being built again (a :class:`CacheRebuilt`
+    warning; the CLI prints it as one line)."""
+    import warnings
+
+    warnings.warn(f"cache entry {where.folder}: {damage}; building it again", CacheRebuilt, stacklevel=3)
 
 
 def entry(kind: str, key: str, root: str | os.PathLike[str] | None = None) -> Entry:
@@ -348,17 +404,22 @@ def get_or_build(
     """
     if not use_cache:
         return build(), False
-    if where.is_complete():
+    damage = where.damage()
+    if damage is None and where.is_complete():
         try:
             return load(where.folder), True
-        except DAMAGED:
-            pass  # rebuilt below, under the lock
+        except DAMAGED as exc:
+            damage = f"unreadable ({exc})"  # rebuilt below, under the lock
     with where.lock() as writable:
-        if writable and where.is_complete():
-            try:
-                return load(where.folder), True  # another process built it while we waited
-            except DAMAGED:
-                pass
+        if writable:
+            damage = where.damage()
+            if damage is None and where.is_complete():
+                try:
+                    return load(where.folder), True  # another process built it while we waited
+                except DAMAGED as exc:
+                    damage = f"unreadable ({exc})"
+        if damage is not None:
+            said_rebuilt(where, damage)
         value = build()
         if writable:
             try:
