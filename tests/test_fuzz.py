@@ -20,6 +20,7 @@ from starsplus.config import parse_config
 from starsplus.errors import StarsError
 from starsplus.inputs.demand import load_tlc
 from starsplus.inputs.dimacs import load_dimacs
+from starsplus.inputs.graphml import load_graphml
 from starsplus.inputs.network import load_csv_network
 from starsplus.inputs.synthetic import manhattan_grid
 
@@ -218,6 +219,42 @@ def test_fuzzed_dimacs_networks(tmp_path_factory, files):
         out = load_dimacs(tmp / "g-d.fuzz.gr")
     except StarsError as exc:
         assert ".gr" in str(exc) or ".co" in str(exc), str(exc)
+        event("refused")
+        return
+    event("loaded")
+    assert out.node_ids.shape[0] >= 1
+    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+
+
+@st.composite
+def graphml_files(draw) -> str:
+    n = draw(st.integers(0, 5))
+    keys = ('<key id="d0" for="node" attr.name="y"/><key id="d1" for="node" attr.name="x"/>'
+            '<key id="d2" for="edge" attr.name="length"/>')
+    nodes = "".join(f'<node id="{draw(_ids) if draw(st.integers(0, 6)) == 0 else k}"><data key="d0">'
+                    f'{draw(_lat) if draw(st.integers(0, 6)) == 0 else LAT + 0.001 * k}</data>'
+                    f'<data key="d1">{LON + 0.001 * (k % 2)}</data></node>' for k in range(n))
+    def end() -> int:
+        return draw(st.integers(-1, n)) if n == 0 or draw(st.integers(0, 7)) == 0 else draw(st.integers(0, n - 1))
+
+    edges = "".join(f'<edge source="{end()}" target="{end()}">'
+                    f'<data key="d2">{draw(_len) if draw(st.integers(0, 4)) == 0 else 50.0 + k}</data></edge>'
+                    for k in range(draw(st.integers(0, 8))))
+    text = (f'<?xml version="1.0"?><graphml xmlns="http://graphml.graphdrawing.org/xmlns">{keys}'
+            f'<graph edgedefault="{draw(st.sampled_from(["directed", "undirected"]))}">{nodes}{edges}</graph></graphml>')
+    cut = draw(st.integers(0, 9))
+    return text[: len(text) * cut // 5] if cut < 5 else text  # a file cut short, or (half the time) whole
+
+
+@FUZZ
+@given(text=graphml_files())
+def test_fuzzed_graphml_networks(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("graphml") / "g.graphml"
+    path.write_text(text)
+    try:
+        out = load_graphml(path)
+    except StarsError as exc:
+        assert "g.graphml" in str(exc), str(exc)
         event("refused")
         return
     event("loaded")

@@ -97,8 +97,9 @@ def load_graphml(path: PathLike, *, name: str | None = None, **kw) -> Network:
     raw_ids = [i for i, _ in nodes]
     try:
         node_ids = np.array([int(i) for i in raw_ids], dtype=np.int64)
-    except ValueError:
-        raise StarsError(f"node ids must be integers (OSM ids), found e.g. {raw_ids[0]!r}", source=where) from None
+    except (ValueError, OverflowError):  # OverflowError: past int64
+        bad = next((i for i in raw_ids if not i.lstrip("-").isdigit() or abs(int(i)) >= 2**63), raw_ids[0])
+        raise StarsError(f"node ids must be integers (OSM ids, 64-bit), found {bad!r}", source=where) from None
     _check_unique(node_ids, p, lambda i: i + 1)
     index = {s: i for i, s in enumerate(raw_ids)}
     unknown = next(((k, s if s not in index else t) for k, (s, t, _) in enumerate(edges)
