@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from starsplus.config import parse_config
 from starsplus.errors import StarsError
-from starsplus.inputs.demand import load_tlc
+from starsplus.inputs.demand import load_node_trips, load_tlc
 from starsplus.inputs.dimacs import load_dimacs
 from starsplus.inputs.graphml import load_graphml
 from starsplus.inputs.network import load_csv_network
@@ -142,6 +142,46 @@ def test_fuzzed_tlc_files(tmp_path_factory, data, gz):
     _accounted(req.cleaning)
     assert len(req.request_time_s) == req.cleaning["kept"]
     assert np.all(np.isfinite(req.request_time_s)) and np.all(np.diff(req.request_time_s) >= 0)
+
+
+@st.composite
+def node_trip_tables(draw) -> tuple[str, str]:
+    """The ENGRI layout: a nodes file (name, lon, lat) and trips naming them (start_time in minutes)."""
+    n = draw(st.integers(0, 5))
+    nodes = [",name,lon,lat"] + [f"{k},{draw(_ids) if draw(st.integers(0, 7)) == 0 else f'n{k}'},"
+                                 f"{draw(st.sampled_from(_BAD['lon'])) if draw(st.integers(0, 7)) == 0 else LON},"
+                                 f"{LAT + 0.0005 * k}" for k in range(n)]
+
+    def name() -> str:
+        return draw(_ids) if n == 0 or draw(st.integers(0, 7)) == 0 else f"n{draw(st.integers(0, n - 1))}"
+
+    def minute() -> str:
+        return draw(st.sampled_from(["", "x", "-5", "nan", "1e300"])) if draw(st.integers(0, 7)) == 0 else \
+            str(draw(st.integers(0, 1439)))
+
+    header = ["id", "medallion", "start_node", "end_node", "start_time", "trip_time"]
+    if draw(st.integers(0, 5)) == 0:
+        del header[draw(st.integers(0, 5))]
+    trips = [",".join(header)] + [",".join([str(k), "m", name(), name(), minute(), "10"][: len(header)])
+                                  for k in range(draw(st.integers(0, 10)))]
+    return "\n".join(nodes), "\n".join(trips)
+
+
+@FUZZ
+@given(tables=node_trip_tables())
+def test_fuzzed_node_trip_tables(tmp_path_factory, tables):
+    tmp = tmp_path_factory.mktemp("nodetrips")
+    (tmp / "nodes.csv").write_text(tables[0])
+    (tmp / "2013-09-01_trips.csv").write_text(tables[1])
+    try:
+        req = load_node_trips(tmp / "2013-09-01_trips.csv", tmp / "nodes.csv", NET)
+    except StarsError as exc:
+        assert "nodes.csv" in str(exc) or "trips.csv" in str(exc), str(exc)
+        event("refused")
+        return
+    event("loaded")
+    _accounted(req.cleaning)
+    assert np.all(np.isfinite(req.request_time_s))
 
 
 _lat = st.one_of(st.floats(LAT - 0.01, LAT + 0.01).map(lambda x: f"{x:.6f}"), st.sampled_from(_BAD["lat"]))
