@@ -3,6 +3,7 @@ Ctrl-C stops a run at once with status 130, one line, and nothing half-written."
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ from pathlib import Path
 import pytest
 from test_experiments import SCENARIO  # the tiny synthetic city of the experiment tests
 
+from starsplus.rundir import atomic
 from starsplus.rundir.digest import run_digests
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,3 +134,46 @@ def test_a_truncated_cache_file_is_rebuilt_and_said_once(tmp_path):
     assert len(notes) == 1 and "truncated" in notes[0], out
     assert "computed in" in _line(out, "oracle:") and "Traceback" not in out
     assert run_digests(tmp_path / "first") == run_digests(tmp_path / "second")
+
+
+def _cover_files(cache: Path) -> dict[str, str]:
+    """Digests of the cover cache's entry files (the manifest and the build time aside)."""
+    entries = [p for p in (cache / "cover").iterdir() if p.is_dir() and not p.name.endswith(".work")]
+    assert len(entries) == 1, entries
+    out = {p.name: atomic.sha256_file(p) for p in sorted(entries[0].iterdir()) if p.suffix != ".json"}
+    facts = json.loads((entries[0] / "cache.json").read_text())
+    del facts["build_s"]  # the one timing
+    return {**out, "cache.json": json.dumps(facts, sort_keys=True)}
+
+
+#: the CLI with each cover partition slowed by 50 ms, so a kill lands mid-build on a small network
+SLOW_CLI = ("import sys, time\nfrom starsplus.oracle.cover import store\nbuild = store.build_partition\n"
+            "def slow(*a):\n    time.sleep(0.05)\n    return build(*a)\nstore.build_partition = slow\n" + CLI)
+
+
+def test_an_oracle_build_killed_with_sigkill_resumes_to_the_same_cache(tmp_path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    args = ["oracle", "tiny.toml", "--no-progress", "--set", 'network.oracle="cache"', "--set",
+            "network.cache_partition_size=6", "--set", "network.cache_jobs=1"]
+    whole = tmp_path / "whole"
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+
+    def start(cache: Path) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", SLOW_CLI, *args, "--set",
+                                 f"network.cache_dir={json.dumps(str(cache))}"],
+                                cwd=str(tmp_path), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+
+    _finish(start(whole))
+    killed = tmp_path / "killed"
+    proc = start(killed)
+    deadline = time.monotonic() + 300
+    while len(list(killed.glob("cover/*.work/*.npz"))) < 2 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    done = len(list(killed.glob("cover/*.work/*.npz")))
+    assert done >= 2, "the kill came too late to test anything"
+    out = _finish(start(killed))
+    assert _cover_files(killed) == _cover_files(whole)
+    assert not list(killed.glob("cover/*.work")), out  # the scratch is gone once the entry is complete
