@@ -13,16 +13,19 @@ import os
 
 import numpy as np
 import pandas as pd
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from starsplus.config import parse_config
+from starsplus.config import load_config, parse_config
 from starsplus.errors import StarsError
 from starsplus.inputs.demand import load_node_trips, load_tlc
 from starsplus.inputs.dimacs import load_dimacs
 from starsplus.inputs.graphml import load_graphml
 from starsplus.inputs.network import load_csv_network
 from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.model.layouts import RequestStatus
+from starsplus.sim.pipeline import simulate_scenario
 
 NET = manhattan_grid(n_avenues=4, n_streets=6)
 LAT, LON = float(np.mean(NET.lat)), float(np.mean(NET.lon))
@@ -350,3 +353,27 @@ def test_the_fuzz_strategies_make_loadable_cases_too(tmp_path):
     req = load_tlc(tmp_path / "t.csv", NET)
     _accounted(req.cleaning)
     assert req.cleaning["kept"] >= 1
+
+
+@pytest.mark.parametrize("settings_", [
+    ['demand.start="17:00"', 'demand.end="08:00"'], ["fleet.capacity=0"], ["fleet.size=0"], ["demand.duration_s=0"],
+    ["constraints.max_wait_s=1", "constraints.compute_delay_s=2"], ["network.n_avenues=1"], ["demand.scale=-1"],
+    ["fleet.size=100000"], ["constraints.max_walk_m=100000", "demand.n_requests=50"], ["dispatch.max_stops=1"],
+    ["demand.n_requests=1", "fleet.size=1"],
+])
+def test_contradictory_settings_run_or_are_refused_in_one_line(settings_):
+    """Whole runs of settings that contradict each other or sit at their limits: either a run that
+    accounts for every request, or one line naming the key."""
+    cfg = base = None
+    try:
+        cfg, base = load_config(None, [*settings_, "demand.n_requests=200"] if "demand.n_requests=1" not in settings_
+                                else settings_)
+        run = simulate_scenario(cfg, base)
+    except StarsError as exc:
+        assert "\n" not in str(exc), str(exc)
+        keys = {s.split("=")[0] for s in settings_}
+        assert any(k in str(exc) or k.split(".")[-1] in str(exc) for k in keys), str(exc)
+        return
+    status = run.sim.rq.status
+    assert len(status) == run.run_info["demand"]["requests"]
+    assert np.isin(status, [RequestStatus.DELIVERED, RequestStatus.REJECTED]).all()  # each served or rejected

@@ -94,6 +94,10 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     net = load_network_of(cfg, base, files)
     dc = cfg.demand
     if dc.format == "synthetic":
+        if dc.start is not None or dc.end is not None:  # ignoring them would be silently wrong
+            raise StarsError("demand.start / demand.end select a window of a demand file; the synthetic demand is "
+                             "generated over [0, demand.duration_s): set demand.duration_s instead",
+                             source="demand.start" if dc.start is not None else "demand.end")
         req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
                              passengers=dc.passengers, n_zones=min(24, net.n_nodes))
         return net, req, files
