@@ -116,7 +116,7 @@ def content_digest(folder: str | os.PathLike) -> dict[str, str]:
     """sha256 of every file of a cover cache entry, its build time (``build_s``) aside.
 
     Two builds of the same network and settings, local or on a cluster, resumed or not, give the
-    same digests (the manifest is read without cache.json's size, which varies with ``build_s``).
+    same digests (the manifest is read without cache.json's size and checksum, which vary with ``build_s``).
     """
     out = {}
     for p in sorted(Path(folder).iterdir()):
@@ -124,6 +124,7 @@ def content_digest(folder: str | os.PathLike) -> dict[str, str]:
             meta = json.loads(p.read_text())
             meta.pop("build_s", None)
             meta.get("files", {}).pop("cache.json", None)
+            meta.get("checksums", {}).pop("cache.json", None)
             out[p.name] = hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
         else:
             out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
