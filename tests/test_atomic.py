@@ -20,6 +20,7 @@ import pytest
 from starsplus.audit.report import FILES
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
+from starsplus.diskcache import file_sha256
 from starsplus.errors import StarsError
 from starsplus.rundir import atomic
 from starsplus.rundir.digest import run_digests
@@ -68,7 +69,7 @@ def test_run_json_lists_every_file_and_nothing_is_left_beside(earlier):
     assert sorted(files) == sorted(p.name for p in earlier.iterdir() if p.name != "run.json")
     for name, entry in files.items():
         assert entry["bytes"] == (earlier / name).stat().st_size
-        assert entry["sha256"] == atomic.sha256_file(earlier / name)
+        assert entry["sha256"] == file_sha256(earlier / name)
     assert [p.name for p in earlier.parent.iterdir()] == ["run"]  # no partial or old sibling
     RunDir(earlier)  # complete: accepted
 

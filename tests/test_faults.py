@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from test_experiments import SCENARIO  # the tiny synthetic city of the experiment tests
 
-from starsplus.rundir import atomic
+from starsplus.diskcache import file_sha256
 from starsplus.rundir.digest import run_digests
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,7 +140,7 @@ def _cover_files(cache: Path) -> dict[str, str]:
     """Digests of the cover cache's entry files (the manifest and the build time aside)."""
     entries = [p for p in (cache / "cover").iterdir() if p.is_dir() and not p.name.endswith(".work")]
     assert len(entries) == 1, entries
-    out = {p.name: atomic.sha256_file(p) for p in sorted(entries[0].iterdir()) if p.suffix != ".json"}
+    out = {p.name: file_sha256(p) for p in sorted(entries[0].iterdir()) if p.suffix != ".json"}
     facts = json.loads((entries[0] / "cache.json").read_text())
     del facts["build_s"]  # the one timing
     return {**out, "cache.json": json.dumps(facts, sort_keys=True)}

@@ -119,6 +119,23 @@ def tlc_files(draw) -> bytes:
     return data
 
 
+def _load_or_refused(load, *names: str):
+    """``load()``, or None when it refuses with a StarsError naming one of ``names`` (anything else fails)."""
+    try:
+        out = load()
+    except StarsError as exc:
+        assert any(n in str(exc) for n in names), str(exc)
+        event("refused")
+        return None
+    event("loaded")
+    return out
+
+
+def _valid_network(out) -> None:
+    assert out.node_ids.shape[0] >= 1
+    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+
+
 def _accounted(cleaning: dict) -> None:
     dropped = sum(v for k, v in cleaning.items() if k not in ("input_rows", "kept"))
     assert cleaning["input_rows"] == cleaning["kept"] + dropped, cleaning
@@ -176,13 +193,10 @@ def test_fuzzed_node_trip_tables(tmp_path_factory, tables):
     tmp = tmp_path_factory.mktemp("nodetrips")
     (tmp / "nodes.csv").write_text(tables[0])
     (tmp / "2013-09-01_trips.csv").write_text(tables[1])
-    try:
-        req = load_node_trips(tmp / "2013-09-01_trips.csv", tmp / "nodes.csv", NET)
-    except StarsError as exc:
-        assert "nodes.csv" in str(exc) or "trips.csv" in str(exc), str(exc)
-        event("refused")
+    req = _load_or_refused(lambda: load_node_trips(tmp / "2013-09-01_trips.csv", tmp / "nodes.csv", NET),
+                           "nodes.csv", "trips.csv")
+    if req is None:
         return
-    event("loaded")
     _accounted(req.cleaning)
     assert np.all(np.isfinite(req.request_time_s))
 
@@ -220,15 +234,10 @@ def test_fuzzed_csv_networks(tmp_path_factory, net):
     tmp = tmp_path_factory.mktemp("net")
     (tmp / "nodes.csv").write_text(net[0])
     (tmp / "edges.csv").write_text(net[1])
-    try:
-        out = load_csv_network(tmp)
-    except StarsError as exc:
-        assert "nodes.csv" in str(exc) or "edges.csv" in str(exc) or str(tmp) in str(exc), str(exc)
-        event("refused")
+    out = _load_or_refused(lambda: load_csv_network(tmp), "nodes.csv", "edges.csv", str(tmp))
+    if out is None:
         return
-    event("loaded")
-    assert out.node_ids.shape[0] >= 1
-    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+    _valid_network(out)
     assert np.all(out.length_m >= 0)
 
 
@@ -258,15 +267,9 @@ def test_fuzzed_dimacs_networks(tmp_path_factory, files):
     tmp = tmp_path_factory.mktemp("dimacs")
     (tmp / "g-d.fuzz.gr").write_text(files[0])
     (tmp / "g-d.fuzz.co").write_text(files[1])
-    try:
-        out = load_dimacs(tmp / "g-d.fuzz.gr")
-    except StarsError as exc:
-        assert ".gr" in str(exc) or ".co" in str(exc), str(exc)
-        event("refused")
-        return
-    event("loaded")
-    assert out.node_ids.shape[0] >= 1
-    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+    out = _load_or_refused(lambda: load_dimacs(tmp / "g-d.fuzz.gr"), ".gr", ".co")
+    if out is not None:
+        _valid_network(out)
 
 
 @st.composite
@@ -294,15 +297,9 @@ def graphml_files(draw) -> str:
 def test_fuzzed_graphml_networks(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("graphml") / "g.graphml"
     path.write_text(text)
-    try:
-        out = load_graphml(path)
-    except StarsError as exc:
-        assert "g.graphml" in str(exc), str(exc)
-        event("refused")
-        return
-    event("loaded")
-    assert out.node_ids.shape[0] >= 1
-    assert np.all(np.isfinite(out.travel_time_s)) and np.all(out.travel_time_s > 0)
+    out = _load_or_refused(lambda: load_graphml(path), "g.graphml")
+    if out is not None:
+        _valid_network(out)
 
 
 SECTIONS = {

@@ -137,7 +137,17 @@ def make_key(version: str, *parts: KeyPart, length: int = 32) -> str:
     return h.hexdigest()[:length]
 
 
-def _fsync_path(path: Path, directory: bool = False) -> None:
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """The sha256 of a file's bytes (hex), read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def fsync_path(path: Path, directory: bool = False) -> None:
+    """Flush a file (or a folder's entries) to disk; file systems that cannot are skipped."""
     try:
         fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
     except OSError:
@@ -176,12 +186,12 @@ def write_atomic(path: str | os.PathLike[str], write: Callable[[Path], object]) 
     tmp = _fresh_name(path.parent, f".{path.stem}.", f".tmp{path.suffix}")
     try:
         write(tmp)
-        _fsync_path(tmp)
+        fsync_path(tmp)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_path(path.parent, directory=True)
+    fsync_path(path.parent, directory=True)
     return path
 
 
@@ -321,18 +331,18 @@ class Entry:
             files, sums = {}, {}
             for p in sorted(tmp.rglob("*")):
                 if p.is_file():
-                    _fsync_path(p)
+                    fsync_path(p)
                     files[p.relative_to(tmp).as_posix()] = p.stat().st_size
                     sums[p.relative_to(tmp).as_posix()] = edge_checksum(p)
             manifest = {"format": _MANIFEST_FORMAT, "key": self.key, "files": files, "checksums": sums,
                         "meta": meta or {}}
             write_atomic(tmp / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=1) + "\n"))
-            _fsync_path(tmp, directory=True)
+            fsync_path(tmp, directory=True)
             if self.folder.exists():  # a folder cannot be renamed over a non-empty one: move it aside first
                 old = _fresh_name(parent, f".{self.key}.old-")
                 os.replace(self.folder, old)
             os.replace(tmp, self.folder)
-            _fsync_path(parent, directory=True)
+            fsync_path(parent, directory=True)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             if old is not None and not self.folder.exists():  # interrupted between the two renames
@@ -405,7 +415,7 @@ def get_or_build(
     if not use_cache:
         return build(), False
     damage = where.damage()
-    if damage is None and where.is_complete():
+    if damage is None and where.folder.exists():
         try:
             return load(where.folder), True
         except DAMAGED as exc:
@@ -413,7 +423,7 @@ def get_or_build(
     with where.lock() as writable:
         if writable:
             damage = where.damage()
-            if damage is None and where.is_complete():
+            if damage is None and where.folder.exists():
                 try:
                     return load(where.folder), True  # another process built it while we waited
                 except DAMAGED as exc:

@@ -15,12 +15,11 @@ therefore leaves the target as it was: absent, or the previous complete run, unt
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
-import hashlib
 import os
 import shutil
 from pathlib import Path
 
+from starsplus.diskcache import file_sha256, fsync_path
 from starsplus.errors import StarsError
 
 #: The files a run directory may hold besides ``run.json`` (``batches.parquet`` only for the ILP).
@@ -64,15 +63,11 @@ def refuse_foreign(target: Path) -> None:
 
 def _exchange(a: Path, b: Path) -> bool:
     """Swap two paths atomically (Linux ``renameat2``); False where the system cannot."""
-    name = ctypes.util.find_library("c")
-    if name is None:
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2  # the C library already loaded: no search for it
+    except (OSError, AttributeError):
         return False
-    libc = ctypes.CDLL(name, use_errno=True)
-    fn = getattr(libc, "renameat2", None)
-    if fn is None:
-        return False
-    ok = fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0
-    return ok
+    return fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0
 
 
 def replace_dir(tmp: Path, target: Path) -> None:
@@ -92,31 +87,14 @@ def replace_dir(tmp: Path, target: Path) -> None:
 
 
 def _sync(folder: Path) -> None:
-    for path in [*folder.iterdir(), folder]:
-        try:
-            fd = os.open(path, os.O_RDONLY)
-        except OSError:
-            continue
-        try:
-            os.fsync(fd)
-        except OSError:
-            pass  # some file systems cannot fsync a folder; the rename is atomic all the same
-        finally:
-            os.close(fd)
-
-
-def sha256_file(path: Path) -> str:
-    """The sha256 of a file (hex)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    for path in folder.iterdir():
+        fsync_path(path)
+    fsync_path(folder, directory=True)
 
 
 def manifest(folder: Path) -> dict[str, dict[str, int | str]]:
     """``{name: {"bytes", "sha256"}}`` of the run files in ``folder`` (what ``run.json`` lists)."""
-    return {name: {"bytes": (folder / name).stat().st_size, "sha256": sha256_file(folder / name)}
+    return {name: {"bytes": (folder / name).stat().st_size, "sha256": file_sha256(folder / name)}
             for name in RUN_FILES if (folder / name).is_file()}
 
 

@@ -6,7 +6,6 @@ and writing the run directory is :mod:`starsplus.rundir.write`'s job (the sim la
 
 from __future__ import annotations
 
-import hashlib
 import math
 import platform
 import time
@@ -20,6 +19,7 @@ import numpy as np
 from starsplus import __version__
 from starsplus.config import ScenarioConfig
 from starsplus.datadir import resolve_path
+from starsplus.diskcache import file_sha256
 from starsplus.errors import StarsError
 from starsplus.inputs.demand import load_demand
 from starsplus.inputs.network import load_network
@@ -134,15 +134,6 @@ def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
     if info:
         return float(info)
     return max(3600.0, math.ceil((last + 1e-9) / 3600.0) * 3600.0)
-
-
-def file_sha256(path: str | Path) -> str:
-    """The sha256 of a file's bytes (hex), read in 1 MiB blocks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _hashes(files: list[Path]) -> dict[str, str]:
