@@ -93,6 +93,77 @@ def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]
 
 
+def test_ctrl_c_in_the_middle_of_a_matrix_build_exits_at_once(tmp_path, shared_data):
+    """The all-pairs build is scipy and numba calls of a fraction of a second each, so Ctrl-C is
+    answered between two of them, not when the whole matrix is done."""
+    scenario = ROOT / "src" / "starsplus" / "scenarios" / "manhattan_sunday.toml"
+    env_cache = tmp_path / "cache"  # a cold oracle cache: the 4,091-node matrix is built (seconds)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CLI, "run", str(scenario), "--out", "run", "--no-progress",
+         "--data-dir", str(shared_data), "--set", "demand.end=00:10"],
+        cwd=str(tmp_path), env=dict(os.environ, PYTHONPATH=str(ROOT / "src"), STARSPLUS_CACHE=str(env_cache)),
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    assert proc.stdout is not None
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if line.startswith("demand:"):
+            break  # the oracle is built next
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    os.kill(proc.pid, signal.SIGINT)
+    proc.wait(timeout=60)
+    waited = time.monotonic() - t0
+    out = "".join(seen) + proc.stdout.read()
+    assert not any(x.startswith("oracle:") for x in out.splitlines()), "the matrix was done before Ctrl-C"
+    assert proc.returncode == 130, out[-3000:]
+    assert out.strip().splitlines()[-1] == "interrupted" and "Traceback" not in out
+    print(f"Ctrl-C answered in {waited:.2f} s")
+    assert waited < 5, f"{waited:.1f} s from Ctrl-C to exit"  # a fraction of a second here
+    assert not (tmp_path / "run").exists()
+
+
+SOLVE = """
+import sys, time
+import highspy, numpy as np
+from starsplus import cli
+from starsplus.dispatch import highs
+rng = np.random.default_rng(0)
+n_col, n_row = 60000, 3000  # a set-packing MIP that HiGHS works on for its whole time limit
+rows = np.concatenate([rng.choice(n_row, 3, replace=False) for _ in range(n_col)])
+lp = highs.column_lp(rng.random(n_col) - 0.5, rows, np.arange(0, 3 * n_col + 1, 3),
+                     np.full(n_row, -highspy.kHighsInf), np.ones(n_row), integer=True)
+h = highs.solver(1, time_limit=60.0)
+h.passModel(lp)
+try:
+    print("solving", flush=True)
+    highs.run(h)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    cli._exit_now_if_solving()
+    sys.exit(3)  # the solve had ended
+sys.exit(4)
+"""
+
+
+def test_ctrl_c_in_the_middle_of_a_highs_solve_exits_at_once(tmp_path):
+    """A solve runs in a thread the main thread waits for in short joins: Ctrl-C is answered
+    at once, and the CLI leaves without waiting for the abandoned solve."""
+    proc = subprocess.Popen([sys.executable, "-c", SOLVE], cwd=str(tmp_path), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "solving"
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    waited = time.monotonic() - t0
+    out = proc.stdout.read()
+    assert proc.returncode == 130, out  # os._exit while the solve was still running
+    assert out.strip() == "interrupted", out
+    assert waited < 3, f"{waited:.1f} s from Ctrl-C to exit (the solve's limit is 60 s)"
+
+
 def _line(log: str, start: str) -> str:
     return next((x for x in log.splitlines() if x.startswith(start)), "")
 

@@ -374,3 +374,54 @@ def test_contradictory_settings_run_or_are_refused_in_one_line(settings_):
     status = run.sim.rq.status
     assert len(status) == run.run_info["demand"]["requests"]
     assert np.isin(status, [RequestStatus.DELIVERED, RequestStatus.REJECTED]).all()  # each served or rejected
+
+
+#: run-shaping settings and the values drawn for them: in range, at the edges and past them
+_RUN_SETTINGS = {
+    "fleet.size": st.integers(-1, 40),
+    "fleet.capacity": st.integers(-1, 6),
+    "fleet.start": st.sampled_from(["random", "demand", "depot", "x"]),
+    "constraints.max_wait_s": st.one_of(st.floats(-10, 900), st.sampled_from([0, 1, 1e9])),
+    "constraints.max_total_delay_s": st.one_of(st.floats(-10, 1800), st.just(0)),
+    "constraints.max_walk_m": st.one_of(st.floats(-1, 500), st.just(0)),
+    "constraints.compute_delay_s": st.floats(-1, 60),
+    "constraints.walk_speed_mps": st.floats(-1, 3),
+    "dispatch.strategy": st.sampled_from(["stars+", "ustars+", "wstars+", "ilp", "x"]),
+    "dispatch.interval_s": st.floats(-1, 120),
+    "dispatch.max_stops": st.integers(0, 10),
+    "rebalance.strategy": st.sampled_from(["none", "stars", "stars+", "lp", "stars-all-idle", "stars+-all-idle"]),
+    "demand.n_requests": st.integers(0, 120),
+    "demand.duration_s": st.floats(0, 1200),
+    "seed": st.integers(-1, 2**31),
+}
+
+
+@settings(max_examples=max(10, FUZZ.max_examples // 3), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(changes=st.dictionaries(st.sampled_from(sorted(_RUN_SETTINGS)), st.none(), min_size=1, max_size=6),
+       data=st.data())
+def test_fuzzed_configs_run_whole_and_pass_the_audit(tmp_path_factory, changes, data):
+    """Random settings run whole: one line naming the key, or a run directory that the
+    independent audit passes with every request served or rejected."""
+    import json
+
+    from starsplus.audit.runner import audit_run
+    from starsplus.rundir.write import run_scenario
+
+    sets = [f"{k}={json.dumps(data.draw(_RUN_SETTINGS[k], label=k))}" for k in sorted(changes)]
+    if not any(s.startswith("demand.n_requests=") for s in sets):
+        sets.append("demand.n_requests=60")  # small runs: many of them
+    try:
+        cfg, base = load_config(None, sets)
+        metrics, out = run_scenario(cfg, base, tmp_path_factory.mktemp("run") / "run")
+    except StarsError as exc:
+        assert "\n" not in str(exc).strip() or len(str(exc).splitlines()) <= 12, str(exc)
+        assert any(s.split("=")[0].split(".")[-1] in str(exc) for s in sets) or str(exc).startswith(
+            ("demand", "no requests", "memory")), (sets, str(exc))
+        event("refused")
+        return
+    event("ran")
+    report = audit_run(out)
+    assert report.ok, (sets, [v for c in report.checks for v in c.violations[:3]])
+    req = pd.read_parquet(out / "requests.parquet")
+    assert set(req["status"]) <= {"served", "rejected"} and len(req) == metrics["n_requests"], sets

@@ -34,3 +34,24 @@ def test_the_matrix_alone_keeps_its_own_message():
     cfg, _ = load_config(None, ["network.oracle=matrix", "network.max_memory_gb=0.0001"])
     with pytest.raises(StarsError, match="the full distance matrix for 480 nodes"):
         check_run_fits(cfg, 480, 100)
+
+
+def test_the_meeting_point_sets_are_counted_and_their_estimate_is_close():
+    from starsplus.oracle.walking import estimate_entries, meeting_points
+    from starsplus.sim.pipeline import load_inputs
+
+    cfg, base = load_config(None, ["constraints.max_walk_m=300"])
+    net, _, _ = load_inputs(cfg, base)
+    est = estimate_entries(net, 300.0)
+    exact = meeting_points(net, 300.0, use_cache=False).nodes.size
+    assert 0.5 * exact < est < 2 * exact, (est, exact)
+    assert estimate_entries(net, 0.0) == net.n_nodes
+    parts = run_bytes(cfg, net.n_nodes, 100, est)
+    assert parts["meeting-point sets"] == est * 24
+
+
+def test_a_walk_too_long_for_the_budget_is_refused_naming_max_walk_m():
+    cfg, base = load_config(None, ["constraints.max_walk_m=100000", "network.max_memory_gb=0.004"])
+    with pytest.raises(StarsError) as err:
+        simulate_scenario(cfg, base)
+    assert "meeting-point sets" in str(err.value) and "constraints.max_walk_m" in str(err.value)

@@ -121,6 +121,35 @@ def test_report_is_self_contained_and_deterministic(runs, tmp_path):
     assert again.read_bytes() == path.read_bytes()
 
 
+def test_a_report_replaces_its_chart_folder_whole_or_not_at_all(runs, tmp_path, monkeypatch):
+    from starsplus.analysis.report import html as H
+
+    out = tmp_path / "r.html"
+    write_report(runs["rpmp"], out)
+    folder = tmp_path / "r_files"
+    (folder / "stale.png").write_bytes(b"from an earlier version")
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    page = out.read_bytes()
+
+    real = H._figure
+    calls = []
+
+    def dies_after_two(fig, where, name):  # a report that fails half-way through its charts
+        calls.append(name)
+        if len(calls) > 2:
+            raise OSError(28, "No space left on device")
+        return real(fig, where, name)
+
+    monkeypatch.setattr(H, "_figure", dies_after_two)
+    with pytest.raises(OSError):
+        write_report(runs["rp"], out)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before and out.read_bytes() == page
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.html", "r_files"]  # no partial folder left
+    monkeypatch.setattr(H, "_figure", real)
+    write_report(runs["rp"], out)
+    assert "stale.png" not in {p.name for p in folder.iterdir()}  # replaced as one folder, not file by file
+
+
 def test_rp_report_has_no_walk_maps(runs):
     page = write_report(runs["rp"]).read_text()  # default place: inside the run directory
     assert (runs["rp"] / "report.html").exists()

@@ -10,6 +10,7 @@ exits with status 2; a failed audit exits with status 1.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -253,11 +254,23 @@ def main() -> None:
         sys.exit(2)
     except KeyboardInterrupt:
         console.print("interrupted")
+        _exit_now_if_solving()
         sys.exit(130)
     except SystemExit as exc:
         if exc.code == 130:  # typer turns Ctrl-C into a silent exit 130: say why
             console.print("interrupted")
+            _exit_now_if_solving()
         raise
+
+
+def _exit_now_if_solving() -> None:
+    """After Ctrl-C during a HiGHS solve: leave at once (the solve would keep the exit waiting, and
+    finalising the interpreter beside it is unsafe). Every ``finally`` has run by now."""
+    highs = sys.modules.get("starsplus.dispatch.highs")  # not imported: nothing was solving
+    if highs is not None and highs.solving():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
 
 
 if __name__ == "__main__":

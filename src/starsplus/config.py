@@ -84,7 +84,7 @@ class DemandConfig(_Section):
     scale_radius_m: float = Field(400.0, gt=0, description="displace: how far a copy's ends may move, metres")
     # synthetic demand
     n_requests: int = Field(20000, gt=0)
-    duration_s: float = Field(4 * 3600.0, gt=0)
+    duration_s: float = Field(4 * 3600.0, ge=1.0, description="synthetic demand: the window its requests fall in, seconds")
 
     @model_validator(mode="after")
     def _need_path(self) -> DemandConfig:

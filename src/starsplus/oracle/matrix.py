@@ -110,15 +110,16 @@ def check_fits(n: int, max_memory_gb: float | None = None) -> None:
 
 
 @njit(cache=True)
-def canonical_next_hops(indptr, indices, weight, time_to, out):
-    """``out[t, s]``: the out-neighbour ``w`` of ``s`` minimising ``weight(s, w) + time_to[t, w]``, ties to the lowest id.
+def canonical_next_hops(indptr, indices, weight, time_to, out, t_lo, t_hi):
+    """``out[t, s]`` for ``t_lo <= t < t_hi``: the out-neighbour ``w`` of ``s`` minimising
+    ``weight(s, w) + time_to[t, w]``, ties to the lowest id.
 
     The rule both oracles follow (:func:`starsplus.oracle.cover.cache.cover_next_hop` is the same
     loop on the cache), so with exact path times (:data:`starsplus.types.TIME_QUANTUM_S`) they give
     the same paths, and a run is the same on either. ``out[t, t] = t``.
     """
     n = time_to.shape[0]
-    for t in range(n):
+    for t in range(t_lo, t_hi):
         for s in range(n):
             if s == t:
                 out[t, s] = t
@@ -134,24 +135,36 @@ def canonical_next_hops(indptr, indices, weight, time_to, out):
             out[t, s] = bw
 
 
-def compute_matrices(net: Network, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
-    """All-pairs shortest travel times (Dijkstra on the reversed graph) and canonical next hops."""
+#: node pairs per call of scipy's Dijkstra or the next-hop kernel: calls of a fraction of a second,
+#: so Ctrl-C (handled between calls) stops a large build at once
+_PAIRS_PER_CALL = 2_000_000
+
+
+def compute_matrices(net: Network, chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """All-pairs shortest travel times (Dijkstra on the reversed graph) and canonical next hops.
+
+    ``chunk`` destinations per call (default: about :data:`_PAIRS_PER_CALL` pairs); the result
+    does not depend on it.
+    """
     n = net.n_nodes
     from starsplus.oracle.cover.build import (
         reversed_graph,  # keeps the fastest of parallel edges (scipy would add them)
     )
 
+    step = chunk or max(1, _PAIRS_PER_CALL // max(n, 1))
     # Reversed graph: an edge u->v becomes v->u, so the search rooted at t gives the times to t.
     rev = reversed_graph(net.indptr, net.indices, net.travel_time_s, n)
     time_to = np.empty((n, n), dtype=np.float32)
-    for lo in range(0, n, chunk):
-        idx = np.arange(lo, min(n, lo + chunk))
+    for lo in range(0, n, step):
+        idx = np.arange(lo, min(n, lo + step))
         dist = dijkstra(rev, directed=True, indices=idx)
         if not np.isfinite(dist).all():
             raise StarsError("network is not strongly connected; the oracle needs every pair reachable")
         time_to[idx] = dist
     next_hop_to = np.empty((n, n), dtype=hop_dtype(n))
-    canonical_next_hops(net.indptr, net.indices, np.asarray(net.travel_time_s, np.float64), time_to, next_hop_to)
+    weight = np.asarray(net.travel_time_s, np.float64)
+    for lo in range(0, n, step):
+        canonical_next_hops(net.indptr, net.indices, weight, time_to, next_hop_to, lo, min(n, lo + step))
     return time_to, next_hop_to
 
 

@@ -103,20 +103,21 @@ def _heap_pop(hk, hv, size):
 
 
 @njit(cache=True)
-def bounded_dijkstra_all(indptr, indices, length, max_m):
-    """For every node, the nodes within ``max_m`` (walking) and their distances, as CSR."""
+def bounded_dijkstra(indptr, indices, length, max_m, sources):
+    """For each of ``sources``, the nodes within ``max_m`` (walking) and their distances, as CSR rows."""
     n = indptr.shape[0] - 1
     dist = np.full(n, np.inf)
     touched = np.empty(n, dtype=np.int64)
     m = indices.shape[0]
     hk = np.empty(m + 1)
     hv = np.empty(m + 1, dtype=np.int64)
-    out_ptr = np.zeros(n + 1, dtype=np.int64)
-    cap = 16 * n + 16
+    out_ptr = np.zeros(sources.shape[0] + 1, dtype=np.int64)
+    cap = 16 * sources.shape[0] + 16
     out_nodes = np.empty(cap, dtype=np.int32)
     out_dist = np.empty(cap)
     total = 0
-    for s in range(n):
+    for k_src in range(sources.shape[0]):
+        s = sources[k_src]
         nt = 0
         size = _heap_push(hk, hv, 0, 0.0, s)
         dist[s] = 0.0
@@ -153,10 +154,49 @@ def bounded_dijkstra_all(indptr, indices, length, max_m):
         order = by_node[np.argsort(seg_d[by_node], kind="mergesort")]
         out_dist[start + 1:total] = seg_d[order]
         out_nodes[start + 1:total] = seg_n[order]
-        out_ptr[s + 1] = total
+        out_ptr[k_src + 1] = total
         for k in range(nt):
             dist[touched[k]] = np.inf
     return out_ptr, out_nodes[:total].copy(), out_dist[:total].copy()
+
+
+#: sources per call of the compiled kernel: short calls, so Ctrl-C is answered within a fraction of a second
+_BLOCK = 4096
+
+
+def bounded_dijkstra_all(indptr: np.ndarray, indices: np.ndarray, length: np.ndarray,
+                         max_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every node, the nodes within ``max_m`` metres (walking) and their distances, as CSR."""
+    n = indptr.shape[0] - 1
+    ptrs, nodes, dists = [np.zeros(1, np.int64)], [], []
+    offset = 0
+    for lo in range(0, n, _BLOCK):
+        ptr, nd, dd = bounded_dijkstra(indptr, indices, length, max_m, np.arange(lo, min(n, lo + _BLOCK)))
+        ptrs.append(ptr[1:] + offset)
+        offset += int(ptr[-1])
+        nodes.append(nd)
+        dists.append(dd)
+    return (np.concatenate(ptrs), np.concatenate(nodes) if nodes else np.zeros(0, np.int32),
+            np.concatenate(dists) if dists else np.zeros(0))
+
+
+#: sources sampled by :func:`estimate_entries`
+_SAMPLE = 256
+
+
+def estimate_entries(net: Network, max_walk_m: float) -> int:
+    """About how many (node, distance) entries the meeting-point sets of ``net`` hold at ``max_walk_m``.
+
+    The mean set size of :data:`_SAMPLE` evenly spaced sources times the number of nodes: a few
+    milliseconds, so a run can be refused before the sets are computed (:mod:`starsplus.sim.limits`).
+    """
+    n = net.n_nodes
+    if max_walk_m <= 0 or n == 0:
+        return n
+    indptr, indices, length = walking_graph(net)
+    sample = np.unique(np.linspace(0, n - 1, min(n, _SAMPLE)).astype(np.int64))
+    ptr = bounded_dijkstra(indptr, indices, length, float(max_walk_m), sample)[0]
+    return int(np.ceil(ptr[-1] / sample.size * n))
 
 
 def _key(net: Network, max_walk_m: float) -> str:

@@ -28,7 +28,7 @@ from starsplus.inputs.synthetic import gravity_demand, manhattan_grid
 from starsplus.model.layouts import P_VMAX, STAT_NAMES, named
 from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
-from starsplus.oracle.walking import meeting_points
+from starsplus.oracle.walking import estimate_entries, meeting_points
 from starsplus.sim.limits import check_run_fits
 from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
 from starsplus.types import Network, Requests
@@ -203,7 +203,8 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     if len(req) == 0:
         raise StarsError("no requests to simulate", source="demand")
     check_fleet_fits(cfg, net)  # before the oracle is built
-    check_run_fits(cfg, net.n_nodes, len(req))  # and before anything large is allocated
+    mp_entries = estimate_entries(net, cfg.constraints.max_walk_m) if cfg.constraints.max_walk_m > 0 else 0
+    check_run_fits(cfg, net.n_nodes, len(req), mp_entries)  # and before anything large is allocated
     nc = cfg.network
     oracle = oracle_of(cfg, base, net)
     t_oracle = time.perf_counter()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import pandas as pd
 from starsplus import __version__
 from starsplus.analysis.report import maps, plots
 from starsplus.diskcache import write_atomic
+from starsplus.rundir.atomic import partial_dir, replace_dir
 from starsplus.rundir.metrics import metrics_by_region, region_of
 from starsplus.rundir.read import RunDir, load_runs
 
@@ -70,12 +72,11 @@ def _fmt(value, digits: int) -> str:
 
 def _figure(fig, folder: Path, name: str) -> str:
     """Save ``fig`` as ``folder/name.png`` and return an ``<img>`` with it embedded."""
-    folder.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
     plt.close(fig)
     data = buf.getvalue()
-    write_atomic(folder / f"{name}.png", lambda tmp: tmp.write_bytes(data))
+    (folder / f"{name}.png").write_bytes(data)  # into the hidden folder that :func:`_publish` puts in place
     return f'<img alt="{name}" src="data:image/png;base64,{base64.b64encode(data).decode()}">'
 
 
@@ -224,6 +225,25 @@ def _page(title: str, intro: str, runs: list[RunDir], folder: Path, after: str =
     return "\n".join(parts)
 
 
+def _publish(out: Path, build: Callable[[Path], str]) -> Path:
+    """Write the page ``out`` and its PNG folder ``<stem>_files/``, each whole or not at all.
+
+    ``build(folder)`` draws the charts into a hidden sibling of the folder and returns the page;
+    the folder then replaces the earlier one in one step (:func:`starsplus.rundir.atomic.replace_dir`),
+    and the page (self-contained: the charts are embedded) replaces its own.
+    """
+    out.parent.mkdir(parents=True, exist_ok=True)
+    folder = out.with_name(out.stem + "_files")
+    tmp = partial_dir(folder)
+    try:
+        page = build(tmp)
+        replace_dir(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    write_atomic(out, lambda t: t.write_text(page, encoding="utf-8"))
+    return out
+
+
 def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Path | str | None = None) -> Path:
     """The HTML report of one run: ``<run_dir>/report.html`` by default, PNGs in ``report_files/``.
 
@@ -232,10 +252,9 @@ def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Pa
     """
     run = RunDir(Path(run_dir))
     out = Path(out) if out else run.path / "report.html"
-    folder = out.with_name(out.stem + "_files")
-    page = _page(f"starsplus run: {run.label}", _summary([run]), [run], folder, regions=regions_of([run], regions))
-    write_atomic(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
-    return out
+    shapes = regions_of([run], regions)
+    return _publish(out, lambda folder: _page(f"starsplus run: {run.label}", _summary([run]), [run], folder,
+                                              regions=shapes))
 
 
 def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html",
@@ -244,12 +263,10 @@ def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html
     ``regions`` as in :func:`write_report`."""
     runs = load_runs(list(run_dirs), labels)
     out = Path(out)
-    folder = out.with_name(out.stem + "_files")
     intro = ("<p>" + ", ".join(f"<b>{html.escape(r.label)}</b>" for r in runs) + ". Differences are from the "
              f"first run, <b>{html.escape(runs[0].label)}</b>: <span class='better'>green</span> is better, "
              "<span class='worse'>red</span> worse; the best value of each row is in bold.</p>")
     after = "<h2>Settings that differ</h2>" + _differences(runs) + "<h2>Runs</h2>" + _summary(runs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    page = _page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after, regions_of(runs, regions))
-    write_atomic(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
-    return out
+    shapes = regions_of(runs, regions)
+    return _publish(out, lambda folder: _page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after,
+                                              shapes))
