@@ -67,6 +67,33 @@ def test_an_experiment_killed_with_sigkill_resumes_to_the_same_table(tmp_path):
     assert leftovers == [], leftovers  # the killed cell's partial folder was swept when it ran again
 
 
+def test_ctrl_c_stops_a_parallel_experiment_at_once_and_it_resumes(tmp_path):
+    """Ctrl-C to the experiment alone (as ``kill -INT``; a terminal's reaches the workers too):
+    the queued cells are cancelled and the running ones ended, not waited for."""
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "grid.toml").write_text(GRID.replace("[8, 12, 16]", "[8, 12, 16, 20, 24, 28]"))
+    proc = _start("experiment", "grid.toml", "--out", "x", "--jobs", "2", cwd=tmp_path)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.strip().startswith("done:"):
+            break
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    waited = time.monotonic() - t0
+    out = proc.stdout.read()
+    assert proc.returncode == 130 and out.strip().splitlines()[-1] == "interrupted", out[-3000:]
+    assert waited < 3, f"{waited:.1f} s from Ctrl-C to exit"
+    time.sleep(0.5)
+    left = subprocess.run(["ps", "-o", "pid=,stat=,args=", "--sid", str(proc.pid)], capture_output=True, text=True).stdout
+    assert not [x for x in left.splitlines() if x.split()[1][0] != "Z"], left  # no worker left running
+    done = _done(tmp_path / "x" / "cells")
+    assert done < 6, "every cell was run: nothing was stopped"
+    resumed = _finish(_start("experiment", "grid.toml", "--out", "x", "--jobs", "2", cwd=tmp_path))
+    assert f"6 cells, {done} already done" in resumed
+    assert (tmp_path / "x" / "k.md").read_text().count("\n| ") == 7  # header + 6 cells
+
+
 def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tmp_path):
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     _finish(_start("run", "tiny.toml", "--out", "run", "--no-progress", cwd=tmp_path))

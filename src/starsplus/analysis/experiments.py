@@ -32,6 +32,7 @@ import itertools
 import json
 import os
 import shutil
+import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -155,6 +156,17 @@ def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
     return keep
 
 
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued cells and end the running ones (``shutdown`` alone would wait for every
+    queued cell). A cell ended mid-way leaves only its hidden partial folder, swept on resume."""
+    for proc in list(getattr(pool, "_processes", None) or {}):  # pids; no public way before Python 3.14
+        try:
+            os.kill(proc, signal.SIGTERM)
+        except (ProcessLookupError, PermissionError):
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
                    say: Callable[[str], None] = print, cluster: str | None = None,
                    only: list[str] | None = None, suite_member: bool = False, run: bool = True) -> Path:
@@ -213,11 +225,16 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
                 fut.result()  # a failed cell stops the experiment with its error
                 finished(futures[fut])
     elif todo:
-        with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        pool = ProcessPoolExecutor(max_workers=max(1, jobs))
+        try:
             futures = {pool.submit(_run_cell, *a): c for a, c in zip(jobs_args, todo)}
             for fut in as_completed(futures):
                 fut.result()
                 finished(futures[fut])
+        except BaseException:  # Ctrl-C or a failed cell: stop now, not after every queued cell
+            _stop(pool)
+            raise
+        pool.shutdown()
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     write_atomic(path, lambda tmp: tmp.write_text(table))
