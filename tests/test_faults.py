@@ -249,7 +249,9 @@ SLOW_CLI = ("import sys, time\nfrom starsplus.oracle.cover import store\nbuild =
             "def slow(*a):\n    time.sleep(0.05)\n    return build(*a)\nstore.build_partition = slow\n" + CLI)
 
 
-def test_an_oracle_build_killed_with_sigkill_resumes_to_the_same_cache(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT"])
+def test_an_oracle_build_killed_or_interrupted_resumes_to_the_same_cache(tmp_path, sig):
+    """SIGKILL to the whole group; SIGINT to the builder alone (its pool ends the worker at once)."""
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     args = ["oracle", "tiny.toml", "--no-progress", "--set", 'network.oracle="cache"', "--set",
             "network.cache_partition_size=6", "--set", "network.cache_jobs=1"]
@@ -268,8 +270,15 @@ def test_an_oracle_build_killed_with_sigkill_resumes_to_the_same_cache(tmp_path)
     deadline = time.monotonic() + 300
     while len(list(killed.glob("cover/*.work/*.npz"))) < 2 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.01)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.communicate(timeout=60)
+    t0 = time.monotonic()
+    if sig == "SIGKILL":
+        os.killpg(proc.pid, signal.SIGKILL)
+    else:
+        proc.send_signal(signal.SIGINT)
+    said, _ = proc.communicate(timeout=60)
+    if sig == "SIGINT":
+        assert proc.returncode == 130 and said.strip().splitlines()[-1] == "interrupted", said[-2000:]
+        assert time.monotonic() - t0 < 3, "Ctrl-C waited for the queued partitions"
     done = len(list(killed.glob("cover/*.work/*.npz")))
     assert done >= 2, "the kill came too late to test anything"
     out = _finish(start(killed))

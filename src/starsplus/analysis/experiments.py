@@ -32,9 +32,8 @@ import itertools
 import json
 import os
 import shutil
-import signal
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
@@ -43,6 +42,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from starsplus._pool import process_pool
 from starsplus.config import load_config, read_toml, scenario_file
 from starsplus.datadir import data_dir, resolve_path
 from starsplus.diskcache import write_atomic
@@ -156,17 +156,6 @@ def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
     return keep
 
 
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel the queued cells and end the running ones (``shutdown`` alone would wait for every
-    queued cell). A cell ended mid-way leaves only its hidden partial folder, swept on resume."""
-    for proc in list(getattr(pool, "_processes", None) or {}):  # pids; no public way before Python 3.14
-        try:
-            os.kill(proc, signal.SIGTERM)
-        except (ProcessLookupError, PermissionError):
-            pass
-    pool.shutdown(wait=False, cancel_futures=True)
-
-
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
                    say: Callable[[str], None] = print, cluster: str | None = None,
                    only: list[str] | None = None, suite_member: bool = False, run: bool = True) -> Path:
@@ -225,16 +214,11 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
                 fut.result()  # a failed cell stops the experiment with its error
                 finished(futures[fut])
     elif todo:
-        pool = ProcessPoolExecutor(max_workers=max(1, jobs))
-        try:
+        with process_pool(jobs) as pool:  # Ctrl-C or a failed cell: stops now, not after every queued cell
             futures = {pool.submit(_run_cell, *a): c for a, c in zip(jobs_args, todo)}
             for fut in as_completed(futures):
                 fut.result()
                 finished(futures[fut])
-        except BaseException:  # Ctrl-C or a failed cell: stop now, not after every queued cell
-            _stop(pool)
-            raise
-        pool.shutdown()
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     write_atomic(path, lambda tmp: tmp.write_text(table))

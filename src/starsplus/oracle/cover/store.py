@@ -20,7 +20,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from starsplus._pool import process_pool
 from starsplus.diskcache import DAMAGED, Entry, write_atomic
 from starsplus.oracle.cover.build import build_partition, search_graph
 from starsplus.oracle.cover.cache import (
@@ -210,7 +211,7 @@ def _build(net: Network, where: Entry, partition_size: int, min_len: int, jobs: 
 
         build_partitions_on_cluster(cluster, args, dests, todo, paths, min_len, key or where.key, one_done)
     elif todo:
-        with ProcessPoolExecutor(max_workers=max(1, jobs), initializer=_init, initargs=args) as pool:
+        with process_pool(jobs, initializer=_init, initargs=args) as pool:  # Ctrl-C: stops at once
             futures = [pool.submit(_build_one, dests[i], min_len, paths[i]) for i in todo]
             for fut in as_completed(futures):
                 fut.result()
