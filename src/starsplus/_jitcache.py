@@ -256,5 +256,6 @@ def compile_notice(say: Callable[[str], None], every_s: float = 4.0) -> Iterator
             n_helper = _HELPER["n"] - helper0["n"]
             total = state["n"] + n_helper
             kernels = "kernel" if total == 1 else "kernels"
-            helper = f", {n_helper} of them in a second process" if n_helper else ""
+            helper_s = _HELPER["spent"] - helper0["spent"]
+            helper = f", {n_helper} of them in a second process ({helper_s:.1f} s)" if n_helper else ""
             say(f"compiled {total} {kernels} in {state['spent']:.1f} s{helper} (cached for later runs)")

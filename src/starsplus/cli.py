@@ -9,9 +9,11 @@ exits with status 2; a failed audit exits with status 1.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Annotated
@@ -241,6 +243,31 @@ def _one_line_notes() -> None:
 
 def main() -> None:
     """Entry point: run the app, turning user errors into one line and exit status 2."""
+    try:
+        _main()
+    except SystemExit as exc:
+        _leave(exc.code)
+    _leave(0)
+
+
+def _leave(code: int | str | None) -> None:
+    """Exit with ``code`` without tearing the interpreter down (about 1 s after a run: numba's
+    compiled modules, pandas, scipy), once the exit handlers have run and the output is flushed.
+    Every file is closed by then (all writes use ``with``); with a non-daemon thread still
+    running, the normal exit waits for it instead."""
+    if isinstance(code, str):
+        print(code, file=sys.stderr)
+        code = 1
+    status = 0 if code is None else int(code)
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        sys.exit(status)
+    atexit._run_exitfuncs()  # what a normal exit runs first: numba's temporary folders, logging
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
+def _main() -> None:
     _one_line_notes()
     try:
         app()
