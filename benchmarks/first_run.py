@@ -47,13 +47,12 @@ class Profile(event.Listener):
             stack[-1][2] = now
 
 event.register("numba:compile", Profile())
+import atexit
 from starsplus.cli import main
+# main() leaves with os._exit after the exit handlers: the profile is one of them
+atexit.register(lambda: print("PROFILE " + json.dumps({"n": n[0], "self_s": self_s}), file=sys.stderr))
 sys.argv = ["starsplus", "run", "--no-progress", *sys.argv[1:]]
-try:
-    main()
-except SystemExit:
-    pass
-print("PROFILE " + json.dumps({"n": n[0], "self_s": self_s}), file=sys.stderr)
+main()
 """
 
 

@@ -26,11 +26,13 @@ import time
 import warnings
 from typing import TYPE_CHECKING
 
+from numba import typeof, types
 from numba.core import event
 from numba.core.compiler_lock import global_compiler_lock
 
 from starsplus._jitcache import helper_compiled
 from starsplus.dispatch.candidates import build_grid
+from starsplus.dispatch.greedy import apply_insertion
 from starsplus.model.fleet import (
     advance_all,
     finish,
@@ -163,6 +165,9 @@ def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, 
         event.register("numba:compile", counter)
         t0 = time.perf_counter()
         f, rq = sim.fleet, sim.rq
+        if not _cached(apply_insertion):  # the parent's dispatcher reaches it last: compile it first, not run it
+            i64 = types.int64
+            apply_insertion.compile((typeof(f), typeof(rq), i64, i64, i64, i64, types.float64))
         advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
         # a few requests of the first interval count as unserved, so the rebalancer has targets
         rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))
