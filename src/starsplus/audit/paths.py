@@ -19,7 +19,7 @@ from scipy.sparse.csgraph import dijkstra
 from starsplus.audit.read import _floats, _ints
 from starsplus.errors import StarsError
 
-_BUDGET = 8_000_000  #: Dijkstra rows x nodes held at once (~100 MB with predecessors)
+_BUDGET = 2_000_000  #: Dijkstra rows x nodes per call (~25 MB with predecessors; calls short enough for Ctrl-C)
 
 
 @dataclass

@@ -35,7 +35,7 @@ from starsplus.errors import StarsError
 from starsplus.rundir.read import RunDir
 
 SCALE = 100_000  #: coordinate quantum: 1e-5 degree
-_CHUNK_CELLS = 4_000_000  #: Dijkstra rows per chunk x nodes: about 48 MB of distances + predecessors
+_CHUNK_CELLS = 2_000_000  #: Dijkstra rows per chunk x nodes: about 24 MB of distances + predecessors, short calls
 _DATA_TOKEN = "/*__STARSPLUS_DATA__*/"
 _TITLE_TOKEN = "__STARSPLUS_TITLE__"
 _CLOCK = re.compile(r"^\s*(\d{1,2}):(\d{2})(?::(\d{2}(?:\.\d*)?))?\s*$")
@@ -143,7 +143,7 @@ class _Graph:
 
         Returns ``(leg, node, frac)`` sorted by leg then driving order, where ``frac`` is the share
         of the leg's travel time driven on reaching the node. Dijkstra runs once per unique start
-        node, in chunks (distances and predecessors of a chunk take about 48 MB).
+        node, in chunks (distances and predecessors of a chunk take about 24 MB).
         """
         starts, row_of_leg = np.unique(src, return_inverse=True)
         chunk = max(1, _CHUNK_CELLS // max(self.n, 1))
