@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 import time
@@ -108,6 +109,13 @@ def _run(tmp: Path, name: str, **env: str) -> tuple[str, dict]:
 def test_a_cold_first_run_compiles_in_two_processes_and_gives_the_same_results(tmp_path):
     cold, m_cold = _run(tmp_path, "cold")
     assert "of them in a second process" in cold
+    # the child compiled insert_pairs by the signature pair_insertion_types builds; had it not
+    # been the dispatcher's, the parent would have compiled a second one
+    (index,) = (tmp_path / "cache").rglob("insertion.insert_pairs-*.nbi")
+    with open(index, "rb") as fh:
+        pickle.load(fh)  # numba's version
+        _stamp, overloads = pickle.loads(fh.read())
+    assert len(overloads) == 1, list(overloads)
     warm, m_warm = _run(tmp_path, "warm")
     assert "compil" not in warm  # everything loaded from the cache, no child
     assert m_cold == m_warm

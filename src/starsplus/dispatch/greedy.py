@@ -89,6 +89,19 @@ def _pair_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, 
     return cost, i, j, o, d, 0.0, 0.0
 
 
+def pair_insertion_types(f, rq, time_to, cand: np.ndarray) -> tuple:
+    """The numba types of :func:`_pair_insertion`'s call of ``insert_pairs`` in :func:`greedy_window`,
+    so that a second process can compile it ahead, by signature (:mod:`starsplus.sim.ahead`). Kept
+    in step with the call by a test (the cache holds one ``insert_pairs`` after a first run)."""
+    from numba import typeof, types
+
+    f64, i64, m2 = types.float64, types.int64, types.Array(types.float64, 2, "C")
+    return (typeof(f.cap), typeof(f.loc), typeof(f.onboard), typeof(f.arrived), typeof(f.s_node), typeof(f.s_kind),
+            typeof(f.s_req), typeof(f.s_pass), typeof(f.s_earliest), typeof(f.s_latest), typeof(cand).dtype,
+            typeof(time_to), i64, f64, f64, f64, m2, i64, f64, typeof(rq.pas).dtype, f64, f64, f64,
+            typeof(rq.board_time), typeof(rq.direct), m2, i64)
+
+
 @njit(cache=True)
 def reject(rq, r, reason):
     """Mark request ``r`` rejected with ``reason`` (one of the ``R_*`` codes)."""

@@ -10,6 +10,13 @@ shared cache (numba writes its cache files by atomic rename); the parent compile
 meanwhile, waits for the child before its first fleet update, and then loads the rest from the
 cache. On two cores this takes their compile time off the first run.
 
+The child first compiles, by signature (``Dispatcher.compile``, nothing is run), the two dispatcher
+kernels the parent reaches last: STaRS+'s ``insert_pairs`` (reached after about 7 s of compiling,
+the child needs about 6 s, so the child is forked before the initial vehicle grid is built, and
+:func:`starsplus.dispatch.greedy.pair_insertion_types` gives the types of the dispatcher's call)
+and ``apply_insertion``. When the parent gets there first it compiles the kernel itself: the same
+result, only slower.
+
 The child writes nothing but cache files and ends with :func:`os._exit`; its output goes to
 ``/dev/null`` and any error in it is ignored (the parent then compiles those kernels itself, as it
 would without the child). So results are the same whether or not the child ran. There is no child
@@ -32,7 +39,8 @@ from numba.core.compiler_lock import global_compiler_lock
 
 from starsplus._jitcache import helper_compiled
 from starsplus.dispatch.candidates import build_grid
-from starsplus.dispatch.greedy import apply_insertion
+from starsplus.dispatch.greedy import apply_insertion, pair_insertion_types
+from starsplus.dispatch.insertion import insert_pairs
 from starsplus.model.fleet import (
     advance_all,
     finish,
@@ -111,7 +119,8 @@ def _kill(pid: int) -> None:
         pass
 
 
-def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float) -> CompileAhead:
+def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float,
+                  greedy: bool = False) -> CompileAhead:
     """Fork a child that compiles the fleet, rebalancer, grid and vehicle-table kernels (module docstring).
 
     Parameters
@@ -124,6 +133,9 @@ def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: 
         The network (its edges, for the vehicle table's distances).
     t_first : float
         End of the first interval (seconds): the time the child brings its copy up to.
+    greedy : bool
+        The run dispatches with STaRS+ greedy: the child first compiles the insertion kernel that
+        the parent's dispatcher reaches after about 7 s of compiling (by its signature, not a call).
 
     Returns
     -------
@@ -131,7 +143,7 @@ def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: 
         Use it as a context manager around the run and call ``wait()`` before the first fleet update.
     """
     if (_IN_CHILD or not hasattr(os, "fork") or os.environ.get("STARSPLUS_COMPILE_AHEAD", "1") == "0"
-            or (_cached(advance_all) and _cached(leg_lengths))):
+            or (_cached(advance_all) and _cached(leg_lengths) and (not greedy or _cached(insert_pairs)))):
         return CompileAhead()
     read_fd, write_fd = os.pipe()
     try:
@@ -146,12 +158,13 @@ def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: 
         return CompileAhead()
     if pid == 0:
         os.close(read_fd)
-        _child(sim, rebalancer, net, t_first, write_fd)  # never returns
+        _child(sim, rebalancer, net, t_first, greedy, write_fd)  # never returns
     os.close(write_fd)
     return CompileAhead(pid, read_fd)
 
 
-def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, report_fd: int) -> None:
+def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, greedy: bool,
+           report_fd: int) -> None:
     global _IN_CHILD
     _IN_CHILD = True
     try:
@@ -165,9 +178,15 @@ def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, 
         event.register("numba:compile", counter)
         t0 = time.perf_counter()
         f, rq = sim.fleet, sim.rq
-        if not _cached(apply_insertion):  # the parent's dispatcher reaches it last: compile it first, not run it
+        # first what the parent's dispatcher reaches late (by signature: compiled, not run), in the
+        # order it reaches them; then the rest, on the copy of the state
+        if greedy and not _cached(insert_pairs):
+            insert_pairs.compile(pair_insertion_types(f, rq, sim.time_to, sim.cand))
+        if not _cached(apply_insertion):
             i64 = types.int64
             apply_insertion.compile((typeof(f), typeof(rq), i64, i64, i64, i64, types.float64))
+        start, items = build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
+        sim.grid = sim.grid._replace(start=start, items=items)  # the parent builds its own after the fork
         advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
         # a few requests of the first interval count as unserved, so the rebalancer has targets
         rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))

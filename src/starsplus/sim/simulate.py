@@ -145,7 +145,9 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     dt = cfg.rebalance.interval_s
     # cells of about a third of the pruning radius keep the scanned area close to the circle
     geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
-    sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, _grid(node_x, node_y, initial, geom),
+    # the grid of the initial positions is built once the process compiling ahead is forked (below)
+    empty = Grid(np.zeros(int(geom[3]) * int(geom[4]) + 1, np.int64), np.zeros(0, np.int32), geom)
+    sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, empty,
                      params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial, mp)
     dispatcher = make_dispatcher(cfg)
     rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed)
@@ -161,7 +163,9 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     log_per_vehicle = cfg.dispatch.max_stops + 4
     t_setup = time.perf_counter()
     t_dispatch = t_advance = t_rebalance = 0.0
-    with compile_ahead(sim, rebalancer, net, dt) as ahead:  # a first run: a second process compiles too
+    greedy = cfg.dispatch.strategy == "stars+"
+    with compile_ahead(sim, rebalancer, net, dt, greedy) as ahead:  # a first run: a second process compiles too
+        sim.grid = _grid(node_x, node_y, initial, geom)
         for k in range(n_ticks):
             t_lo, t_hi = k * dt, (k + 1) * dt
             lo, hi = int(bounds[k]), int(bounds[k + 1])
