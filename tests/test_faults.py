@@ -151,7 +151,7 @@ def test_ctrl_c_in_the_middle_of_a_matrix_build_exits_at_once(tmp_path, shared_d
 
 
 SOLVE = """
-import sys, time
+import sys, threading, time
 import highspy, numpy as np
 from starsplus import cli
 from starsplus.dispatch import highs
@@ -167,8 +167,8 @@ try:
     highs.run(h)
 except KeyboardInterrupt:
     print("interrupted", flush=True)
-    cli._exit_now_if_solving()
-    sys.exit(3)  # the solve had ended
+    running = any(t.name == highs.SOLVE_THREAD for t in threading.enumerate())
+    cli._leave(130 if running else 3)  # 3: the solve had ended
 sys.exit(4)
 """
 
@@ -186,7 +186,7 @@ def test_ctrl_c_in_the_middle_of_a_highs_solve_exits_at_once(tmp_path):
     proc.wait(timeout=60)
     waited = time.monotonic() - t0
     out = proc.stdout.read()
-    assert proc.returncode == 130, out  # os._exit while the solve was still running
+    assert proc.returncode == 130, out  # the solve was still running, and the CLI's exit did not wait for it
     assert out.strip() == "interrupted", out
     assert waited < 3, f"{waited:.1f} s from Ctrl-C to exit (the solve's limit is 60 s)"
 

@@ -253,8 +253,9 @@ def main() -> None:
 def _leave(code: int | str | None) -> None:
     """Exit with ``code`` without tearing the interpreter down (about 1 s after a run: numba's
     compiled modules, pandas, scipy), once the exit handlers have run and the output is flushed.
-    Every file is closed by then (all writes use ``with``); with a non-daemon thread still
-    running, the normal exit waits for it instead."""
+    Every file is closed by then (all writes use ``with``). This also leaves at once after Ctrl-C
+    during a HiGHS solve (its daemon thread would run on, and finalising the interpreter beside it
+    is unsafe); with a non-daemon thread still running, the normal exit waits for it instead."""
     if isinstance(code, str):
         print(code, file=sys.stderr)
         code = 1
@@ -281,23 +282,11 @@ def _main() -> None:
         sys.exit(2)
     except KeyboardInterrupt:
         console.print("interrupted")
-        _exit_now_if_solving()
         sys.exit(130)
     except SystemExit as exc:
         if exc.code == 130:  # typer turns Ctrl-C into a silent exit 130: say why
             console.print("interrupted")
-            _exit_now_if_solving()
         raise
-
-
-def _exit_now_if_solving() -> None:
-    """After Ctrl-C during a HiGHS solve: leave at once (the solve would keep the exit waiting, and
-    finalising the interpreter beside it is unsafe). Every ``finally`` has run by now."""
-    highs = sys.modules.get("starsplus.dispatch.highs")  # not imported: nothing was solving
-    if highs is not None and highs.solving():
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(130)
 
 
 if __name__ == "__main__":

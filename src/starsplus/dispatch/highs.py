@@ -14,16 +14,16 @@ import threading
 import highspy
 import numpy as np
 
-#: solves running in a thread of their own (their count; see :func:`solving`)
-_RUNNING = [0]
-_LOCK = threading.Lock()
+#: name of the thread a solve runs in (see :func:`_run`)
+SOLVE_THREAD = "starsplus-highs"
 
 
 def _run(h: highspy.Highs) -> highspy.HighsStatus:
     """``h.run()``, answering Ctrl-C at once: in the main thread the solve runs in a daemon thread
     (highspy releases the GIL while it solves) and the main thread waits in short joins, so a
     KeyboardInterrupt is raised within 0.05 s instead of when the solve ends. The abandoned solve
-    finishes on its own; the CLI exits without waiting for it (:func:`solving`)."""
+    finishes on its own; the CLI leaves with ``os._exit`` without waiting for it (a daemon thread:
+    :func:`starsplus.cli.main`)."""
     if threading.current_thread() is not threading.main_thread():
         return h.run()  # signals reach the main thread only
     out: list = []
@@ -33,27 +33,14 @@ def _run(h: highspy.Highs) -> highspy.HighsStatus:
             out.append(h.run())
         except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread
             out.append(exc)
-        finally:
-            with _LOCK:
-                _RUNNING[0] -= 1
 
-    with _LOCK:
-        _RUNNING[0] += 1
-    t = threading.Thread(target=solve, name="starsplus-highs", daemon=True)
+    t = threading.Thread(target=solve, name=SOLVE_THREAD, daemon=True)
     t.start()
     while t.is_alive():
         t.join(0.05)
     if isinstance(out[0], BaseException):
         raise out[0]
     return out[0]
-
-
-def solving() -> bool:
-    """Whether a solve abandoned by Ctrl-C is still running (the process should then leave with
-    ``os._exit``: finalising the interpreter under a running C++ solver can crash). A count of its
-    own: Python 3.11's ``Thread.is_alive`` says False for a thread whose join Ctrl-C interrupted."""
-    with _LOCK:
-        return _RUNNING[0] > 0
 
 
 def run(h: highspy.Highs) -> None:
