@@ -64,7 +64,7 @@ def test_leaving_the_block_kills_a_child_never_waited_for():
 
 def test_wait_reads_the_childs_report_into_the_notice():
     read_fd, write_fd = os.pipe()
-    pid = _fork(lambda: os.write(write_fd, b"5 1.250"))
+    pid = _fork(lambda: os.write(write_fd, b"stage rebalance\nstage advance\nstage finish\nstage legs\ncompiled 5 1.250\n"))
     os.close(write_fd)
     said: list[str] = []
     with _jitcache.compile_notice(said.append, every_s=0.0):
@@ -83,6 +83,28 @@ def test_wait_reads_the_childs_report_into_the_notice():
     assert said[0].startswith("compiling the simulation kernels")
     assert any(line.startswith("  ... compiling inner") for line in said)  # progress names the kernel
     assert said[-1].startswith("compiled 6 kernels in ") and "5 of them in a second process" in said[-1]
+
+
+def test_wait_for_a_stage_returns_while_the_child_works_on():
+    read_fd, write_fd = os.pipe()
+
+    def body():
+        os.write(write_fd, b"stage rebal")  # a report may come in pieces
+        time.sleep(0.1)
+        os.write(write_fd, b"ance\nstage advance\n")
+        time.sleep(60)
+
+    pid = _fork(body)
+    os.close(write_fd)
+    t0 = time.monotonic()
+    with ahead.CompileAhead(pid, read_fd) as child:
+        child.wait("advance")
+        assert time.monotonic() - t0 < 5 and child.pid == pid  # still at work on the later stages
+        child.wait("advance")  # done already: no wait
+        child.wait("finish", timeout_s=0.2)  # never comes: the child is killed and reaped
+        assert child.pid is None
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
 
 
 def test_no_child_when_turned_off_or_cached(monkeypatch):

@@ -10,11 +10,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from starsplus.config import load_config
 from starsplus.model.fleet import K_DROPOFF, K_ROAM, log_row, new_fleet
 from starsplus.model.layouts import RequestStatus
-from starsplus.sim.rebalance import got_idle, make_rebalancer
+from starsplus.sim.rebalance import got_idle, make_rebalancer, stable_order
 
 N = 5
 TIME_TO = (60.0 * np.abs(np.arange(N)[:, None] - np.arange(N)[None, :])).astype(np.float32)
@@ -102,3 +104,11 @@ def test_all_idle_variants_send_every_idle_vehicle():
     reb, sim, n = situation([0, 4], [None, 60.0 - 3600.0], [1, 3], strategy="stars+-all-idle")
     reb.rebalance(sim, 60.0, 0, n)
     assert destinations(sim.fleet) == [1, 3]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([0.0, 1.5, 2.0, 30.0, -np.inf, np.inf]) | st.floats(-1e6, 1e6), max_size=70))
+def test_stable_order_is_a_stable_argsort(keys):
+    """got_idle's order: ascending times, equal times in id order (what a stable argsort gives)."""
+    a = np.array(keys, dtype=np.float64)
+    assert stable_order(a).tolist() == np.argsort(a, kind="mergesort").tolist()

@@ -116,7 +116,10 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
     crun, c1, c2, max_extra, vmax, walk = (params[P_CRUN], params[P_C1], params[P_C2], params[P_MAX_EXTRA],
                                            params[P_VMAX], params[P_WALK])
     walk_speed = params[P_WALK_SPEED]
-    max_cap = f.cap.max()
+    max_cap = 0
+    for v in range(f.cap.shape[0]):  # a loop, not f.cap.max(): numba's max takes ~1 s to compile on a first run
+        if f.cap[v] > max_cap:
+            max_cap = f.cap[v]
     paper = np.int64(params[P_INSERTION])
     scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1, c2,
                                           paper)

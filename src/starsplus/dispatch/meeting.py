@@ -44,7 +44,10 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
     args)`` with the request-independent entries of ``args`` filled.
     """
     scratch = np.empty((SCRATCH_ROWS, max_stops + 1))
-    max_set = np.int64(np.max(mp_indptr[1:] - mp_indptr[:-1]))
+    max_set = np.int64(0)
+    for o in range(mp_indptr.shape[0] - 1):  # a loop, not np.max of a difference: less to compile on a first run
+        if mp_indptr[o + 1] - mp_indptr[o] > max_set:
+            max_set = np.int64(mp_indptr[o + 1] - mp_indptr[o])
     pairs = np.empty((max_set * max_set if exhaustive else max_set, 7))
     args = np.empty(N_ARGS)
     args[A_WALK_SPEED] = walk_speed

@@ -7,8 +7,11 @@ the candidate grid, the last vehicles' runs, the distances of the vehicle table)
 them. When those kernels are not in the on-disk cache yet, :func:`compile_ahead` forks a child
 that calls each of them once on its copy-on-write copy of the state, which compiles them into the
 shared cache (numba writes its cache files by atomic rename); the parent compiles the dispatcher
-meanwhile, waits for the child before its first fleet update, and then loads the rest from the
-cache. On two cores this takes their compile time off the first run.
+meanwhile and loads the rest from the cache. The child reports each stage (:data:`STAGES`) on a
+pipe as it is done, so the parent waits only for the kernels it is about to call: the rebalancer's
+and the fleet update's after the first interval's dispatch, the last vehicles' runs and the
+vehicle table's at the end, which the child compiles while the parent simulates. On two cores this
+takes their compile time off the first run.
 
 The child first compiles, by signature (``Dispatcher.compile``, nothing is run), the two dispatcher
 kernels the parent reaches last: STaRS+'s ``insert_pairs`` (reached after about 7 s of compiling,
@@ -27,6 +30,7 @@ runs). ``STARSPLUS_COMPILE_AHEAD=0`` turns it off.
 from __future__ import annotations
 
 import os
+import select
 import signal
 import sys
 import time
@@ -56,6 +60,11 @@ if TYPE_CHECKING:
 
 #: How long the parent waits for the child (seconds) before it kills it and compiles by itself.
 WAIT_S = 120.0
+#: What the child compiles, in this order, each reported on the pipe once done: the rebalancer's
+#: kernels, the fleet update (``advance_all``: after the rebalancer, so that the parent's dispatcher,
+#: which compiles ``advance`` early, has most likely put it in the cache by then), the last vehicles'
+#: runs (``finish``) and the vehicle table's distances.
+STAGES = ("rebalance", "advance", "finish", "legs")
 _IN_CHILD = False
 
 
@@ -67,48 +76,75 @@ def _cached(kernel: object) -> bool:
 
 
 class CompileAhead:
-    """The child compiling ahead (``pid`` None when there is none); :meth:`wait` before using its kernels."""
+    """The child compiling ahead (``pid`` None when there is none); :meth:`wait` before using its kernels.
+
+    The child reports each stage it is done with (:data:`STAGES`, in that order) on a pipe, so the
+    parent waits only for the kernels it is about to call and runs on while the child compiles
+    those of the run's end.
+    """
 
     def __init__(self, pid: int | None = None, report_fd: int | None = None) -> None:
         self.pid, self.report_fd = pid, report_fd
+        self._done: set[str] = set()
+        self._buf = b""
 
-    def wait(self, timeout_s: float = WAIT_S) -> None:
-        """Wait for the child to end (killed after ``timeout_s`` seconds); then its kernels are cached."""
-        if self.pid is None:
+    def wait(self, stage: str | None = None, timeout_s: float = WAIT_S) -> None:
+        """Wait until the child is done with ``stage`` (one of :data:`STAGES`; None: until it ends).
+
+        Then that stage's kernels, and the earlier stages', are in the cache. A child still at work
+        after ``timeout_s`` seconds is killed (the parent then compiles what is left by itself).
+        """
+        if self.pid is None or stage in self._done:
             return
-        pid, self.pid = self.pid, None
         deadline = time.monotonic() + timeout_s
         try:
-            while os.waitpid(pid, os.WNOHANG)[0] == 0:
-                if time.monotonic() > deadline:
-                    os.kill(pid, signal.SIGKILL)
-                    os.waitpid(pid, 0)
-                    break
-                time.sleep(0.005)
+            while stage not in self._done:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._read(min(left, 0.05)):
+                    self._end(kill=left <= 0)
+                    return
         except BaseException:  # interrupted: the child must not outlive the run
-            _kill(pid)
+            self._end(kill=True)
             raise
-        self._read_report()
 
-    def _read_report(self) -> None:
-        if self.report_fd is None:
-            return
-        with os.fdopen(self.report_fd, "rb") as f:
-            words = f.read().split()
-        self.report_fd = None
-        if len(words) == 2:
-            helper_compiled(int(words[0]), float(words[1]))
+    def _read(self, timeout_s: float) -> bool:
+        """Read what the child reported within ``timeout_s``; False once it closed the pipe (it ended)."""
+        if self.report_fd is None:  # no reports to read: only whether the child ended
+            if self.pid is not None and os.waitpid(self.pid, os.WNOHANG)[0] != 0:
+                self.pid = None  # reaped
+                return False
+            time.sleep(timeout_s)
+            return True
+        if not select.select([self.report_fd], [], [], timeout_s)[0]:
+            return True
+        data = os.read(self.report_fd, 4096)
+        if not data:
+            return False
+        *lines, self._buf = (self._buf + data).split(b"\n")
+        for line in lines:
+            words = line.decode().split()
+            if words[:1] == ["stage"]:
+                self._done.add(words[1])
+            elif words[:1] == ["compiled"] and len(words) == 3:
+                helper_compiled(int(words[1]), float(words[2]))
+        return True
+
+    def _end(self, kill: bool) -> None:
+        pid, self.pid = self.pid, None
+        if pid is not None:
+            if kill:
+                _kill(pid)
+            else:
+                os.waitpid(pid, 0)
+        if self.report_fd is not None:
+            os.close(self.report_fd)
+            self.report_fd = None
 
     def __enter__(self) -> CompileAhead:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.pid is not None:
-            _kill(self.pid)
-            self.pid = None
-        if self.report_fd is not None:
-            os.close(self.report_fd)
-            self.report_fd = None
+        self._end(kill=True)
 
 
 def _kill(pid: int) -> None:
@@ -140,7 +176,9 @@ def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: 
     Returns
     -------
     CompileAhead
-        Use it as a context manager around the run and call ``wait()`` before the first fleet update.
+        Use it as a context manager around the run; call ``wait("advance")`` before the first fleet
+        update and rebalancing, ``wait("finish")`` before the last vehicles' runs and ``wait()``
+        before leaving the context (which kills a child still at work).
     """
     if (_IN_CHILD or not hasattr(os, "fork") or os.environ.get("STARSPLUS_COMPILE_AHEAD", "1") == "0"
             or (_cached(advance_all) and _cached(leg_lengths) and (not greedy or _cached(insert_pairs)))):
@@ -187,13 +225,16 @@ def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, 
             apply_insertion.compile((typeof(f), typeof(rq), i64, i64, i64, i64, types.float64))
         start, items = build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
         sim.grid = sim.grid._replace(start=start, items=items)  # the parent builds its own after the fork
-        advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
         # a few requests of the first interval count as unserved, so the rebalancer has targets
         rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))
+        os.write(report_fd, b"stage rebalance\n")
+        advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
         build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
+        os.write(report_fd, b"stage advance\n")
         finish(f, rq, sim.time_to, sim.next_hop_to)
+        os.write(report_fd, b"stage finish\n")
         vehicle_legs(f, sim.next_hop_to, net.indptr, net.indices, net.length_m, log_order(f))
-        os.write(report_fd, f"{counter.n} {time.perf_counter() - t0:.3f}".encode())
+        os.write(report_fd, f"stage legs\ncompiled {counter.n} {time.perf_counter() - t0:.3f}\n".encode())
     except BaseException:  # noqa: BLE001,S110 (a failed child changes nothing: the parent compiles)
         pass
     finally:

@@ -89,8 +89,40 @@ def got_idle(f, t_lo, t_hi, after_roam):
             out[k] = v
             when[k] = t
             k += 1
-    order = np.argsort(when[:k], kind="mergesort")  # stable: equal times keep the id order
-    return out[:k][order]
+    return out[:k][stable_order(when[:k])]
+
+
+@njit(cache=True)
+def stable_order(keys):
+    """The permutation that sorts ``keys`` ascending, equal keys in their order (a bottom-up merge sort).
+
+    What ``np.argsort(keys, kind="mergesort")`` gives; numba's generic merge sort took about 2 s to
+    compile on a first run, this one under half a second.
+    """
+    n = keys.shape[0]
+    a = np.empty(n, np.int64)
+    for i in range(n):
+        a[i] = i
+    b = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        lo = 0
+        while lo < n:
+            mid = lo + width if lo + width < n else n
+            hi = mid + width if mid + width < n else n
+            i, j = lo, mid
+            for o in range(lo, hi):
+                if j >= hi or (i < mid and keys[a[i]] <= keys[a[j]]):  # ties: the left run first
+                    b[o] = a[i]
+                    i += 1
+                else:
+                    b[o] = a[j]
+                    j += 1
+            lo += 2 * width
+        for o in range(n):  # not a[:] = b: a slice assignment compiles numba's shape-error message code (~1-3 s)
+            a[o] = b[o]
+        width *= 2
+    return a
 
 
 @njit(cache=True)

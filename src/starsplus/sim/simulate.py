@@ -178,7 +178,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
             dispatcher.dispatch_window(sim, lo, hi, t_lo)
             b = time.perf_counter()
             if k == 0:
-                ahead.wait()  # its kernels are in the cache now
+                ahead.wait("advance")  # the fleet update's and the rebalancer's kernels are in the cache now
             advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
             c_ = time.perf_counter()
             rebalancer.rebalance(sim, t_hi, lo, hi)
@@ -189,9 +189,11 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
             t_rebalance += d - c_
             if progress is not None:
                 progress(hi, n_req, t_hi)
-    dispatcher.close(sim)  # dispatchers that hold requests back (batch carry-over) settle them
-    sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
-    finish(sim.fleet, rq, time_to, next_hop_to)
+        dispatcher.close(sim)  # dispatchers that hold requests back (batch carry-over) settle them
+        sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
+        ahead.wait("finish")
+        finish(sim.fleet, rq, time_to, next_hop_to)
+        ahead.wait()  # the vehicle table's kernels too, compiled while this process simulated
     if sim.fleet.counters[C_LOG_OVERFLOW]:
         raise StarsError(f"internal error: the stop log overflowed by {int(sim.fleet.counters[C_LOG_OVERFLOW])} rows")
     if sim.fleet.counters[C_INVALID_TRANSITIONS]:
