@@ -19,7 +19,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "starsplus"
 RANKS = {
     "errors": 0,
     # the foundation: plain data and settings every stage uses
-    "geo": 1, "types": 1, "config": 1, "datadir": 1, "diskcache": 1, "_jitcache": 1, "_pool": 1, "_version": 1,
+    "geo": 1, "types": 1, "config": 1, "datadir": 1, "diskcache": 1, "_jitcache": 1, "_pool": 1, "_sort": 1, "_version": 1,
     # the stages of one run, in the order data flows through them
     "inputs": 2, "oracle": 3, "model": 4, "dispatch": 5, "sim": 6, "rundir": 7, "analysis": 8,
     # the thin layers on top

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from starsplus.config import load_config
 from starsplus.model.fleet import K_DROPOFF, K_ROAM, log_row, new_fleet
 from starsplus.model.layouts import RequestStatus
-from starsplus.sim.rebalance import got_idle, make_rebalancer, stable_order
+from starsplus._sort import lex_order
+from starsplus.sim.rebalance import got_idle, make_rebalancer
 
 N = 5
 TIME_TO = (60.0 * np.abs(np.arange(N)[:, None] - np.arange(N)[None, :])).astype(np.float32)
@@ -106,9 +107,15 @@ def test_all_idle_variants_send_every_idle_vehicle():
     assert destinations(sim.fleet) == [1, 3]
 
 
+KEYS = st.sampled_from([0.0, 1.5, 2.0, 30.0, -np.inf, np.inf]) | st.floats(-1e6, 1e6)
+
+
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.sampled_from([0.0, 1.5, 2.0, 30.0, -np.inf, np.inf]) | st.floats(-1e6, 1e6), max_size=70))
-def test_stable_order_is_a_stable_argsort(keys):
-    """got_idle's order: ascending times, equal times in id order (what a stable argsort gives)."""
-    a = np.array(keys, dtype=np.float64)
-    assert stable_order(a).tolist() == np.argsort(a, kind="mergesort").tolist()
+@given(st.lists(st.tuples(KEYS, st.integers(-3, 3)), max_size=70))
+def test_lex_order_sorts_by_both_keys_and_is_stable(rows):
+    """got_idle's order (times, then ids) and the meeting-point rows' (distance, then node id)."""
+    primary = np.array([r[0] for r in rows], dtype=np.float64)
+    secondary = np.array([r[1] for r in rows], dtype=np.int32)
+    assert lex_order(primary, secondary).tolist() == np.lexsort((secondary, primary)).tolist()
+    ids = np.arange(len(rows), dtype=np.int32)  # ascending: the stable sort by the first key alone
+    assert lex_order(primary, ids).tolist() == np.argsort(primary, kind="mergesort").tolist()

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from starsplus._jitcache import njit
+from starsplus._sort import lex_order
 from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.types import Network
 
@@ -132,8 +133,9 @@ def bounded_dijkstra(indptr, indices, length, max_m, sources):
                 cap *= 2
                 grown_n = np.empty(cap, dtype=np.int32)
                 grown_d = np.empty(cap)
-                grown_n[:total] = out_nodes[:total]
-                grown_d[:total] = out_dist[:total]
+                for q in range(total):  # loops, not slice assignments: less to compile (starsplus._sort)
+                    grown_n[q] = out_nodes[q]
+                    grown_d[q] = out_dist[q]
                 out_nodes, out_dist = grown_n, grown_d
             out_nodes[total] = u
             out_dist[total] = d
@@ -150,10 +152,10 @@ def bounded_dijkstra(indptr, indices, length, max_m, sources):
         # the source first (popped first at 0 m), then by (distance, node id): a deterministic order
         seg_d = out_dist[start + 1:total].copy()
         seg_n = out_nodes[start + 1:total].copy()
-        by_node = np.argsort(seg_n, kind="mergesort")
-        order = by_node[np.argsort(seg_d[by_node], kind="mergesort")]
-        out_dist[start + 1:total] = seg_d[order]
-        out_nodes[start + 1:total] = seg_n[order]
+        order = lex_order(seg_d, seg_n)
+        for q in range(order.shape[0]):
+            out_dist[start + 1 + q] = seg_d[order[q]]
+            out_nodes[start + 1 + q] = seg_n[order[q]]
         out_ptr[k_src + 1] = total
         for k in range(nt):
             dist[touched[k]] = np.inf

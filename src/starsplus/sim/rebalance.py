@@ -48,6 +48,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from starsplus._jitcache import njit
+from starsplus._sort import lex_order
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.protocol import SimState
 from starsplus.model.fleet import K_DROPOFF, K_IDLE, K_ROAM, assign_roam
@@ -89,40 +90,11 @@ def got_idle(f, t_lo, t_hi, after_roam):
             out[k] = v
             when[k] = t
             k += 1
-    return out[:k][stable_order(when[:k])]
-
-
-@njit(cache=True)
-def stable_order(keys):
-    """The permutation that sorts ``keys`` ascending, equal keys in their order (a bottom-up merge sort).
-
-    What ``np.argsort(keys, kind="mergesort")`` gives; numba's generic merge sort took about 2 s to
-    compile on a first run, this one under half a second.
-    """
-    n = keys.shape[0]
-    a = np.empty(n, np.int64)
-    for i in range(n):
-        a[i] = i
-    b = np.empty(n, np.int64)
-    width = 1
-    while width < n:
-        lo = 0
-        while lo < n:
-            mid = lo + width if lo + width < n else n
-            hi = mid + width if mid + width < n else n
-            i, j = lo, mid
-            for o in range(lo, hi):
-                if j >= hi or (i < mid and keys[a[i]] <= keys[a[j]]):  # ties: the left run first
-                    b[o] = a[i]
-                    i += 1
-                else:
-                    b[o] = a[j]
-                    j += 1
-            lo += 2 * width
-        for o in range(n):  # not a[:] = b: a slice assignment compiles numba's shape-error message code (~1-3 s)
-            a[o] = b[o]
-        width *= 2
-    return a
+    order = lex_order(when[:k].copy(), out[:k].copy())  # ids ascending: equal times keep the id order
+    ids = np.empty(k, dtype=np.int32)
+    for q in range(k):
+        ids[q] = out[order[q]]
+    return ids
 
 
 @njit(cache=True)
