@@ -13,10 +13,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from starsplus._sort import lex_order
 from starsplus.config import load_config
 from starsplus.model.fleet import K_DROPOFF, K_ROAM, log_row, new_fleet
 from starsplus.model.layouts import RequestStatus
-from starsplus._sort import lex_order
 from starsplus.sim.rebalance import got_idle, make_rebalancer
 
 N = 5
