@@ -24,7 +24,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
@@ -154,6 +153,9 @@ def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool) ->
         big = float(cost.max()) * 2 + 1e6  # above any feasible total: more matches always win
         mat = np.full((ur.size, uv.size), big)
         mat[r_idx, v_idx] = cost
+        # here: scipy.optimize adds 0.2 s to every run's start
+        from scipy.optimize import linear_sum_assignment
+
         rows, cols = linear_sum_assignment(mat)
         picked = pair_of[rows, cols]
         return np.sort(picked[(picked >= 0) & (mat[rows, cols] < big)])

@@ -28,7 +28,6 @@ reports it in ``run.json`` (``demand.cleaning.same_od_within_300s_pct``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from starsplus.errors import StarsError
 from starsplus.types import Network, Requests, day_span_s
@@ -43,6 +42,9 @@ def _neighbour_draw(net: Network, nodes: np.ndarray, radius_m: float, rng: np.ra
     A node with no other node that close keeps itself.
     """
     x, y = net.projected()
+    # here, not at the top: scipy.spatial adds 0.3 s to every run's start
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(np.column_stack([x, y]))
     uniq, inverse = np.unique(nodes, return_inverse=True)
     near = tree.query_ball_point(np.column_stack([x[uniq], y[uniq]]), r=radius_m)

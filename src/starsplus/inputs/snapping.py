@@ -7,7 +7,6 @@ Points go to the nearest node by Euclidean distance in the network's local proje
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from starsplus.errors import StarsError
 from starsplus.geo import project_local
@@ -33,6 +32,9 @@ def snap_points(net: Network, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndar
     if net.n_nodes == 0:
         raise StarsError("the network has no nodes to snap requests onto", source=net.name)
     x, y = net.projected()
+    # here, not at the top: scipy.spatial adds 0.3 s to every run's start
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(np.column_stack((x, y)))
     lat0, lon0 = net.center
     px, py = project_local(lat, lon, lat0, lon0)
