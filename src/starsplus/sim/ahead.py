@@ -94,6 +94,8 @@ class CompileAhead:
         Then that stage's kernels, and the earlier stages', are in the cache. A child still at work
         after ``timeout_s`` seconds is killed (the parent then compiles what is left by itself).
         """
+        if stage is not None and stage not in STAGES:  # a misspelt stage would wait for the whole child
+            raise ValueError(f"unknown compile-ahead stage {stage!r}; expected one of {STAGES}")
         if self.pid is None or stage in self._done:
             return
         deadline = time.monotonic() + timeout_s
