@@ -622,6 +622,26 @@ def test_budget_one_is_cut():
     assert not tr_full and full < INF
 
 
+@settings(max_examples=400, **SETTINGS)
+@given(sh=shapes(max_exist=4, max_k=3, max_m=8), seed=st.integers(0, 2**32 - 1),
+       max_walk=st.sampled_from([0.0, 100.0, 170.0]), tight=st.booleans(), budget=st.sampled_from([1, 3, 10, BIG_BUDGET]),
+       hyp=st.booleans())
+def test_trip_feasible_is_trip_route_finding_a_route(sh, seed, max_walk, tight, budget, hyp):
+    """The RR graph's feasibility test stops at the first route: the same answer as the full search,
+    meeting points, binding T_total, small budgets and the RR graph's hypothetical vehicle included."""
+    from starsplus.dispatch.ilp.travel import trip_feasible
+
+    if hyp:  # the RR graph's: an empty vehicle at an origin
+        sh = {**sh, "n_exist": 0, "k": min(sh["k"], 2), "arrived": False}
+    inst = make_instance(seed, **sh, max_walk=max_walk, t_total=None if tight else 1e6, tight_wait=tight, hyp=hyp)
+    mp, ws = mpoints(inst.max_walk), ws_for(inst.max_walk)
+    args = (*fleet_arrays(inst), inst.v, inst.start, np.array(inst.trip, np.int64), len(inst.trip), inst.origin,
+            inst.dest, inst.pas, inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr,
+            mp.nodes, mp.dist_m, inst.insertion, network()[1], budget, inst.cap_hyp, ws)
+    dur, _, _ = trip_route(*args)
+    assert trip_feasible(*args) == (dur < INF)
+
+
 # ----------------------------------------------------------------------------------------------
 # edge cases of the stop table
 

@@ -332,7 +332,7 @@ class IlpDispatcher(BatchDispatcher):
         rr = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
         if self.max_trip > 1 and reqs.size > 1:
             rr_edges(reqs, *rq_arrays, *common, sim.time_to, cfg.search_budget, int(f.cap.max()), max_set,
-                     f.s_node.shape[1], rr)
+                     f.s_node.shape[1], sim.node_x, sim.node_y, float(p[P_VMAX]), float(p[P_WALK]), rr)
         t_rr = time.perf_counter()
         # RTV graph: per vehicle its RV requests, ascending
         order = np.lexsort((rv_req, rv_veh))

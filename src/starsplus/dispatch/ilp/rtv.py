@@ -4,7 +4,9 @@
   grid / great-circle / oracle-bound search as the other dispatchers, and each request keeps its
   best ``n`` vehicles (paper: 30) by added route time, ties to the lower vehicle id.
 * **RR edges** (request-request): a hypothetical empty vehicle starting at either origin at the
-  decision time can serve both.
+  decision time can serve both. Only feasibility counts here, so the route search stops at its
+  first route (:func:`~starsplus.dispatch.ilp.travel.trip_feasible`), after a great-circle bound
+  and the oracle's bound on reaching a pickup point in time (both exact).
 * **RTV edges** (trip-vehicle); ``travel`` of a trip is the full search (:func:`trip_route`) or,
   with meeting points by default, insertion along the trip (each member in turn into the route of the
   members before it; a trip's route is kept, so its extensions cost one insertion each): per
@@ -27,7 +29,12 @@ import numpy as np
 from numba import prange
 
 from starsplus._jitcache import njit
-from starsplus.dispatch.ilp.travel import trip_route, workspace, write_route
+from starsplus.dispatch.ilp.travel import (
+    trip_feasible,
+    trip_route,
+    workspace,
+    write_route,
+)
 from starsplus.model.fleet import K_ROAM
 from starsplus.oracle.query import tt
 
@@ -165,8 +172,16 @@ def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, 
 
 @njit(parallel=True, cache=True)
 def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-             mp_indptr, mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, rr):
-    """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``."""
+             mp_indptr, mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, node_x, node_y, vmax, walk_m,
+             rr):
+    """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``.
+
+    ``node_x, node_y`` (metres), ``vmax`` (m/s, the largest straight-line speed of any edge) and
+    ``walk_m`` (D_w) give a great-circle bound checked before the oracle's: no vehicle covers
+    more than ``vmax`` metres of straight line per second, and every pickup point of a request
+    lies within ``walk_m`` of her origin (a fixed point is the origin itself), so a pair that
+    fails it fails the oracle's check too (exact: the same edges, fewer lookups).
+    """
     n = reqs.shape[0]
     dummy_i = np.zeros((1, 1), np.int32)
     dummy_k = np.zeros((1, 1), np.int8)
@@ -187,7 +202,13 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t
                 # cheap bound: from s's origin, some pickup point of t must be reachable in time
                 reach = False
                 o = rq_origin[t]
-                if not np.isnan(rq_fixed[t]):  # her point is fixed: rq_origin[t] itself
+                fixed = not np.isnan(rq_fixed[t])
+                radius = (rq_latest_p[t] - t_dec) * vmax + (0.0 if fixed else walk_m)
+                dx = node_x[rq_origin[s]] - node_x[o]
+                dy = node_y[rq_origin[s]] - node_y[o]
+                if radius < 0.0 or dx * dx + dy * dy > radius * radius:
+                    continue  # too far even in a straight line at v_max
+                if fixed:  # her point is fixed: rq_origin[t] itself
                     reach = t_dec + tt(time_to, rq_origin[s], o) <= rq_latest_p[t]
                 else:
                     for kp in range(mp_indptr[o], mp_indptr[o + 1]):
@@ -197,11 +218,10 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t
                 if not reach:
                     continue
                 trip[0], trip[1] = s, t
-                dur, _, _ = trip_route(one_i, one_i, one_f, one_i, one_i, one_k, dummy_i, dummy_k, dummy_i, dummy_i,
-                                       dummy_f, dummy_f, -1, rq_origin[s], trip, 2, rq_origin, rq_dest, rq_pas,
-                                       rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr,
-                                       mp_nodes, mp_dist, 0, time_to, budget, cap_hyp, ws)
-                if dur < np.inf:
+                if trip_feasible(one_i, one_i, one_f, one_i, one_i, one_k, dummy_i, dummy_k, dummy_i, dummy_i,
+                                 dummy_f, dummy_f, -1, rq_origin[s], trip, 2, rq_origin, rq_dest, rq_pas, rq_latest_p,
+                                 rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, 0,
+                                 time_to, budget, cap_hyp, ws):
                     ok = True
                     break
             rr[i, j] = ok

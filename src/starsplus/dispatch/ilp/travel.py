@@ -52,8 +52,9 @@ T_PICKUP, T_DROPOFF = 0, 1
 
 @njit(cache=True)
 def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use_seq, st_lo, st_hi, st_latest,
-                 st_new, st_base, first_fixed, c_node, c_ready, time_to, budget, n_new, bound, best_order, best_cand):
-    """Best route over the ``m`` stops of a stop table.
+                 st_new, st_base, first_fixed, c_node, c_ready, time_to, budget, n_new, bound, best_order, best_cand,
+                 first_only):
+    """Best route over the ``m`` stops of a stop table (or the first feasible one, ``first_only``).
 
     Parameters
     ----------
@@ -84,6 +85,9 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
         Only routes finishing before this absolute time count (an incumbent's finish, or inf).
     best_order, best_cand : (m,) int, out
         The best order (stop indices) and, per position, the chosen candidate index.
+    first_only : bool
+        Stop at the first complete route: whether any route is feasible, not the best one (the RR
+        graph). The search is the same up to there, so the answer is the full search's.
 
     Returns
     -------
@@ -121,6 +125,8 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
                     best_order[q] = order[q]
                     best_cand[q] = st_lo[order[q]] + bc
                     bc = lab_pred[q + 1, bc]
+                if first_only:
+                    break
             d -= 1
             if d >= 0:
                 used[order[d]] = False
@@ -314,6 +320,31 @@ def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s
     (all NaN: every request's points free). Returns ``(duration_s, added_s, truncated)``; ``inf``
     when infeasible; the route stays in ``ws`` (order, cand) for :func:`apply_route`.
     """
+    return _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
+                   s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
+                   t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws,
+                   False)
+
+
+@njit(cache=True)
+def trip_feasible(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
+                  s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
+                  t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws):
+    """Whether :func:`trip_route` finds a route: the same search, stopped at its first complete route
+    (the RR graph needs feasibility only; exact, since the search up to there is the same)."""
+    dur, _, _ = _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req,
+                        s_pass, s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p,
+                        rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion,
+                        time_to, budget, cap_hyp, ws, True)
+    return dur < INF
+
+
+@njit(cache=True)
+def _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
+            s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
+            t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws,
+            first_only):
+    """:func:`trip_route`, or with ``first_only`` the first feasible route's (for :func:`trip_feasible`)."""
     st, st_f, c_node, c_ready, c_walk, order, cand, order2, cand2 = ws
     m, t0, start_, load0, cap, first_fixed, plan, keep_order = build_stops(
         cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
@@ -327,11 +358,11 @@ def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s
     # the existing order first (the insertion heuristic): cheap, and its route bounds the full search
     dur, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], n_old >= 2, st[4], st[5],
                                  st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k, INF,
-                                 order, cand)
-    if n_old >= 2 and not keep_order:
+                                 order, cand, first_only)
+    if n_old >= 2 and not keep_order and not (first_only and dur < INF):
         dur2, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], False, st[4], st[5],
                                       st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k,
-                                      t0 + dur, order2, cand2)
+                                      t0 + dur, order2, cand2, first_only)
         if dur2 < dur:
             dur = dur2
             for q in range(m):
