@@ -280,6 +280,13 @@ def _objective(chosen, tr, ec, ev, c0, n_req, penalty) -> float:
 # time without improving the (proven optimal) result; without them a batch solves 3-8x faster.
 TUNED = {"presolve": "off", "mip_heuristic_run_rins": False, "mip_heuristic_run_rens": False,
          "mip_heuristic_run_root_reduced_cost": False, "mip_heuristic_run_feasibility_jump": False}
+# The restricted ILP after the LP window (re-assignment at 3.5x: 2,000-3,000 columns, an LP bound far
+# below any integer solution) is another kind of instance: 100 nodes there spent most of their time
+# at the root, in the analytic centre (an interior-point solve) and strong branching, and HiGHS's
+# presolve pays for itself. Measured on 14 such batches of 00:00-00:20 (docs/benchmarks.md): 2.7x
+# less time in total (100 s against 266 s, the longest 15 s against 44 s) and 10 % less objective
+# (78.2M against 86.8M, about 86 more requests served), with the same node budget.
+RESTRICTED = {**TUNED, "presolve": "on", "mip_find_analytic_centre": False, "mip_pscost_minreliable": 0}
 
 
 def _model(tr, ev, marginal, c0, req, n_req: int, n_veh: int, penalty: float, integer: bool) -> highspy.HighsLp:
@@ -413,7 +420,8 @@ def solve_assignment(
     sub_req = _restrict(req, cols)
     limit = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - t0) * (lp is not None)
     nodes = {} if node_limit is None else {"mip_max_nodes": int(node_limit)}
-    h = highs.solver(threads, mip_rel_gap=float(mip_rel_gap), **_clock(limit), **nodes, **TUNED)
+    h = highs.solver(threads, mip_rel_gap=float(mip_rel_gap), **_clock(limit), **nodes,
+                     **(TUNED if lp is None else RESTRICTED))
     model = _model(tr[cols], ev[cols], marginal[cols], c0, sub_req, n_req, n_veh, ignore_penalty, True)
     if h.passModel(model) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment model")
