@@ -49,7 +49,14 @@ from starsplus.dispatch.ilp.reassign import (
     take_off,
     write_lists,
 )
-from starsplus.dispatch.ilp.rtv import MAX_TRIP, rr_edges, rtv_trips, rv_costs, unpack
+from starsplus.dispatch.ilp.rtv import (
+    MAX_TRIP,
+    rr_edges,
+    rtv_trips,
+    rv_costs,
+    shared_vehicle_pairs,
+    unpack,
+)
 from starsplus.dispatch.ilp.travel import apply_route, trip_route, workspace
 from starsplus.dispatch.protocol import SimState
 from starsplus.model.fleet import advance_all
@@ -328,16 +335,18 @@ class IlpDispatcher(BatchDispatcher):
         keep = _top_n(req_idx, cand_veh, cost, cfg.rv_vehicles)
         rv_req, rv_veh, rv_cost = req_idx[keep], cand_veh[keep].astype(np.int64), cost[keep]
         t_rv = time.perf_counter()
-        # RR edges
-        rr = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
-        if self.max_trip > 1 and reqs.size > 1:
-            rr_edges(reqs, *rq_arrays, *common, sim.time_to, cfg.search_budget, int(f.cap.max()), max_set,
-                     f.s_node.shape[1], sim.node_x, sim.node_y, float(p[P_VMAX]), float(p[P_WALK]), rr)
-        t_rr = time.perf_counter()
-        # RTV graph: per vehicle its RV requests, ascending
+        # per vehicle its RV requests, ascending (the RTV graph's input; the RR pairs it reads)
         order = np.lexsort((rv_req, rv_veh))
         vehicles, first = np.unique(rv_veh[order], return_index=True)
         vr_ptr = np.append(first, order.size).astype(np.int64)
+        # RR edges, for the pairs of requests that share an RV vehicle
+        rr = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
+        if self.max_trip > 1 and reqs.size > 1:
+            need = shared_vehicle_pairs(vr_ptr, rv_req[order], reqs.size)
+            rr_edges(reqs, *rq_arrays, *common, sim.time_to, cfg.search_budget, int(f.cap.max()), max_set,
+                     f.s_node.shape[1], sim.node_x, sim.node_y, float(p[P_VMAX]), float(p[P_WALK]), need, rr)
+        t_rr = time.perf_counter()
+        # RTV graph
         slab = cfg.max_trips_per_vehicle
         out_key = np.zeros((vehicles.size, slab), np.int64)
         out_cost = np.zeros((vehicles.size, slab))

@@ -170,11 +170,32 @@ def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, 
             out_cost[e] = added
 
 
+@njit(cache=True)
+def shared_vehicle_pairs(vr_ptr, vr_req, n):
+    """``need[i, j]``: batch requests ``i`` and ``j`` are both RV requests of some vehicle.
+
+    ``vr_ptr, vr_req``: per vehicle its RV requests (CSR). The RTV search reads ``rr[i, j]`` only
+    for two RV requests of the vehicle it extends trips for, so the RR graph is decided for these
+    pairs alone: the same trips, without the pairs no vehicle could take together (at 3.5x most of
+    the pairs that pass the distance bounds are a few kilometres apart and share no vehicle).
+    """
+    need = np.zeros((n, n), np.bool_)
+    for iv in range(vr_ptr.shape[0] - 1):
+        for e in range(vr_ptr[iv], vr_ptr[iv + 1]):
+            for f in range(e + 1, vr_ptr[iv + 1]):
+                need[vr_req[e], vr_req[f]] = True
+                need[vr_req[f], vr_req[e]] = True
+    return need
+
+
 @njit(parallel=True, cache=True)
 def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
              mp_indptr, mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, node_x, node_y, vmax, walk_m,
-             rr):
+             need, rr):
     """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``.
+
+    Only the pairs with ``need[i, j]`` (:func:`shared_vehicle_pairs`) are decided; the others stay
+    ``False``, which no trip reads.
 
     ``node_x, node_y`` (metres), ``vmax`` (m/s, the largest straight-line speed of any edge) and
     ``walk_m`` (D_w) give a great-circle bound checked before the oracle's: no vehicle covers
@@ -194,7 +215,7 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t
         trip = np.empty(2, np.int64)
         for j in range(i + 1, n):
             a, b = reqs[i], reqs[j]
-            if rq_pas[a] + rq_pas[b] > cap_hyp:
+            if not need[i, j] or rq_pas[a] + rq_pas[b] > cap_hyp:
                 continue
             ok = False
             for first in range(2):
