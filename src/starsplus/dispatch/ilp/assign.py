@@ -285,7 +285,8 @@ TUNED = {"presolve": "off", "mip_heuristic_run_rins": False, "mip_heuristic_run_
 # at the root, in the analytic centre (an interior-point solve) and strong branching, and HiGHS's
 # presolve pays for itself. Measured on 14 such batches of 00:00-00:20 (docs/benchmarks.md): 2.7x
 # less time in total (100 s against 266 s, the longest 15 s against 44 s) and 10 % less objective
-# (78.2M against 86.8M, about 86 more requests served), with the same node budget.
+# (78.2M against 86.8M), with the same node budget, on those 14 MIPs solved alone; within whole runs
+# the batches then differ and the service moves either way by a little (docs/benchmarks.md).
 RESTRICTED = {**TUNED, "presolve": "on", "mip_find_analytic_centre": False, "mip_pscost_minreliable": 0}
 
 

@@ -4,7 +4,8 @@
   grid / great-circle / oracle-bound search as the other dispatchers, and each request keeps its
   best ``n`` vehicles (paper: 30) by added route time, ties to the lower vehicle id.
 * **RR edges** (request-request): a hypothetical empty vehicle starting at either origin at the
-  decision time can serve both. Only feasibility counts here, so the route search stops at its
+  decision time can serve both, decided only for two requests that share an RV vehicle (the only
+  pairs the RTV search reads). Only feasibility counts here, so the route search stops at its
   first route (:func:`~starsplus.dispatch.ilp.travel.trip_feasible`), after a great-circle bound
   and the oracle's bound on reaching a pickup point in time (both exact).
 * **RTV edges** (trip-vehicle); ``travel`` of a trip is the full search (:func:`trip_route`) or,
