@@ -284,3 +284,22 @@ def test_an_oracle_build_killed_or_interrupted_resumes_to_the_same_cache(tmp_pat
     out = _finish(start(killed))
     assert _cover_files(killed) == _cover_files(whole)
     assert not list(killed.glob("cover/*.work")), out  # the scratch is gone once the entry is complete
+
+
+def _nap(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_stopped_pool_leaves_no_manager_thread_for_the_exit_hook():
+    """After :func:`starsplus._pool.stop` the pool's manager thread has ended, so CPython 3.11's
+    exit hook cannot race it for the wake-up pipe (the "Bad file descriptor" after "interrupted")."""
+    from starsplus._pool import process_pool
+
+    with pytest.raises(KeyboardInterrupt):
+        with process_pool(1) as pool:
+            first = [pool.submit(_nap, 0.05) for _ in range(20)][0]
+            first.result()
+            raise KeyboardInterrupt
+    manager = getattr(pool, "_executor_manager_thread", None)
+    assert manager is None or not manager.is_alive()

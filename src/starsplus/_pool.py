@@ -14,15 +14,28 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
+#: seconds :func:`stop` waits for the pool's manager thread to notice its ended workers
+MANAGER_JOIN_S = 5.0
+
 
 def stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel the queued tasks of ``pool`` and end (SIGTERM) its worker processes."""
+    """Cancel the queued tasks of ``pool``, end (SIGTERM) its worker processes and wait for the
+    pool's manager thread to finish.
+
+    The wait is for CPython 3.11's exit hook: it checks that the manager's wake-up pipe is open,
+    then writes to it, while the manager thread may close the pipe in between (it does once it
+    sees the ended workers); the lost race prints an ``OSError: [Errno 9] Bad file descriptor``
+    traceback after "interrupted". Joined first, the pipe is closed before the hook looks.
+    """
     for pid in list(getattr(pool, "_processes", None) or {}):  # no public way before Python 3.14
         try:
             os.kill(pid, signal.SIGTERM)
         except (ProcessLookupError, PermissionError):
             pass
     pool.shutdown(wait=False, cancel_futures=True)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None and manager.is_alive():
+        manager.join(MANAGER_JOIN_S)
 
 
 @contextmanager
