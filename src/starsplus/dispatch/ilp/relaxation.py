@@ -13,6 +13,15 @@ and grown from the duals (Dantzig-Wolfe pricing, done here in NumPy over all edg
 3. price every edge: ``d_e = c_e - y_{v_e} - sum_{k in T_e} y_k`` with the row duals ``y``;
 4. add each vehicle's ``per_round`` most negative edges, and repeat until none is negative.
 
+Step 2 is dual simplex warm from the last basis, except in the rounds after one that added more
+than ``ipm_above`` columns: those are solved by interior point (HiGHS's IPX, then crossover to a
+basis the later simplex rounds start from). A round that adds many columns moves the optimum far,
+and on these degenerate LPs the warm dual simplex then crawls: measured on four warm-up batches of
+the same night at 3.5x (the fleet filling, 330k-355k edges, 1,000-1,200 re-assignable requests),
+one round took 50k iterations and 13 s, and the whole LP 19-29 s, while IPX solves such a round on
+25k columns in 1-1.3 s (about 40 iterations) whatever it added. The hybrid took 7.2-8.4 s on
+those four, to the same optimum (docs/benchmarks.md). IPX single-threaded is deterministic.
+
 The last restricted LP is then optimal for the whole LP (no column prices out), so its value
 is the relaxation's, and ``d`` are the reduced costs of every edge at its dual solution. A
 degenerate LP has several dual optima: the reduced costs can differ from those of one solve on
@@ -28,6 +37,9 @@ import numpy as np
 from starsplus.dispatch import highs
 
 _TOL = 1e-7  # a reduced cost below -_TOL (seconds) prices in
+#: a round that adds more columns than this is followed by an interior-point round (module docstring);
+#: 100 and 300 measured alike on the warm-up batches, 1,000 up to 45 % slower
+IPM_ABOVE = 100
 
 
 def _lowest_per_group(key: np.ndarray, group: np.ndarray, n_group: int, k: int) -> np.ndarray:
@@ -69,9 +81,24 @@ def reduced_costs(tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray, row_dual
     return marginal - row_dual[ev] - y_req[tr].sum(axis=1)
 
 
+def _iterations(h: highspy.Highs) -> int:
+    """Iterations of the last run: simplex, interior point and crossover."""
+    info = h.getInfo()
+    return int(info.simplex_iteration_count) + int(info.ipm_iteration_count) + int(info.crossover_iteration_count)
+
+
+def _budget(h: highspy.Highs, iteration_limit: int | None, used: int) -> None:
+    """The iterations left of ``iteration_limit`` as each method's limit for the next run."""
+    if iteration_limit is not None:
+        left = max(int(iteration_limit) - used, 0)
+        h.setOptionValue("simplex_iteration_limit", left)
+        h.setOptionValue("ipm_iteration_limit", left)
+
+
 def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray, n_req: int, n_veh: int,
                   seed: np.ndarray, *, threads: int = 1, clock: dict | None = None,
-                  iteration_limit: int | None = None, start: int = 10, per_round: int = 5):
+                  iteration_limit: int | None = None, start: int = 10, per_round: int = 5,
+                  ipm_above: int | None = IPM_ABOVE):
     """The LP relaxation by column generation.
 
     Parameters
@@ -88,9 +115,12 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
     clock : dict, optional
         HiGHS's ``time_limit`` option, when one is set.
     iteration_limit : int, optional
-        Most simplex iterations over all rounds, a budget.
+        Most iterations over all rounds (simplex, interior-point and crossover), a budget.
     start, per_round : int
         Edges per vehicle and per request in the first LP; edges per vehicle added per round.
+    ipm_above : int, optional
+        After a round that adds more columns than this, solve the next by interior point (module
+        docstring); None: dual simplex throughout.
 
     Returns
     -------
@@ -107,10 +137,16 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
     in_lp = np.zeros(ev.size, dtype=bool)
     in_lp[cols] = True
     position = [cols, np.full(n_req, -1)]  # the LP's columns in order: edges, ignore variables, then added edges
-    n_it = 0
+    n_it, method = 0, "simplex"
     while True:
         highs.run(h)
-        n_it += int(h.getInfo().simplex_iteration_count)
+        n_it += _iterations(h)
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal and method == "ipm":
+            _budget(h, iteration_limit, n_it)  # IPX without an optimal basis: the simplex finishes the round
+            method = "simplex"
+            h.setOptionValue("solver", method)
+            highs.run(h)
+            n_it += _iterations(h)
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return None, n_it
         sol = h.getSolution()
@@ -124,10 +160,11 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
                   np.ones(rows.size))
         in_lp[add] = True
         position.append(add)
-        if iteration_limit is not None:
-            if n_it >= iteration_limit:
-                return None, n_it
-            h.setOptionValue("simplex_iteration_limit", int(iteration_limit) - n_it)
+        if iteration_limit is not None and n_it >= iteration_limit:
+            return None, n_it
+        _budget(h, iteration_limit, n_it)
+        method = "ipm" if ipm_above is not None and add.size > ipm_above else "simplex"
+        h.setOptionValue("solver", method)
     order = np.concatenate(position)
     values = np.zeros(ev.size)
     edge = order >= 0
