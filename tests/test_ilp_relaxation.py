@@ -50,14 +50,14 @@ def test_same_optimum_as_one_solve_on_all_columns(seed, n_req, n_veh, n_e, data)
     marginal = ec - c0[ev]
     greedy = _greedy(tr, ev, ec, c0, req, n_req, n_veh)
     start = data.draw(st.integers(1, 5))
-    ipm_above = data.draw(st.sampled_from([None, 0, 100]))  # 0: every round after the first by IPX
+    ipm_after = data.draw(st.sampled_from([None, 0, 5]))  # 0: every warm round by IPX
 
     def model_of(cols):
         return _model(tr[cols], ev[cols], marginal[cols], c0, _restrict(req, cols), n_req, n_veh, PENALTY, False)
 
     (value, d, x), its = lp_by_columns(model_of, tr, ev, marginal, n_req, n_veh,
                                        np.concatenate([greedy, req[req >= 0]]), start=start, per_round=2,
-                                       ipm_above=ipm_above)
+                                       ipm_after=ipm_after)
     assert its >= 0
     assert value == pytest.approx(full_lp(tr, ev, marginal, c0, req, n_req, n_veh), rel=1e-9, abs=1e-6)
     # no edge prices out (optimal over all of them); a negative one is at its upper bound 1

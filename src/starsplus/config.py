@@ -185,9 +185,9 @@ class IlpConfig(_Section):
         100, gt=0, description="assignment ILP: most branch-and-bound nodes HiGHS explores, a budget that makes "
                                "the result the same on any machine")
     lp_iteration_limit: int = Field(
-        100000, gt=0, description="assignment ILP of a large batch: most simplex iterations of its LP relaxation "
-                                  "(all its column-generation rounds), a budget; over it the batch takes the greedy "
-                                  "assignment (ilp_status lp_limit)")
+        100000, gt=0, description="assignment ILP of a large batch: most iterations of its LP relaxation "
+                                  "(simplex, interior point; all its column-generation rounds), a budget; over it "
+                                  "the batch takes the greedy assignment (ilp_status lp_limit)")
     time_limit_s: float | None = Field(
         None, gt=0, description="assignment ILP wall-clock limit, s (the paper's: 20 s); a result the clock decides "
                                 "depends on the machine and its load, so none by default")

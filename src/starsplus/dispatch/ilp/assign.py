@@ -91,7 +91,8 @@ class AssignmentResult:
     nodes : int
         Branch-and-bound nodes HiGHS explored (at most ``node_limit``).
     lp_iterations : int
-        Simplex iterations of the LP relaxation (with ``reduced_cost_window``; at most ``lp_iteration_limit``).
+        Iterations of the LP relaxation (simplex, interior point and crossover; with
+        ``reduced_cost_window``; at most ``lp_iteration_limit``).
     lp_s : float
         Wall seconds of the LP relaxation (0 without ``reduced_cost_window``).
     mip_edges : int

@@ -13,20 +13,18 @@ and grown from the duals (Dantzig-Wolfe pricing, done here in NumPy over all edg
 3. price every edge: ``d_e = c_e - y_{v_e} - sum_{k in T_e} y_k`` with the row duals ``y``;
 4. add each vehicle's ``per_round`` most negative edges, and repeat until none is negative.
 
-Step 2 is dual simplex warm from the last basis, except in the rounds after one that added more
-than ``ipm_above`` columns: those are solved by interior point (HiGHS's IPX, then crossover to a
-basis the later simplex rounds start from). A round that adds many columns moves the optimum far,
-and on these degenerate LPs the warm dual simplex then crawls: measured on four warm-up batches of
-the same night at 3.5x (the fleet filling, 330k-355k edges, 1,000-1,200 re-assignable requests),
-one round took 50k iterations and 13 s, and the whole LP 19-29 s, while IPX solves such a round on
-25k columns in 1-1.3 s (about 40 iterations) whatever it added. The hybrid took 7.2-8.4 s on
-those four, to the same optimum (docs/benchmarks.md). IPX single-threaded is deterministic.
-
-The last restricted LP is then optimal for the whole LP (no column prices out), so its value
-is the relaxation's, and ``d`` are the reduced costs of every edge at its dual solution. A
-degenerate LP has several dual optima: the reduced costs can differ from those of one solve on
-all columns, while the value is the same. Measured on that batch: 11 s (10 rounds, 62k
-iterations on 15k-60k columns) against 37 s. Deterministic: the rounds depend on the input only.
+Step 2 is dual simplex warm from the last basis. On most batches a warm round takes a few
+thousand cheap iterations, but while the fleet fills at 3.5x (330k-355k edges, 1,000-1,200
+re-assignable requests) the warm dual simplex crawls after a round that added thousands of
+columns: on four such batches of the Manhattan night one round took 50k iterations (13 s) and the
+whole LP 19-29 s, where HiGHS's interior point (IPX, then crossover to a basis) solves a round on
+25k columns in 1-1.3 s (about 40 iterations) whatever it added. So a warm round still running
+after ``IPM_AFTER`` iterations is solved again by IPX, and from then on each round after one that
+added more than ``IPM_ABOVE`` columns goes to IPX at once; the later, small rounds are dual
+simplex warm from the crossover's basis. Those four LPs: 8.5-9.5 s, the same optimum; on a
+busy batch after the warm-up, whose rounds stay under the cap, nothing changes (IPX on every
+such round would cost 1 s each: 12.9 s against 1.4 s). Budget-decided, and IPX single-threaded
+is deterministic (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -37,9 +35,11 @@ import numpy as np
 from starsplus.dispatch import highs
 
 _TOL = 1e-7  # a reduced cost below -_TOL (seconds) prices in
-#: a round that adds more columns than this is followed by an interior-point round (module docstring);
-#: 100 and 300 measured alike on the warm-up batches, 1,000 up to 45 % slower
+#: dual simplex iterations after which a warm round is solved by interior point instead (module docstring)
+IPM_AFTER = 4000
+#: once a round has gone to interior point, the rounds after one that added more columns than this go there at once
 IPM_ABOVE = 100
+_NO_LIMIT = 2**31 - 1  # HiGHS's default iteration limits
 
 
 def _lowest_per_group(key: np.ndarray, group: np.ndarray, n_group: int, k: int) -> np.ndarray:
@@ -87,18 +87,45 @@ def _iterations(h: highspy.Highs) -> int:
     return int(info.simplex_iteration_count) + int(info.ipm_iteration_count) + int(info.crossover_iteration_count)
 
 
-def _budget(h: highspy.Highs, iteration_limit: int | None, used: int) -> None:
-    """The iterations left of ``iteration_limit`` as each method's limit for the next run."""
-    if iteration_limit is not None:
-        left = max(int(iteration_limit) - used, 0)
-        h.setOptionValue("simplex_iteration_limit", left)
-        h.setOptionValue("ipm_iteration_limit", left)
+def _limit(h: highspy.Highs, iterations: int | None) -> None:
+    """At most ``iterations`` (None: no limit) in the next run, by either method."""
+    n = _NO_LIMIT if iterations is None else max(int(iterations), 0)
+    h.setOptionValue("simplex_iteration_limit", n)
+    h.setOptionValue("ipm_iteration_limit", n)
+
+
+def _solve_round(h: highspy.Highs, warm: bool, direct: bool, ipm_after: int | None,
+                 left: int | None) -> tuple[int, bool]:
+    """Solve the restricted LP of one round (module docstring).
+
+    Dual simplex, warm from the last basis; a warm round still running after ``ipm_after``
+    iterations, or one sent ``direct`` to it, is solved by interior point, whose crossover
+    leaves the basis the next round starts from (should IPX end without an optimum, the simplex
+    finishes from there). ``left``: the iterations left of the whole budget (None: no budget).
+    Returns the iterations taken and whether the simplex gave way after ``ipm_after``."""
+    switch = warm and ipm_after is not None and (left is None or ipm_after < left)
+    used = 0
+    if not direct:
+        _limit(h, ipm_after if switch else left)
+        highs.run(h)
+        used = _iterations(h)
+        if not switch or h.getModelStatus() != highspy.HighsModelStatus.kIterationLimit:
+            return used, False
+    for method in ("ipm", "simplex"):
+        h.setOptionValue("solver", method)
+        _limit(h, None if left is None else left - used)
+        highs.run(h)
+        used += _iterations(h)
+        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            break
+    h.setOptionValue("solver", "simplex")
+    return used, not direct
 
 
 def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray, n_req: int, n_veh: int,
                   seed: np.ndarray, *, threads: int = 1, clock: dict | None = None,
                   iteration_limit: int | None = None, start: int = 10, per_round: int = 5,
-                  ipm_above: int | None = IPM_ABOVE):
+                  ipm_after: int | None = IPM_AFTER):
     """The LP relaxation by column generation.
 
     Parameters
@@ -118,8 +145,8 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
         Most iterations over all rounds (simplex, interior-point and crossover), a budget.
     start, per_round : int
         Edges per vehicle and per request in the first LP; edges per vehicle added per round.
-    ipm_above : int, optional
-        After a round that adds more columns than this, solve the next by interior point (module
+    ipm_after : int, optional
+        Iterations after which a warm round's dual simplex gives way to interior point (module
         docstring); None: dual simplex throughout.
 
     Returns
@@ -130,23 +157,17 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
         LP did not finish within its limits.
     """
     cols = starting_columns(tr, ev, marginal, n_req, n_veh, seed, start)
-    its = {} if iteration_limit is None else {"simplex_iteration_limit": int(iteration_limit)}
-    h = highs.solver(threads, solver="simplex", presolve="off", **(clock or {}), **its)
+    h = highs.solver(threads, solver="simplex", presolve="off", **(clock or {}))
     if h.passModel(model_of(cols)) == highspy.HighsStatus.kError:
         raise RuntimeError("HiGHS rejected the assignment LP")
     in_lp = np.zeros(ev.size, dtype=bool)
     in_lp[cols] = True
     position = [cols, np.full(n_req, -1)]  # the LP's columns in order: edges, ignore variables, then added edges
-    n_it, method = 0, "simplex"
+    n_it, hard, added = 0, False, 0
     while True:
-        highs.run(h)
-        n_it += _iterations(h)
-        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal and method == "ipm":
-            _budget(h, iteration_limit, n_it)  # IPX without an optimal basis: the simplex finishes the round
-            method = "simplex"
-            h.setOptionValue("solver", method)
-            highs.run(h)
-            n_it += _iterations(h)
+        left = None if iteration_limit is None else int(iteration_limit) - n_it
+        used, switched = _solve_round(h, len(position) > 2, hard and added > IPM_ABOVE, ipm_after, left)
+        n_it, hard = n_it + used, hard or switched
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return None, n_it
         sol = h.getSolution()
@@ -160,11 +181,9 @@ def lp_by_columns(model_of, tr: np.ndarray, ev: np.ndarray, marginal: np.ndarray
                   np.ones(rows.size))
         in_lp[add] = True
         position.append(add)
+        added = add.size
         if iteration_limit is not None and n_it >= iteration_limit:
             return None, n_it
-        _budget(h, iteration_limit, n_it)
-        method = "ipm" if ipm_above is not None and add.size > ipm_above else "simplex"
-        h.setOptionValue("solver", method)
     order = np.concatenate(position)
     values = np.zeros(ev.size)
     edge = order >= 0
