@@ -192,12 +192,13 @@ class IlpConfig(_Section):
         None, gt=0, description="assignment ILP wall-clock limit, s (the paper's: 20 s); a result the clock decides "
                                 "depends on the machine and its load, so none by default")
     reduced_cost_window_s: float | None = Field(
-        20.0, gt=0, description="re-assignment batches of more than `reduced_cost_window_edges` RTV edges: solve "
+        20.0, gt=0, description="with `reassign`, batches of more than `reduced_cost_window_edges` RTV edges: solve "
                                  "the LP relaxation first, then the ILP only on the edges whose LP reduced cost is "
                                  "within this many seconds (optimal when the result is within it of the LP bound, "
                                  "else ilp_status restricted); none: the whole ILP")
     reduced_cost_window_edges: int = Field(
-        20000, ge=0, description="RTV edges above which a re-assignment batch uses `reduced_cost_window_s`")
+        20000, ge=0, description="RTV edges above which a batch of a run with `reassign` uses "
+                                 "`reduced_cost_window_s`")
     mip_rel_gap: float = Field(1e-4, ge=0, description="HiGHS relative MIP gap")
     ignore_penalty_s: float = Field(1e5, gt=0, description="c_ko: cost of leaving a request unassigned")
     reassign: bool = Field(

@@ -380,8 +380,9 @@ class IlpDispatcher(BatchDispatcher):
         # assignment ILP. With re-assignment the busiest batches have 100k-400k RTV edges, whose root
         # HiGHS cannot finish in a window's time: the ILP is then solved on the edges of small LP
         # reduced cost only (at 1x the LP is within 0.6 % of the ILP; at 3.5x it is far from integral
-        # and the window is a heuristic, measured in docs/benchmarks.md)
-        window = cfg.reduced_cost_window_s if olds.size and keys.size > cfg.reduced_cost_window_edges else None
+        # and the window is a heuristic, measured in docs/benchmarks.md). The first batch of such a
+        # run (nothing to re-assign yet) too: at 3.5x it has 112k edges, 40 s to optimality
+        window = cfg.reduced_cost_window_s if self.reassign and keys.size > cfg.reduced_cost_window_edges else None
         res = solve_assignment(trips, edge_vehicle, edge_cost, reqs.size, vehicles.size,
                                ignore_penalty=cfg.ignore_penalty_s, time_limit_s=cfg.time_limit_s,
                                node_limit=cfg.node_limit, lp_iteration_limit=cfg.lp_iteration_limit,
