@@ -13,6 +13,12 @@ and grown from the duals (Dantzig-Wolfe pricing, done here in NumPy over all edg
 3. price every edge: ``d_e = c_e - y_{v_e} - sum_{k in T_e} y_k`` with the row duals ``y``;
 4. add each vehicle's ``per_round`` most negative edges, and repeat until none is negative.
 
+The last restricted LP is then optimal for the whole LP (no column prices out), so its value
+is the relaxation's, and ``d`` are the reduced costs of every edge at its dual solution. A
+degenerate LP has several dual optima: the reduced costs can differ from those of one solve on
+all columns, while the value is the same. Measured on that batch: 11 s (10 rounds, 62k
+iterations on 15k-60k columns) against 37 s. Deterministic: the rounds depend on the input only.
+
 Step 2 is dual simplex warm from the last basis. On most batches a warm round takes a few
 thousand cheap iterations, but while the fleet fills at 3.5x (330k-355k edges, 1,000-1,200
 re-assignable requests) the warm dual simplex crawls after a round that added thousands of
