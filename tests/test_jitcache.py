@@ -70,7 +70,7 @@ def test_every_kernel_module_takes_njit_from_jitcache():
         cached = any(isinstance(d, ast.Call) and any(k.arg == "cache" for k in d.keywords)
                      for node in ast.walk(tree) if isinstance(node, ast.FunctionDef) for d in node.decorator_list)
         ours = any(isinstance(n, ast.ImportFrom) and n.module == "starsplus._jitcache"
-                   and any(a.name == "njit" for a in n.names) for n in ast.walk(tree))
+                   and any(a.name in ("njit", "njit_borrowing") for a in n.names) for n in ast.walk(tree))
         numbas = any(isinstance(n, ast.ImportFrom) and n.module == "numba" and any(a.name in ("njit", "jit") for a in n.names)
                      for n in ast.walk(tree))
         if (cached and not ours) or numbas:
@@ -171,3 +171,29 @@ def test_compile_notice_speaks_only_when_numba_compiles():
     with compile_notice(said.append):
         assert twice(4) == 8  # compiled already: nothing to say
     assert said == []
+
+
+def test_njit_borrowing_compiles_without_reference_counting():
+    """A kernel of ``njit_borrowing`` touches no reference count (the point of it), computes what
+    ``njit`` computes, and one that would allocate does not compile at all."""
+    import numpy as np
+    from numba.core.errors import NumbaError
+
+    def total(a, b):
+        s = 0.0
+        for i in range(a.shape[0]):
+            s += a[i] * b[i]
+        return s
+
+    plain, borrowing = _jitcache.njit(total), _jitcache.njit_borrowing()(total)
+    a, b = np.arange(5.0), np.ones(5)
+    assert borrowing(a, b) == plain(a, b) == 10.0
+    ir = borrowing.inspect_llvm(borrowing.signatures[0])
+    assert "NRT_incref" not in ir and "NRT_decref" not in ir
+
+    @_jitcache.njit_borrowing()
+    def allocates(n):
+        return np.zeros(n)
+
+    with pytest.raises(NumbaError):
+        allocates(3)

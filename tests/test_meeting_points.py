@@ -32,7 +32,8 @@ from test_insertion import schedule, stop_list  # the independent re-simulation,
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.dispatch.greedy import apply_insertion
+from starsplus.dispatch.candidates import BOUND_SLACK_S
+from starsplus.dispatch.greedy import _bound_order, apply_insertion
 from starsplus.dispatch.insertion import SCRATCH_ROWS, best_insertion
 from starsplus.dispatch.meeting import (
     A_C1,
@@ -391,6 +392,27 @@ def compare(kern, ref, label):
     assert kern[1:] == ref[1:], f"{label}: different choice at the same cost (tie broken differently)"
 
 
+def check_bounds(f, time_to, mp, o, d, t_now, lp, c1, cost):
+    """The greedy dispatcher's exact shortcuts hold for vehicle 0: the cost bound of an idle vehicle
+    (``_bound_order``) is never above its cost, and the one-lookup reachability bound of the
+    candidate search prunes only a vehicle that reaches no pickup point in time."""
+    order, bound = np.empty(1, np.int64), np.empty(1)
+    _bound_order(np.zeros(1, np.int32), 1, order, bound, f.loc, f.n_stops, f.s_kind, time_to, d, mp.indptr,
+                 mp.nodes, c1)
+    idle = f.n_stops[0] == 0 or f.s_kind[0, 0] == K_ROAM
+    assert (bound[0] == -INF) == (not idle)
+    assert bound[0] <= cost  # infeasible (inf) included
+    nodes_p, _ = mp.of(o)
+    t_start = max(float(f.t_loc[0]), t_now) if idle else float(f.t_loc[0])
+    reach_o = max(float(time_to[o, m]) for m in nodes_p)
+    lv = int(f.loc[0])
+    if t_start + float(time_to[o, lv]) - reach_o > lp + BOUND_SLACK_S:
+        assert all(t_start + float(time_to[m, lv]) > lp for m in nodes_p)
+        event("a vehicle pruned by the one-lookup reachability bound")
+    if idle and bound[0] > -INF and cost < INF and bound[0] > cost - 30:
+        event("an idle vehicle's cost bound within 30 s of its cost")
+
+
 @given(sc=mp_scenarios())
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_mp_kernel_matches_reference(sc):
@@ -435,6 +457,7 @@ def test_mp_kernel_matches_reference(sc):
                     event("a walking rider picked up before existing stops")
             res[mode] = kern
         two, exh = res["two-stage"], res["exhaustive"]
+        check_bounds(f, time_to, mp, s["o"], s["d"], t_now, lp, c1, min(two[0], exh[0]))
         # 4. the exhaustive search is never worse; two-stage is never worse than its stage 1
         assert exh[0] <= two[0] + 1e-9
         if exh[0] < two[0] - 1e-9:

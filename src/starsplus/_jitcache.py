@@ -22,6 +22,13 @@ which is numba's own ``njit``), so the locator is in place before its decorators
 starsplus`` does nothing. The digest is computed once per process, when the first cached kernel is
 decorated. Files outside the package keep numba's usual locators.
 
+Kernels that allocate nothing and are called per candidate or per stop (the insertion search, the
+fleet's state updates) are decorated with :func:`njit_borrowing`: numba's ``njit`` without its
+reference counting (NRT). A compiled call increfs every array argument on entry and decrefs it on
+return (and an inlined helper does the same for the arrays passed to it, in its caller's loop):
+atomic operations that were a quarter of a meeting-point run's time. Such a kernel borrows its
+arrays from its caller, which keeps them alive; numba refuses to compile one that allocates.
+
 Where the cache root cannot be written (a read-only home or ``$STARSPLUS_CACHE``), the kernels are
 cached in a private temporary folder of the process, removed at exit: they compile once per process
 and the run goes on. With ``NUMBA_CACHE_LOCATOR_CLASSES`` set, numba uses the user's list and
@@ -48,12 +55,20 @@ from numba.core import config as numba_config
 
 from starsplus.diskcache import cache_root, make_key
 
-__all__ = ["PackageLocator", "compile_notice", "helper_compiled", "kernel_cache_dir", "njit", "sources_digest"]
+__all__ = ["PackageLocator", "compile_notice", "helper_compiled", "kernel_cache_dir", "njit", "njit_borrowing",
+           "sources_digest"]
 
 _ROOT = Path(__file__).resolve().parent
 _FORMAT = "numba-sources-v1"
 KEEP = 8  #: folders of other sources kept (the most recently used), besides those in use
 _IN_USE: list[int] = []  # the shared locks this process holds (the kernel releases them at exit)
+
+
+def njit_borrowing(**options) -> Callable:
+    """``njit(**options)`` without numba's reference counting, for kernels that allocate nothing
+    (module docstring). ``_nrt`` is numba's own target option (``numba.core.options``); a kernel
+    that needs the runtime fails to compile with it, so a wrong use cannot go unnoticed."""
+    return njit(_nrt=False, **options)  # type: ignore[call-overload]
 
 
 def sources_digest(root: Path = _ROOT) -> str:

@@ -16,10 +16,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
 from starsplus.model.fleet import K_ROAM, advance
 from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
+
+#: slack (s) of the exact bounds of the candidate search and of the greedy dispatcher: the oracle's
+#: times are exact shortest-path sums (edge times are whole quanta of 2^-10 s), so the triangle
+#: inequality holds exactly; the slack covers a rounding of the largest times should a sum ever pass
+#: float32's exact range
+BOUND_SLACK_S = 0.01
 
 
 class Grid(NamedTuple):
@@ -69,8 +75,13 @@ def build_grid(node_x, node_y, loc, geom):
 
 @njit(cache=True, inline="always")
 def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc, n_stops,
-               s_kind, mp_indptr, mp_nodes):
-    """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate."""
+               s_kind, mp_indptr, mp_nodes, reach_o):
+    """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate.
+
+    ``reach_o`` (s): the longest drive from a point of ``M_o`` to ``o``; by the triangle inequality
+    no point of ``M_o`` is nearer to the vehicle than ``tt(loc, o) - reach_o``, so one lookup
+    prunes most of the vehicles the loop over ``M_o`` would (and only those).
+    """
     if active[v] == 0:
         return 0
     lv = loc[v]
@@ -81,13 +92,15 @@ def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to
             return 0
     idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
     t_start = max(t_loc[v], t_now) if idle else t_loc[v]
+    if t_start + tt(time_to, lv, o) - reach_o > latest_p + BOUND_SLACK_S:
+        return 1
     for k in range(mp_indptr[o], mp_indptr[o + 1]):
         if t_start + tt(time_to, lv, mp_nodes[k]) <= latest_p:
             return 2
     return 1  # lower bound: even driving straight to any pickup point is too late
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
                     latest_p, t_grid, vmax, walk_m, out, stats, prune, mp_indptr, mp_nodes):
     """Vehicles that may reach a pickup point of ``o`` by ``latest_p``, brought up to ``t_now``.
@@ -103,6 +116,11 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
     # The Fleet arrays are unpacked once: in numba, attribute access on a NamedTuple and passing
     # one to a call cost atomic refcount operations, too many to pay per vehicle.
     active, loc, t_loc, n_stops, s_kind = f.active, f.loc, f.t_loc, f.n_stops, f.s_kind
+    reach_o = 0.0
+    for k in range(mp_indptr[o], mp_indptr[o + 1]):
+        x = tt(time_to, mp_nodes[k], o)
+        if x > reach_o:
+            reach_o = x
     cnt = 0
     if prune:
         x0, y0, cell = geom[0], geom[1], geom[2]
@@ -125,7 +143,7 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
     for k in range(cnt):
         v = out[k]
         res = _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc,
-                         n_stops, s_kind, mp_indptr, mp_nodes)
+                         n_stops, s_kind, mp_indptr, mp_nodes, reach_o)
         if res == 0:
             continue
         n_radius += 1

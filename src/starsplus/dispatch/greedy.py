@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.candidates import BOUND_SLACK_S, find_candidates
 from starsplus.dispatch.insertion import insert_pairs, timetable
 from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
@@ -45,6 +45,7 @@ from starsplus.model.layouts import (
     P_WALK,
     P_WALK_SPEED,
     REJECTED,
+    ST_COST_BOUND,
     ST_EVALUATED,
     ST_INFEASIBLE,
     ST_NO_RANGE,
@@ -59,7 +60,7 @@ R_INFEASIBLE = int(RejectReason.NO_FEASIBLE_INSERTION)
 R_CAPACITY = int(RejectReason.EXCEEDS_CAPACITY)
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def apply_insertion(f, rq, v, i, j, r, t_now):
     """Insert request ``r``'s pickup at ``i`` and dropoff at ``j`` (original positions) into ``v``."""
     if f.n_stops[v] > 0 and f.s_kind[v, 0] == K_ROAM:
@@ -102,11 +103,54 @@ def pair_insertion_types(f, rq, time_to, cand: np.ndarray) -> tuple:
             typeof(rq.board_time), typeof(rq.direct), m2, i64)
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def reject(rq, r, reason):
     """Mark request ``r`` rejected with ``reason`` (one of the ``R_*`` codes)."""
     rq.status[r] = REJECTED
     rq.reason[r] = reason
+
+
+@njit_borrowing(cache=True)
+def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_indptr, mp_nodes, c1):
+    """The candidates of a request with meeting points in the order :func:`greedy_window` evaluates
+    them, with a lower bound on each one's cost (``order``, ``bound``; returns ``cnt``).
+
+    An idle vehicle (no stop, or only a rebalancing trip) drives ``loc -> m_p -> m_d`` and may hold
+    at ``m_p``: its cost ``c1 (tt(loc, m_p) + tt(m_p, m_d)) + c2 hold`` is at least
+    ``c1 (tt(loc, d) - max_{m in M_d} tt(m, d))`` by the triangle inequality (``tt(loc, d) <=
+    tt(loc, m_d) + tt(m_d, d)``), whatever pair the search takes. A vehicle with stops has no bound
+    this cheap (a pickup on its way costs nothing): ``-inf``. Those come first, then the idle
+    vehicle of least bound, then the other idle ones, each skipped when its bound is above the best
+    cost found so far: exact, since the winner (least cost, then least id) is never skipped.
+    """
+    reach = 0.0  # max over M_d of tt(m_d, d)
+    for kd in range(mp_indptr[d], mp_indptr[d + 1]):
+        x = tt(time_to, mp_nodes[kd], d)
+        if x > reach:
+            reach = x
+    m = 0
+    for k in range(cnt):
+        v = cand[k]
+        if n_stops[v] == 0 or s_kind[v, 0] == K_ROAM:
+            continue
+        order[m] = v
+        bound[m] = -np.inf
+        m += 1
+    first = m
+    least = np.inf
+    for k in range(cnt):
+        v = cand[k]
+        if n_stops[v] == 0 or s_kind[v, 0] == K_ROAM:
+            lb = c1 * (tt(time_to, loc[v], d) - reach - BOUND_SLACK_S)
+            order[m] = v
+            bound[m] = lb
+            if lb < least:
+                least = lb
+                # swap it to the front of the idle ones
+                order[first], order[m] = order[m], order[first]
+                bound[first], bound[m] = bound[m], bound[first]
+            m += 1
+    return m
 
 
 @njit(cache=True)
@@ -129,6 +173,8 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                                                             f.s_latest)
     board_time, direct, lat_p, pas = rq.board_time, rq.direct, rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
+    order = np.empty(cand.shape[0], np.int64)  # meeting points: the candidates in evaluation order
+    bound = np.empty(cand.shape[0])  # and a lower bound on each one's cost
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
@@ -150,8 +196,15 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
         if singleton:
             ride = tt(time_to, o, d)
             pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, t_now, base_d + ride, ride
+        if mp_dist is not None and not singleton:
+            cnt = _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_indptr, mp_nodes, c1)
         for k in range(cnt):
             v = cand[k]
+            if mp_dist is not None and not singleton:
+                v = order[k]
+                if bound[k] > best:
+                    stats[ST_COST_BOUND] += 1  # an idle vehicle that cannot beat the best so far
+                    continue
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
             args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]

@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
@@ -146,7 +146,7 @@ def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_al
     return cost, i, j, t_board
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, s_pass_all, s_earliest_all, v,
               time_to, t_now, scratch):
     """The vehicle's current timetable, once for many insertions (meeting points try dozens).
@@ -306,7 +306,7 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
     return bi, best, bboard
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all, s_req_all, s_pass_all,
                  s_earliest_all, s_latest_all, v, time_to, n, t0, drive_old, hold_old, pairs, npairs, latest_p, p,
                  max_extra, c1, c2, board_time, direct, scratch, paper):

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
 from starsplus.dispatch.insertion import SCRATCH_ROWS, insert_pairs, timetable
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
@@ -58,7 +58,7 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
     return scratch, pairs, args
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
                  v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch, exhaustive, args,
                  pairs):

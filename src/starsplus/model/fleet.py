@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
 from starsplus.model.layouts import (
     C_INVALID_TRANSITIONS,
     C_LOG_OVERFLOW,
@@ -182,7 +182,7 @@ def new_requests(time_s, origin, dest, passengers, direct_s, max_wait_s: float,
     )
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def transition(state, stop_input, onboard_after):
     """Next vehicle state for a stop input (paper's table); -1 if the table forbids it."""
     nxt = TRANSITIONS[state, stop_input]
@@ -191,7 +191,7 @@ def transition(state, stop_input, onboard_after):
     return nxt
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def _set_state(f, v, stop_input):
     nxt = transition(f.state[v], stop_input, f.onboard[v])
     if nxt < 0:
@@ -200,7 +200,7 @@ def _set_state(f, v, stop_input):
         f.state[v] = nxt
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
     """Append a row to the stop log and make it the vehicle's latest."""
     k = f.counters[C_LOG_ROWS]
@@ -218,7 +218,7 @@ def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
     f.counters[C_LOG_ROWS] = k + 1
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def pop_stop(f, v):
     """Remove vehicle ``v``'s first planned stop, shifting the others forward."""
     n = f.n_stops[v]
@@ -232,7 +232,7 @@ def pop_stop(f, v):
     f.n_stops[v] = n - 1
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def insert_stop(f, v, pos, node, kind, req, pas, earliest, latest):
     """Insert a stop at position ``pos`` of vehicle ``v``'s plan, shifting later stops back.
 
@@ -264,7 +264,7 @@ def insert_stop(f, v, pos, node, kind, req, pas, earliest, latest):
     f.n_stops[v] = n + 1
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def _pending_deactivate(s_kind, v, n):
     for k in range(n):
         if s_kind[v, k] == K_DEACTIVATE:
@@ -272,7 +272,7 @@ def _pending_deactivate(s_kind, v, n):
     return 0
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def advance(f, rq, time_to, next_hop_to, v, t):
     """Bring vehicle ``v`` up to time ``t``: move it node by node, serve the stops it reaches.
 
@@ -339,14 +339,14 @@ def advance(f, rq, time_to, next_hop_to, v, t):
             f.log_dep[f.last_log[v]] = dep  # an idle vehicle's departure is set when it next leaves
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def advance_all(f, rq, time_to, next_hop_to, t):
     """Bring every vehicle up to time ``t`` (seconds) with :func:`advance`."""
     for v in range(f.cap.shape[0]):
         advance(f, rq, time_to, next_hop_to, I64(v), t)
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def depart(f, v, t_now):
     """The vehicle's plan changes at ``loc``: log a waypoint, or set its departure if it had not left.
 
@@ -363,7 +363,7 @@ def depart(f, v, t_now):
     return f.t_loc[v]
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def assign_roam(f, v, node, t_now):
     """Send idle vehicle ``v`` to ``node`` (a rebalancing stop)."""
     depart(f, I64(v), t_now)
@@ -371,7 +371,7 @@ def assign_roam(f, v, node, t_now):
     _set_state(f, I64(v), I64(K_ROAM))
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def assign_deactivate(f, v, until_s, t_now):
     """Take ``v`` offline: it stops accepting now, finishes its stops, then holds until ``until_s``.
 
@@ -390,7 +390,7 @@ def assign_deactivate(f, v, until_s, t_now):
     insert_stop(f, I64(v), I64(f.n_stops[v]), I64(node), I64(K_DEACTIVATE), I64(-1), I64(0), until_s, np.inf)
 
 
-@njit(cache=True)
+@njit_borrowing(cache=True)
 def finish(f, rq, time_to, next_hop_to):
     """Run every vehicle to the end of its stop list (after the last request)."""
     advance_all(f, rq, time_to, next_hop_to, np.inf)

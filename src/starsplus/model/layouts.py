@@ -36,10 +36,12 @@ P_CRUN, P_C1, P_C2, P_MAX_EXTRA, P_VMAX, P_WALK, P_WALK_SPEED, P_MAX_TOTAL, P_IN
 N_PARAMS = len(PARAM_NAMES)
 
 #: Dispatch counters (int64 vector ``sim.stats``), reported in ``run.json`` as ``dispatch_stats``.
+#: ``skipped_by_cost_bound``: candidates of the greedy dispatcher with meeting points left out because
+#: a lower bound on their cost is above the best found (:func:`starsplus.dispatch.greedy._bound_order`).
 STAT_NAMES = ("requests", "grid_candidates", "within_radius", "within_bound", "insertions_evaluated",
-              "served", "rejected_no_vehicle", "rejected_infeasible", "state_updates")
-ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE, ST_UPDATED = range(
-    len(STAT_NAMES))
+              "served", "rejected_no_vehicle", "rejected_infeasible", "state_updates", "skipped_by_cost_bound")
+(ST_REQUESTS, ST_GRID, ST_RADIUS, ST_BOUND, ST_EVALUATED, ST_SERVED, ST_NO_RANGE, ST_INFEASIBLE, ST_UPDATED,
+ ST_COST_BOUND) = range(len(STAT_NAMES))
 N_STATS = len(STAT_NAMES)
 
 #: The fleet's bookkeeping counters (int64 vector ``Fleet.counters``).
