@@ -32,9 +32,8 @@ from test_insertion import schedule, stop_list  # the independent re-simulation,
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.dispatch.candidates import BOUND_SLACK_S
 from starsplus.dispatch.greedy import _bound_order, apply_insertion
-from starsplus.dispatch.insertion import SCRATCH_ROWS, best_insertion
+from starsplus.dispatch.insertion import BOUND_SLACK_S, SCRATCH_ROWS, best_insertion
 from starsplus.dispatch.meeting import (
     A_C1,
     A_C2,

@@ -17,15 +17,10 @@ from typing import NamedTuple
 import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
+from starsplus.dispatch.insertion import BOUND_SLACK_S
 from starsplus.model.fleet import K_ROAM, advance
 from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
-
-#: slack (s) of the exact bounds of the candidate search and of the greedy dispatcher: the oracle's
-#: times are exact shortest-path sums (edge times are whole quanta of 2^-10 s), so the triangle
-#: inequality holds exactly; the slack covers a rounding of the largest times should a sum ever pass
-#: float32's exact range
-BOUND_SLACK_S = 0.01
 
 
 class Grid(NamedTuple):

@@ -13,8 +13,8 @@ import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import BOUND_SLACK_S, find_candidates
-from starsplus.dispatch.insertion import insert_pairs, timetable
+from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.insertion import BOUND_SLACK_S, insert_pairs, timetable
 from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,

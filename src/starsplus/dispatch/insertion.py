@@ -63,6 +63,10 @@ from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
 INF = np.inf
+#: slack (s) of the exact bounds of the insertion and candidate searches: the oracle's times are exact
+#: shortest-path sums (edge times are whole quanta of 2^-10 s), so the triangle inequality holds
+#: exactly; the slack covers a rounding of the largest times should a sum ever pass float32's range
+BOUND_SLACK_S = 0.01
 #: rows of the insertion scratch space (see :func:`timetable` and :func:`insert_pairs`)
 SCRATCH_ROWS = 7
 
@@ -347,12 +351,20 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
             own = max(s_latest_all[v, k], scratch[1, k]) - scratch[0, k] if (kind == K_PICKUP or kind == K_DROPOFF) \
                 else INF
             scratch[6, k] = min(scratch[6, k + 1], own + (scratch[4, k - 1] if k > 0 else 0.0))
+    # a pair is skipped when a lower bound on its cost is above the best so far (exact): the new
+    # plan ends no earlier than ready + tt(o, d) (D after P, times only grow), so it ends at least
+    # that much later than the old plan (``end``); of that delay, holds absorb at most ``hold_old``
+    end = t0 + drive_old + hold_old
+    lo_c = min(c1, c2)
+    lo_h = max(c2 - c1, 0.0) * hold_old
     for q in range(npairs):
         o = np.int64(pairs[q, 0])
         d = np.int64(pairs[q, 1])
         ready_p = pairs[q, 2]
         latest_d = pairs[q, 3]
         direct_od = pairs[q, 4]
+        if best < INF and lo_c * (ready_p + tt(time_to, o, d) - end - BOUND_SLACK_S) - lo_h > best:
+            continue
         if n == 0:
             # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
             if onboard + p > cap:
