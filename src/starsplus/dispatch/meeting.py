@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
-from starsplus.dispatch.insertion import SCRATCH_ROWS, insert_pairs, timetable
+from starsplus.dispatch.insertion import BOUND_SLACK_S, SCRATCH_ROWS, insert_pairs, timetable
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
@@ -112,15 +112,23 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
         # stage 2: the best pickup point fixed, the best dropoff point
         m_p = mp_nodes[kp]
         ready = pairs[q, 2]
+        # only the points that may beat stage 1: a pair whose cost bound (insert_pairs) is above
+        # it cannot, and stage 2 keeps a point only if it is strictly cheaper
+        end = t0 + drive_old + hold_old
+        lo_c, lo_h = min(c1, c2), max(c2 - c1, 0.0) * hold_old
         k = I64(0)
         for kd2 in range(d0 + 1, d1):
             ride = tt(time_to, m_p, mp_nodes[kd2])
+            if lo_c * (ready + ride - end - BOUND_SLACK_S) - lo_h > cost:
+                continue
             pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd2], ready
             pairs[k, 3], pairs[k, 4], pairs[k, 5], pairs[k, 6] = dropoff_base + ride, ride, kp, kd2
             k += 1
-        cost2, i2, j2, _, q2 = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
-                                            s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p,
-                                            max_extra, c1, c2, board_time, direct, scratch, paper)
+        cost2, i2, j2, q2 = np.inf, -1, -1, -1
+        if k > 0:
+            cost2, i2, j2, _, q2 = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                                s_earliest, s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k,
+                                                latest_p, p, max_extra, c1, c2, board_time, direct, scratch, paper)
         if cost2 < cost:
             # numba kernel: int and np.int64 unify there; mypy sees two types
             cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])  # type: ignore[assignment]
