@@ -90,12 +90,12 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
     k = I64(0)  # typed: a literal 0 here made numba compile insert_pairs once more, for npairs = 0
     kd_end = d1 if exhaustive else d0 + 1  # two-stage: the destination itself (first in M_d)
     for kp in range(p0, p1):
-        m_p = mp_nodes[kp]
-        if t_start_lb + tt(time_to, lv, m_p) > latest_p:
-            continue
         ready = t_now + mp_dist[kp] / walk_speed
         if ready > latest_p:
             break  # rows are sorted by distance: every later point is farther still
+        m_p = mp_nodes[kp]
+        if t_start_lb + tt(time_to, lv, m_p) > latest_p:
+            continue
         for kd in range(d0, kd_end):
             ride = tt(time_to, m_p, mp_nodes[kd])
             pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd], ready
