@@ -33,7 +33,12 @@ from test_insertion import schedule, stop_list  # the independent re-simulation,
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.greedy import _bound_order, apply_insertion
-from starsplus.dispatch.insertion import BOUND_SLACK_S, SCRATCH_ROWS, best_insertion
+from starsplus.dispatch.insertion import (
+    BOUND_SLACK_S,
+    SCRATCH_ROWS,
+    best_insertion,
+    timetable,
+)
 from starsplus.dispatch.meeting import (
     A_C1,
     A_C2,
@@ -391,16 +396,22 @@ def compare(kern, ref, label):
     assert kern[1:] == ref[1:], f"{label}: different choice at the same cost (tie broken differently)"
 
 
-def check_bounds(f, time_to, mp, o, d, t_now, lp, c1, cost):
+def check_bounds(f, time_to, mp, o, d, t_now, lp, c1, c2, cost):
     """The greedy dispatcher's exact shortcuts hold for vehicle 0: the cost bound of an idle vehicle
-    (``_bound_order``) is never above its cost, and the one-lookup reachability bound of the
-    candidate search prunes only a vehicle that reaches no pickup point in time."""
+    (``_bound_order``) and ``mp_insertion``'s bound of the whole vehicle are never above its cost,
+    and the one-lookup reachability bound of the candidate search prunes only a vehicle that
+    reaches no pickup point in time."""
     order, bound = np.empty(1, np.int64), np.empty(1)
-    _bound_order(np.zeros(1, np.int32), 1, order, bound, f.loc, f.n_stops, f.s_kind, time_to, d, mp.indptr,
-                 mp.nodes, c1)
+    _, ride_lb = _bound_order(np.zeros(1, np.int32), 1, order, bound, f.loc, f.n_stops, f.s_kind, time_to, o, d,
+                              mp.indptr, mp.nodes, c1)
     idle = f.n_stops[0] == 0 or f.s_kind[0, 0] == K_ROAM
     assert (bound[0] == -INF) == (not idle)
     assert bound[0] <= cost  # infeasible (inf) included
+    assert ride_lb <= min(float(time_to[m_d, m_p]) for m_p in mp.of(o)[0] for m_d in mp.of(d)[0])
+    n, t0, drive, hold = timetable(f.loc, f.t_loc, f.n_stops, f.onboard, f.s_node, f.s_kind, f.s_pass, f.s_earliest,
+                                   0, time_to, t_now, np.empty((SCRATCH_ROWS, f.s_node.shape[1] + 1)))
+    if n >= 0:
+        assert min(c1, c2) * (t_now + ride_lb - (t0 + drive + hold)) - max(c2 - c1, 0.0) * hold <= cost
     nodes_p, _ = mp.of(o)
     t_start = max(float(f.t_loc[0]), t_now) if idle else float(f.t_loc[0])
     reach_o = max(float(time_to[o, m]) for m in nodes_p)
@@ -456,7 +467,7 @@ def test_mp_kernel_matches_reference(sc):
                     event("a walking rider picked up before existing stops")
             res[mode] = kern
         two, exh = res["two-stage"], res["exhaustive"]
-        check_bounds(f, time_to, mp, s["o"], s["d"], t_now, lp, c1, min(two[0], exh[0]))
+        check_bounds(f, time_to, mp, s["o"], s["d"], t_now, lp, c1, c2, min(two[0], exh[0]))
         # 4. the exhaustive search is never worse; two-stage is never worse than its stage 1
         assert exh[0] <= two[0] + 1e-9
         if exh[0] < two[0] - 1e-9:

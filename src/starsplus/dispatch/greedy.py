@@ -16,8 +16,10 @@ from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import find_candidates
 from starsplus.dispatch.insertion import BOUND_SLACK_S, insert_pairs, timetable
 from starsplus.dispatch.meeting import (
+    A_BEST,
     A_DROPOFF_BASE,
     A_LATEST_P,
+    A_RIDE_LB,
     A_T_NOW,
     A_T_START_LB,
     mp_insertion,
@@ -111,9 +113,11 @@ def reject(rq, r, reason):
 
 
 @njit_borrowing(cache=True)
-def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_indptr, mp_nodes, c1):
+def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, mp_indptr, mp_nodes, c1):
     """The candidates of a request with meeting points in the order :func:`greedy_window` evaluates
-    them, with a lower bound on each one's cost (``order``, ``bound``; returns ``cnt``).
+    them, with a lower bound on each one's cost (``order``, ``bound``). Returns ``cnt`` and a lower
+    bound on the ride of any (pickup point, dropoff point) pair, ``min_{m_p in M_o} tt(m_p, d) -
+    max_{m_d in M_d} tt(m_d, d)`` (s, the triangle inequality), for :func:`mp_insertion`'s bound.
 
     An idle vehicle (no stop, or only a rebalancing trip) drives ``loc -> m_p -> m_d`` and may hold
     at ``m_p``: its cost ``c1 (tt(loc, m_p) + tt(m_p, m_d)) + c2 hold`` is at least
@@ -128,6 +132,11 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_i
         x = tt(time_to, mp_nodes[kd], d)
         if x > reach:
             reach = x
+    ride = np.inf  # min over M_o of tt(m_p, d)
+    for kp in range(mp_indptr[o], mp_indptr[o + 1]):
+        x = tt(time_to, mp_nodes[kp], d)
+        if x < ride:
+            ride = x
     m = 0
     for k in range(cnt):
         v = cand[k]
@@ -150,7 +159,7 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_i
                 order[first], order[m] = order[m], order[first]
                 bound[first], bound[m] = bound[m], bound[first]
             m += 1
-    return m
+    return m, ride - reach
 
 
 @njit(cache=True)
@@ -197,7 +206,9 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             ride = tt(time_to, o, d)
             pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, t_now, base_d + ride, ride
         if mp_dist is not None and not singleton:
-            cnt = _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, d, mp_indptr, mp_nodes, c1)
+            cnt, ride_lb = _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, mp_indptr,
+                                        mp_nodes, c1)
+            args[A_RIDE_LB] = ride_lb
         for k in range(cnt):
             v = cand[k]
             if mp_dist is not None and not singleton:
@@ -221,6 +232,7 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
                     cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
                     v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d)
             else:
+                args[A_BEST] = best
                 cost, i, j, m_p, m_d, wp, wd = mp_insertion(
                     cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
                     s_latest, v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch,

@@ -24,15 +24,20 @@ from __future__ import annotations
 import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
-from starsplus.dispatch.insertion import BOUND_SLACK_S, SCRATCH_ROWS, insert_pairs, timetable
+from starsplus.dispatch.insertion import (
+    BOUND_SLACK_S,
+    SCRATCH_ROWS,
+    insert_pairs,
+    timetable,
+)
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
 # layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
 ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra", "c1", "c2", "t_start_lb",
-             "insertion_paper")
-A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB, A_PAPER = range(
-    len(ARG_NAMES))
+             "insertion_paper", "best_so_far", "ride_lb")
+(A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB, A_PAPER, A_BEST,
+ A_RIDE_LB) = range(len(ARG_NAMES))
 N_ARGS = len(ARG_NAMES)
 
 
@@ -55,6 +60,8 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
     args[A_C1] = c1
     args[A_C2] = c2
     args[A_PAPER] = paper
+    args[A_BEST] = np.inf  # no vehicle is left out unless the caller sets these (the greedy dispatcher)
+    args[A_RIDE_LB] = -np.inf
     return scratch, pairs, args
 
 
@@ -86,6 +93,14 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
                                            time_to, t_now, scratch)
     if n < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
+    # the cost bound of insert_pairs (the plan now ends at ``end``; the new one no earlier than
+    # ready + ride), for every pair at once with ``ride_lb`` (s), a lower bound on the ride of any
+    # pair: a vehicle that cannot beat ``best_so_far`` (the greedy dispatcher's best vehicle) is
+    # left out, as it could not win (exact: ties are kept)
+    end = t0 + drive_old + hold_old
+    lo_c, lo_h = min(c1, c2), max(c2 - c1, 0.0) * hold_old
+    if lo_c * (t_now + args[A_RIDE_LB] - end - BOUND_SLACK_S) - lo_h > args[A_BEST]:
+        return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # stage 1 (or every pair): the pickup points the vehicle can reach in time, in set order
     k = I64(0)  # typed: a literal 0 here made numba compile insert_pairs once more, for npairs = 0
     kd_end = d1 if exhaustive else d0 + 1  # two-stage: the destination itself (first in M_d)
@@ -112,10 +127,8 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
         # stage 2: the best pickup point fixed, the best dropoff point
         m_p = mp_nodes[kp]
         ready = pairs[q, 2]
-        # only the points that may beat stage 1: a pair whose cost bound (insert_pairs) is above
-        # it cannot, and stage 2 keeps a point only if it is strictly cheaper
-        end = t0 + drive_old + hold_old
-        lo_c, lo_h = min(c1, c2), max(c2 - c1, 0.0) * hold_old
+        # only the points that may beat stage 1: a pair whose cost bound (above) exceeds it cannot,
+        # and stage 2 keeps a point only if it is strictly cheaper
         k = I64(0)
         for kd2 in range(d0 + 1, d1):
             ride = tt(time_to, m_p, mp_nodes[kd2])
