@@ -123,9 +123,9 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, m
     at ``m_p``: its cost ``c1 (tt(loc, m_p) + tt(m_p, m_d)) + c2 hold`` is at least
     ``c1 (tt(loc, d) - max_{m in M_d} tt(m, d))`` by the triangle inequality (``tt(loc, d) <=
     tt(loc, m_d) + tt(m_d, d)``), whatever pair the search takes. A vehicle with stops has no bound
-    this cheap (a pickup on its way costs nothing): ``-inf``. Those come first, then the idle
-    vehicle of least bound, then the other idle ones, each skipped when its bound is above the best
-    cost found so far: exact, since the winner (least cost, then least id) is never skipped.
+    this cheap (a pickup on its way costs nothing): ``-inf``. The idle vehicle of least bound comes
+    first, then those with stops, then the other idle ones, each skipped when its bound is above the
+    best cost found so far: exact, since the winner (least cost, then least id) is never skipped.
     """
     reach = 0.0  # max over M_d of tt(m_d, d)
     for kd in range(mp_indptr[d], mp_indptr[d + 1]):
@@ -159,6 +159,11 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, m
                 order[first], order[m] = order[m], order[first]
                 bound[first], bound[m] = bound[m], bound[first]
             m += 1
+    if first < m and first > 0:
+        # the idle vehicle of least bound first of all: its cost, often low, then lets
+        # mp_insertion's own bound leave out vehicles with stops too
+        order[0], order[first] = order[first], order[0]
+        bound[0], bound[first] = bound[first], bound[0]
     return m, ride - reach
 
 
