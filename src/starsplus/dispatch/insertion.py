@@ -71,6 +71,16 @@ BOUND_SLACK_S = 0.01
 SCRATCH_ROWS = 7
 
 
+@njit(cache=True, inline="always")  # scalars only: inlined, it costs nothing to call
+def cost_bound(ready_plus_ride, t0, drive_old, hold_old, c1, c2):
+    """A lower bound on the cost of any insertion whose dropoff cannot come before
+    ``ready_plus_ride`` (s): the new plan ends no earlier (D after P, times only grow), so at least
+    that much later than the old one, which ends at ``t0 + drive_old + hold_old``; of that delay,
+    holds absorb at most ``hold_old``. Less :data:`BOUND_SLACK_S`, so a skip on it is exact."""
+    end = t0 + drive_old + hold_old
+    return min(c1, c2) * (ready_plus_ride - end - BOUND_SLACK_S) - max(c2 - c1, 0.0) * hold_old
+
+
 @njit(cache=True)
 def _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, req, board_time):
     """New boarding time of the rider dropped at original stop ``k`` (for the T_extra check).
@@ -351,20 +361,14 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
             own = max(s_latest_all[v, k], scratch[1, k]) - scratch[0, k] if (kind == K_PICKUP or kind == K_DROPOFF) \
                 else INF
             scratch[6, k] = min(scratch[6, k + 1], own + (scratch[4, k - 1] if k > 0 else 0.0))
-    # a pair is skipped when a lower bound on its cost is above the best so far (exact): the new
-    # plan ends no earlier than ready + tt(o, d) (D after P, times only grow), so it ends at least
-    # that much later than the old plan (``end``); of that delay, holds absorb at most ``hold_old``
-    end = t0 + drive_old + hold_old
-    lo_c = min(c1, c2)
-    lo_h = max(c2 - c1, 0.0) * hold_old
     for q in range(npairs):
         o = np.int64(pairs[q, 0])
         d = np.int64(pairs[q, 1])
         ready_p = pairs[q, 2]
         latest_d = pairs[q, 3]
         direct_od = pairs[q, 4]
-        if best < INF and lo_c * (ready_p + tt(time_to, o, d) - end - BOUND_SLACK_S) - lo_h > best:
-            continue
+        if best < INF and cost_bound(ready_p + tt(time_to, o, d), t0, drive_old, hold_old, c1, c2) > best:
+            continue  # a pair whose cost bound is above the best so far cannot win (exact)
         if n == 0:
             # fast path, most candidates off-peak: an empty vehicle has only (i, j) = (0, 0)
             if onboard + p > cap:

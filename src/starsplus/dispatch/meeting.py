@@ -25,8 +25,8 @@ import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
 from starsplus.dispatch.insertion import (
-    BOUND_SLACK_S,
     SCRATCH_ROWS,
+    cost_bound,
     insert_pairs,
     timetable,
 )
@@ -93,13 +93,10 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
                                            time_to, t_now, scratch)
     if n < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
-    # the cost bound of insert_pairs (the plan now ends at ``end``; the new one no earlier than
-    # ready + ride), for every pair at once with ``ride_lb`` (s), a lower bound on the ride of any
+    # the cost bound of every pair at once, with ``ride_lb`` (s), a lower bound on the ride of any
     # pair: a vehicle that cannot beat ``best_so_far`` (the greedy dispatcher's best vehicle) is
     # left out, as it could not win (exact: ties are kept)
-    end = t0 + drive_old + hold_old
-    lo_c, lo_h = min(c1, c2), max(c2 - c1, 0.0) * hold_old
-    if lo_c * (t_now + args[A_RIDE_LB] - end - BOUND_SLACK_S) - lo_h > args[A_BEST]:
+    if cost_bound(t_now + args[A_RIDE_LB], t0, drive_old, hold_old, c1, c2) > args[A_BEST]:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # stage 1 (or every pair): the pickup points the vehicle can reach in time, in set order
     k = I64(0)  # typed: a literal 0 here made numba compile insert_pairs once more, for npairs = 0
@@ -132,7 +129,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
         k = I64(0)
         for kd2 in range(d0 + 1, d1):
             ride = tt(time_to, m_p, mp_nodes[kd2])
-            if lo_c * (ready + ride - end - BOUND_SLACK_S) - lo_h > cost:
+            if cost_bound(ready + ride, t0, drive_old, hold_old, c1, c2) > cost:
                 continue
             pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd2], ready
             pairs[k, 3], pairs[k, 4], pairs[k, 5], pairs[k, 6] = dropoff_base + ride, ride, kp, kd2
