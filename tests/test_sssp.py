@@ -1,4 +1,5 @@
-"""The cache build's bucket-queue shortest paths: exact against scipy's Dijkstra, whatever the bucket width."""
+"""The cache build's bucket-queue shortest paths: exact against scipy's Dijkstra, whatever the bucket width
+and however many sources are searched together."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from starsplus.inputs.synthetic import manhattan_grid
-from starsplus.oracle.cover.sssp import _pool, scratch, shortest_tree
+from starsplus.oracle.cover.sssp import _pool, scratch, shortest_trees
 
 
 def csr(n: int, edges: list[tuple[int, int, float]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -19,25 +20,30 @@ def csr(n: int, edges: list[tuple[int, int, float]]) -> tuple[np.ndarray, np.nda
     return indptr, np.array([e[1] for e in edges], np.int32), np.array([e[2] for e in edges], np.float64)
 
 
-def check(n: int, edges, s: int, delta: float | None = None, pool: int | None = None) -> None:
+def check(n: int, edges, sources, delta: float | None = None, pool: int | None = None,
+          buckets: int | None = None) -> None:
     indptr, indices, weight = csr(n, edges)
     width, work = scratch(indptr, weight, delta)
     if pool is not None:
-        work[3:5] = _pool(pool)
-    dist = np.empty(n, np.float32)
-    hop = np.empty(n, np.int32)
-    shortest_tree(indptr, indices, weight, s, width, dist, hop, work)
+        work[2:4] = _pool(pool)
+    if buckets is not None:
+        work[1] = np.empty(buckets, np.int64)
+    sources = np.atleast_1d(np.asarray(sources, np.int64))
+    lab = np.empty((n, sources.size))
+    hop = np.empty((n, sources.size), np.int32)
+    shortest_trees(indptr, indices, weight, sources, width, lab, hop, work)
     # the reference: scipy on the fastest of parallel edges
     best: dict[tuple[int, int], float] = {}
     for u, v, w in edges:
         best[u, v] = min(w, best.get((u, v), np.inf))
     m = csr_matrix(([w for w in best.values()], ([k[0] for k in best], [k[1] for k in best])), shape=(n, n))
-    ref = dijkstra(m, indices=s)
-    np.testing.assert_allclose(dist, ref, rtol=1e-6, atol=1e-6)
-    assert (hop[np.isinf(ref)] == -1).all() and hop[s] == s
-    for v in np.flatnonzero(np.isfinite(ref) & (np.arange(n) != s)):  # the previous node ends a shortest path
-        u = hop[v]
-        assert abs(ref[u] + best[int(u), int(v)] - ref[v]) <= 1e-9 * max(1.0, ref[v])
+    for i, s in enumerate(sources):
+        ref = dijkstra(m, indices=int(s))
+        np.testing.assert_allclose(lab[:, i], ref, rtol=1e-9, atol=1e-9)
+        assert (hop[np.isinf(ref), i] == -1).all() and hop[s, i] == s
+        for v in np.flatnonzero(np.isfinite(ref) & (np.arange(n) != s)):  # the previous node ends a shortest path
+            u = hop[v, i]
+            assert abs(ref[u] + best[int(u), int(v)] - ref[v]) <= 1e-9 * max(1.0, ref[v])
 
 
 @st.composite
@@ -47,14 +53,15 @@ def graphs(draw):
     w = st.one_of(st.integers(0, 60).map(lambda k: k / 10.0), st.floats(0.0, 500.0, allow_nan=False))
     node = st.integers(0, n - 1)
     edges = draw(st.lists(st.tuples(node, node, w), max_size=4 * n))
-    return n, edges, draw(node), draw(st.one_of(st.none(), st.floats(0.01, 1000.0)))
+    sources = draw(st.lists(node, min_size=1, max_size=6))  # repeats too
+    return n, edges, sources, draw(st.one_of(st.none(), st.floats(0.01, 1000.0)))
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(graphs())
-def test_exact_on_random_graphs_for_any_bucket_width(g):
-    n, edges, s, delta = g
-    check(n, edges, s, delta)
+def test_exact_on_random_graphs_for_any_bucket_width_and_sources(g):
+    n, edges, sources, delta = g
+    check(n, edges, sources, delta)
 
 
 def test_max_over_median_an_integer_does_not_alias_a_bucket():
@@ -66,12 +73,16 @@ def test_max_over_median_an_integer_does_not_alias_a_bucket():
         n += 2
     n += 1
     check(n, edges, 0)
+    check(n, edges, [0, 40, 80])
 
 
-def test_a_tiny_entry_pool_grows():
+def test_a_tiny_entry_pool_and_too_few_buckets_grow():
     net = manhattan_grid(6, 10)
     src = np.repeat(np.arange(net.n_nodes), np.diff(net.indptr))
     edges = list(zip(src.tolist(), net.indices.tolist(), net.travel_time_s.tolist()))
+    far = [3, net.n_nodes - 1]  # labels of one node that differ by the grid's diameter
     check(net.n_nodes, edges, 3, pool=1)
+    check(net.n_nodes, edges, far, pool=1)
+    check(net.n_nodes, edges, far, delta=1e-3, buckets=2)  # aliasing: the buckets double
     check(net.n_nodes, edges, 3, delta=1e-3)  # narrow buckets: heap order
-    check(net.n_nodes, edges, 3, delta=1e6)  # one bucket: label-correcting
+    check(net.n_nodes, edges, far, delta=1e6)  # one bucket: label-correcting

@@ -2,8 +2,8 @@
 
 For a partition with destination set ``D`` (nodes of one region), every source ``u`` has its
 shortest paths to ``D``; their common sub-path ``p_u`` starts at ``u`` and goes on while every
-path takes the same next node. With the next-hop trees of the destinations (Dijkstra from each
-``v in D`` on the reversed graph), ``p_u = [u] + p_w`` when all of ``u``'s next hops towards
+path takes the same next node. With the next-hop trees of the destinations (shortest paths from
+each ``v in D`` on the reversed graph, :mod:`starsplus.oracle.cover.sssp`), ``p_u = [u] + p_w`` when all of ``u``'s next hops towards
 ``D`` are the same ``w`` (and ``u`` is not in ``D``), else ``p_u = [u]``: the sub-paths are the
 paths to the roots of a forest, which is how they are computed here, in ``O(|D| n)``.
 
@@ -17,6 +17,11 @@ ends at a destination. ``u`` is then covered by a *set* of nodes, one per branch
 no longer a forest's, and the paper's greedy hitting set (a bucket queue, ``O(sum |sets|)``)
 chooses ``C``.
 
+The tables of the trees are ``(n, |D|)``, a node's row holding its times to (next hops towards)
+every destination: the forest and the forking read a node's next hops towards the whole of ``D``
+at a time, which in the ``(|D|, n)`` layout were ``|D|`` cache and TLB misses (the forking spent
+7.6 s of a 723-destination partition on them).
+
 Per partition the cache keeps, for every source, its cover node(s) and the distance to each, and
 the ``|C| x |D|`` matrix of distances from the cover nodes to the destinations.
 """
@@ -27,7 +32,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 
 from starsplus._jitcache import njit
-from starsplus.oracle.cover.sssp import scratch, shortest_tree
+from starsplus.oracle.cover.sssp import (
+    SOURCES_PER_SEARCH,
+    scratch,
+    shortest_trees,
+    store_columns,
+)
 
 
 def reversed_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n: int) -> csr_matrix:
@@ -52,7 +62,7 @@ def search_graph(indptr: np.ndarray, indices: np.ndarray, weight: np.ndarray, n:
     return rev
 
 
-_BUFFERS: dict[str, np.ndarray] = {}  # per process: the (|D|, n) tables, reused between partitions
+_BUFFERS: dict[str, np.ndarray] = {}  # per process: the (n, |D|) tables, reused between partitions
 
 
 def _rows(name: str, shape: tuple[int, int], dtype) -> np.ndarray:
@@ -66,37 +76,41 @@ def _rows(name: str, shape: tuple[int, int], dtype) -> np.ndarray:
 
 
 def destination_trees(rev: csr_matrix, dest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Travel times to (float32) and next hops towards (int32) each destination, ``(|D|, n)``.
+    """Travel times to (float32) and next hops towards (int32) each destination, ``(n, |D|)``.
 
-    One bucket-queue shortest-path tree per destination on the reversed graph
-    (:func:`starsplus.oracle.cover.sssp.bucket_sssp`, about twice as fast as scipy's Dijkstra here).
-    The tables are views of per-process buffers, valid until the next call.
+    Shortest-path trees on the reversed graph, :data:`~starsplus.oracle.cover.sssp.SOURCES_PER_SEARCH`
+    destinations per search (:func:`starsplus.oracle.cover.sssp.bucket_trees`, about eight times
+    as fast as one tree at a time). The tables are views of per-process buffers, valid until the next call.
     """
     n = rev.shape[0]
     indptr, indices = rev.indptr.astype(np.int64), rev.indices.astype(np.int32)
     weight = rev.data.astype(np.float64)
     delta, work = scratch(indptr, weight)
-    dist = _rows("dist", (dest.size, n), np.float32)
-    hop = _rows("hop", (dest.size, n), np.int32)
-    for j, v in enumerate(dest):
-        shortest_tree(indptr, indices, weight, int(v), delta, dist[j], hop[j], work)
-        if hop[j].min() < 0:
+    dist = _rows("dist", (n, dest.size), np.float32)
+    hop = _rows("hop", (n, dest.size), np.int32)
+    for j0 in range(0, dest.size, SOURCES_PER_SEARCH):
+        src = dest[j0:j0 + SOURCES_PER_SEARCH].astype(np.int64)
+        la, pr = _rows("lab", (n, src.size), np.float64), _rows("prev", (n, src.size), np.int32)
+        shortest_trees(indptr, indices, weight, src, delta, la, pr, work)
+        if pr.min() < 0:
             raise ValueError("the network is not strongly connected")
+        store_columns(la, pr, dist, hop, j0)
     return dist, hop
 
 
 @njit(cache=True)
 def forest(hop, is_dest):
-    """``parent[u]`` (the common next hop, or -1 at a root), ``root[u]`` and ``depth[u]`` (hops to it)."""
-    d, n = hop.shape
+    """``parent[u]`` (the common next hop, or -1 at a root), ``root[u]`` and ``depth[u]`` (hops to it);
+    ``hop`` is ``(n, |D|)``."""
+    n, d = hop.shape
     parent = np.empty(n, np.int32)
     for u in range(n):
-        w = hop[0, u]
+        w = hop[u, 0]
         if is_dest[u]:
             w = -1
         else:
             for j in range(1, d):
-                if hop[j, u] != w:
+                if hop[u, j] != w:
                     w = -1
                     break
         parent[u] = w
@@ -139,12 +153,12 @@ def build_partition(rev: csr_matrix, dest: np.ndarray, min_len: int = 1) -> dict
         cover = np.unique(root)
         cov_row = np.searchsorted(cover, root).astype(np.int32)
         # the root lies on u's path to every destination, the first one included
-        cov_d = (dist[0] - dist[0, root]).astype(np.float32)
+        cov_d = (dist[:, 0] - dist[root, 0]).astype(np.float32)
         ov = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.float32))
     else:
         from starsplus.oracle.cover.fork import fork_covers
 
-        cover, cov_row, cov_d, ov = fork_covers(dist, hop, parent, root, depth, min_len)
-    matrix = np.ascontiguousarray(dist[:, cover].T)
+        cover, cov_row, cov_d, ov = fork_covers(dist, hop, dest, parent, root, depth, min_len)
+    matrix = np.ascontiguousarray(dist[cover])
     return {"dest": dest.astype(np.int32), "cover": cover.astype(np.int32), "cov_row": cov_row,
             "cov_d": cov_d, "matrix": matrix, "ov_ptr": ov[0], "ov_row": ov[1], "ov_d": ov[2]}

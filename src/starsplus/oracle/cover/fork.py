@@ -37,7 +37,7 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
     parent's, on the next level, so pending frames never collide); a frame's prefix (shorter
     than ``need``) is kept in ``spath`` with it.
     """
-    d = hop.shape[0]
+    d = hop.shape[1]
     for j in range(d):
         sbuf[0, j] = j
     stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3], stack[0, 4] = r, 0, 0, d, 0
@@ -61,19 +61,29 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
         m = hi - rest
         if m == 0:
             continue
-        # the others, grouped by their next node from x (sorted, so the groups are contiguous)
-        keys = np.empty(m, np.int64)
-        for q in range(m):
-            keys[q] = hop[sbuf[lev, rest + q], x]
-        order = np.argsort(keys, kind="mergesort")
+        # the others, grouped by their next node from x: the groups by ascending next node, each in
+        # its previous order (what a stable sort gives); x has a few next nodes, so a scan per group
+        # (a sort per frame was most of the forking's time)
         tmp = np.empty(m, np.int64)
-        for q in range(m):
-            tmp[q] = sbuf[lev, rest + order[q]]
+        filled = 0
+        last = -1
+        while filled < m:
+            y = np.iinfo(np.int64).max
+            for q in range(m):
+                h = hop[x, sbuf[lev, rest + q]]
+                if last < h < y:
+                    y = h
+            for q in range(m):
+                j = sbuf[lev, rest + q]
+                if hop[x, j] == y:
+                    tmp[filled] = j
+                    filled += 1
+            last = y
         a = 0
         while a < m:
-            y = hop[tmp[a], x]
+            y = hop[x, tmp[a]]
             b = a
-            while b < m and hop[tmp[b], x] == y:
+            while b < m and hop[x, tmp[b]] == y:
                 b += 1
             # the group's common sub-path from y: on while every path takes the same next node
             pl = plen
@@ -87,7 +97,7 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
                     if dest[j] == z:
                         w = -2
                         break
-                    h = hop[j, z]
+                    h = hop[z, j]
                     if w == -1:
                         w = h
                     elif h != w:
@@ -118,8 +128,8 @@ def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_
 
 @njit(cache=True)
 def _all_leaves(hop, dest, root, need):
-    """Fork-tree leaves of every root: ``(ptr by node, leaf_ptr, leaf_nodes, leaf_dest)``."""
-    d, n = hop.shape
+    """Fork-tree leaves of every root: ``(ptr by node, leaf_ptr, leaf_nodes, leaf_dest)``; ``hop`` is ``(n, |D|)``."""
+    n, d = hop.shape
     is_root = np.zeros(n, np.bool_)
     for u in range(n):
         is_root[root[u]] = True
@@ -289,7 +299,7 @@ def _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes, leaf_
             x = parent[x]
         if w >= 0:  # on the common sub-path: on the path to every destination (the first one too)
             cov_row[u] = row_of[w]
-            cov_d[u] = dist[0, u] - dist[0, w]
+            cov_d[u] = dist[u, 0] - dist[w, 0]
             continue
         r = root[u]
         q = len(ov_ptr) - 1
@@ -309,15 +319,19 @@ def _covers(parent, depth, need, root, first, count, leaf_ptr, leaf_nodes, leaf_
                     dup = True
             if not dup:
                 ov_row.append(row_of[wb])
-                ov_d.append(dist[j, u] - dist[j, wb])
+                ov_d.append(dist[u, j] - dist[wb, j])
         ov_ptr.append(len(ov_row))
     return cov_row, cov_d, ov_ptr, ov_row, ov_d
 
 
-def fork_covers(dist, hop, parent, root, depth, min_len):
-    """Cover nodes and per-source covers with sub-paths extended to ``min_len`` nodes (``L``)."""
+def fork_covers(dist, hop, dest, parent, root, depth, min_len):
+    """Cover nodes and per-source covers with sub-paths extended to ``min_len`` nodes (``L``).
+
+    ``dist`` and ``hop`` are the ``(n, |D|)`` tables of :func:`starsplus.oracle.cover.build.destination_trees`,
+    ``dest`` the destination of each column.
+    """
     need = int(min_len) - 1
-    dest_nodes = _dest_nodes(hop)
+    dest_nodes = np.asarray(dest, np.int64)
     first, count, leaf_ptr, leaf_nodes, leaf_dest = _all_leaves(hop, dest_nodes, root, need)
     ptr, items, _, _ = _sets(parent, root, depth, need, first, count, leaf_ptr, leaf_nodes)
     chosen = greedy_hitting_set(ptr, items, parent.shape[0])
@@ -329,9 +343,3 @@ def fork_covers(dist, hop, parent, root, depth, min_len):
     return cover, cov_row, cov_d, (np.asarray(ov_ptr, np.int64), np.asarray(ov_row, np.int32),
                                    np.asarray(ov_d, np.float32))
 
-
-def _dest_nodes(hop: np.ndarray) -> np.ndarray:
-    """The destination node of each row: the one node that is its own next hop."""
-    n = hop.shape[1]
-    own = hop == np.arange(n)[None, :]
-    return np.argmax(own, axis=1).astype(np.int64)
