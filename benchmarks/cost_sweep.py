@@ -12,7 +12,7 @@ the day), one axis moves at a time:
 each for RP and RPMP (``--walk``, 400 m). ``--grid`` runs every combination instead. Each point
 is a fresh ``starsplus run`` process on warm caches (one warm-up run per network compiles the
 kernels and builds its caches first; a network whose cache is not built yet is built then, which
-for the whole DIMACS graph takes more than an hour: ``--networks`` leaves it out). Per point:
+for the whole DIMACS graph takes about half an hour: ``--networks`` leaves it out). Per point:
 requests, service rate, ``t_exe`` (the simulation, s), wall time of the process, requests/s of
 the simulation (requests / ``t_exe``) and end to end (requests / wall), and the process's peak
 RSS (MB, from ``wait4``). Results go to ``--out`` as JSON lines, appended as they finish (a
