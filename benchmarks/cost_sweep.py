@@ -10,8 +10,8 @@ the day), one axis moves at a time:
   same Manhattan trips snapped onto each;
 
 each for RP and RPMP (``--walk``, 400 m). ``--grid`` runs every combination instead. Each point
-is a fresh ``starsplus run`` process on warm caches (one warm-up run per network compiles the
-kernels and builds its caches first; a network whose cache is not built yet is built then, which
+is a fresh ``starsplus run`` process on warm caches (one warm-up run per network and mode compiles
+the kernels and builds its caches first; a network whose cache is not built yet is built then, which
 for the whole DIMACS graph takes about half an hour: ``--networks`` leaves it out). Per point:
 requests, service rate, ``t_exe`` (the simulation, s), wall time of the process, requests/s of
 the simulation (requests / ``t_exe``) and end to end (requests / wall), and the process's peak
@@ -154,9 +154,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         warm = set()
         for i, p in enumerate(todo):
-            if p["network"] not in warm:  # compile the kernels and build the network's caches, untimed
+            if (p["network"], p["walk_m"]) not in warm:  # compile the mode's kernels, build the caches, untimed
                 run_point({**p, "fleet": 1000, "demand": 1.0}, ("00:00", "00:10"), Path(tmp) / "warm", a.sets)
-                warm.add(p["network"])
+                warm.add((p["network"], p["walk_m"]))
             r = run_point(p, tuple(a.window), Path(tmp) / f"p{i}", a.sets)
             r.update(window=list(a.window), sets=a.sets, cpu=cpu_name())
             with a.out.open("a") as fh:
