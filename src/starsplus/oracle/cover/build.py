@@ -3,9 +3,10 @@
 For a partition with destination set ``D`` (nodes of one region), every source ``u`` has its
 shortest paths to ``D``; their common sub-path ``p_u`` starts at ``u`` and goes on while every
 path takes the same next node. With the next-hop trees of the destinations (shortest paths from
-each ``v in D`` on the reversed graph, :mod:`starsplus.oracle.cover.sssp`), ``p_u = [u] + p_w`` when all of ``u``'s next hops towards
-``D`` are the same ``w`` (and ``u`` is not in ``D``), else ``p_u = [u]``: the sub-paths are the
-paths to the roots of a forest, which is how they are computed here, in ``O(|D| n)``.
+each ``v in D`` on the reversed graph, :mod:`starsplus.oracle.cover.sssp`), ``p_u = [u] + p_w``
+when all of ``u``'s next hops towards ``D`` are the same ``w`` (and ``u`` is not in ``D``), else
+``p_u = [u]``: the sub-paths are the paths to the roots of a forest, which is how they are
+computed here, in ``O(|D| n)``.
 
 A node ``w`` on ``p_u`` *covers* ``u``: ``dist(u, v) = dist(u, w) + dist(w, v)`` for every
 ``v`` in ``D``. The cover set ``C`` must hit every ``p_u`` (a hitting set). With the
