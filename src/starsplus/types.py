@@ -136,6 +136,11 @@ class Requests:
         Group size (>= 1).
     cleaning : dict
         Rows dropped while cleaning, per reason, plus ``input_rows`` and ``kept``.
+    period_s : float or None
+        The demand's period, seconds: the time window's length when one was given, else the whole
+        hours the input's own times cover from time 0 (before any jitter or scaling: the real
+        Sunday is 24 h). The denominator of the paper's ``bph`` and ``occ``; None when unknown
+        (then :func:`day_span_s` of the request times stands in).
     """
 
     request_id: np.ndarray
@@ -148,6 +153,7 @@ class Requests:
     cleaning: dict = field(default_factory=dict)
     source_files: tuple[str, ...] = ()
     start_datetime: str | None = None  #: wall-clock time of t = 0, when known
+    period_s: float | None = None
 
     def __len__(self) -> int:
         return int(self.request_time_s.shape[0])
@@ -185,11 +191,11 @@ def max_speed_mps(net: Network) -> float:
 
 
 def day_span_s(request_time_s: np.ndarray) -> float:
-    """The demand's day: the whole hours its request times span, in seconds (at least one hour).
+    """The whole hours the times ``request_time_s`` (s) span from 0, in seconds (at least one hour).
 
-    A request at exactly the end of an hour opens no new one: the real Sunday, whose last trips
-    start at 24:00, spans 24 h (the paper's BPH divides by 24). Used by the paper's ``occ`` and
-    ``bph`` and as the window demand scaling wraps times into.
+    A time at exactly the end of an hour opens no new one: the real Sunday's file, whose last
+    trips start at minute 1440, spans 24 h. The loaders apply it to the input's own times, before
+    any jitter (:attr:`Requests.period_s`); on jittered or scaled times it may count one hour more.
     """
     last = float(np.nanmax(request_time_s)) if np.size(request_time_s) else 0.0
     return 3600.0 * max(1.0, float(np.ceil(last / 3600.0 - 1e-9)))

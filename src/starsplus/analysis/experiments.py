@@ -89,6 +89,8 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
 
 #: An axis that only names its cells (no config key): each value brings its settings with ``set``.
 LABEL_AXIS = "variant"
+#: The replicate axis: the scenario's ``seed`` (demand jitter, scaling, fleet start, rebalancing draws).
+SEED_AXIS = "seed"
 
 
 def cells_of(grid: dict) -> list[Cell]:
@@ -98,20 +100,34 @@ def cells_of(grid: dict) -> list[Cell]:
     on that axis and the extra settings (e.g. the ILP with its own rebalancing LP). The axis
     ``variant`` is a label, not a config key: its values are such tables (an ablation: one
     choice changed per value).
+
+    ``seeds = [...]`` (grid level) repeats every cell once per scenario seed, as a last axis
+    ``seed`` (folder names end in ``__seed=<s>``); the tables then give each metric's mean and
+    range over the seeds. An axis value's table may bring its own ``seeds`` (fewer, e.g. one for
+    a cell that takes hours): the first value's wins when several do.
     """
     keys = list(grid["axes"])
     fixed = [f"{k}={json.dumps(v)}" for k, v in grid.get("set", {}).items()]
+    seeds = grid.get(SEED_AXIS + "s")
     out = []
     for combo in itertools.product(*(grid["axes"][k] for k in keys)):
         values, extra = {}, []
+        own_seeds = None
         for k, v in zip(keys, combo):
             if isinstance(v, dict):
                 extra += [f"{kk}={json.dumps(vv)}" for kk, vv in v.get("set", {}).items()]
+                if own_seeds is None and "seeds" in v:
+                    own_seeds = v["seeds"]
                 v = v["value"]
             values[k] = v
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
         overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in values.items() if k != LABEL_AXIS] + extra
-        out.append(Cell(name.replace("/", "_"), overrides, values))
+        if seeds is None:
+            out.append(Cell(name.replace("/", "_"), overrides, values))
+            continue
+        for seed in (own_seeds if own_seeds is not None else seeds):
+            out.append(Cell(f"{name}__{SEED_AXIS}={seed}".replace("/", "_"), overrides + [f"{SEED_AXIS}={int(seed)}"],
+                            {**values, SEED_AXIS: int(seed)}))
     return out
 
 

@@ -21,9 +21,10 @@ class _RunArrays:
     """The arrays of one run directory (requests, vehicles, stops) and the shortest times on them."""
 
     def __init__(self, req_df, stops_df, veh_df, index: pd.Index, net: _Graph, limits: dict,
-                 max_extra, n_demand: float, metrics: dict, met_path: Path) -> None:
+                 max_extra, n_demand: float, metrics: dict, met_path: Path, period_s: float | None = None) -> None:
         self.index, self.net, self.limits, self.max_extra = index, net, limits, max_extra
         self.n_demand, self.metrics, self.met_path = n_demand, metrics, met_path
+        self.period_s = period_s  # run.json's demand.period_s: the demand's period (s), None before it existed
         self._requests(req_df)
         self._vehicles(veh_df)
         self._stops(stops_df)

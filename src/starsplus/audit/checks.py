@@ -392,8 +392,14 @@ class _Audit(_RunArrays):
         expect("w_pick_m", mean(self.walk_p), abs_tol=1e-6)
         expect("w_drop_m", mean(self.walk_d), abs_tol=1e-6)
         expect("vmt_total_mi", float(np.nansum(self.vcols["distance_m"])) / METRES_PER_MILE)
-        if "day_h" in m and self.n_veh:  # the paper's occupancy and BPH over the demand's day
-            day_h = max(1.0, float(np.ceil(float(np.nanmax(self.rtime)) / 3600.0 - 1e-9))) if n else 1.0
+        if "day_h" in m and self.n_veh:  # the paper's occupancy and BPH over the demand's period
+            if self.period_s is not None:  # run.json's: the window, or the hours the input's own times cover
+                day_h = self.period_s / 3600.0
+                if not day_h > 0:
+                    c.add(f"run.json demand.period_s is {self.period_s}, not a positive number of seconds")
+                    return
+            else:  # run directories written before demand.period_s: the hours the request times span
+                day_h = max(1.0, float(np.ceil(float(np.nanmax(self.rtime)) / 3600.0 - 1e-9))) if n else 1.0
             expect("day_h", day_h, 0, 0)
             rider_s = float(np.sum(((self.dtime - self.ptime) * self.pas)[s])) if n_served else 0.0
             expect("occ", rider_s / (self.n_veh * day_h * 3600.0), abs_tol=1e-9)

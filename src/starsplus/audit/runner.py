@@ -48,7 +48,9 @@ def audit_run(run_dir: str | Path) -> AuditReport:
     n_demand = _number(run_info, "demand.requests", run_path)
 
     index, net = _build_graph(nodes_df, edges_df, run_dir)
-    a = _Audit(req_df, stops_df, veh_df, index, net, limits, max_extra, n_demand, metrics, met_path)
+    period = (run_info.get("demand") or {}).get("period_s")
+    period_s = None if period is None else _number(run_info, "demand.period_s", run_path)
+    a = _Audit(req_df, stops_df, veh_df, index, net, limits, max_extra, n_demand, metrics, met_path, period_s)
     a.checks[FILES].violations.extend(file_violations(run_dir, run_info))  # one run, each file as written
     checks = a.run()
     summary = (f"{len(req_df):,} requests, {len(veh_df):,} vehicles, {len(stops_df):,} stops checked "

@@ -277,9 +277,10 @@ def load_node_trips(
     o_snap, d_snap = snap_m[node_idx["origin"]], snap_m[node_idx["destination"]]
     clean.drop("outside_network", (o_snap > max_snap_m) | (d_snap > max_snap_m))
 
-    t_rel = np.where(clean.keep, tval, np.nan) * unit_s
+    t_input = np.where(clean.keep, tval, np.nan) * unit_s
+    t_rel = t_input
     if jitter > 0:
-        t_rel = t_rel + np.random.default_rng(seed).uniform(0.0, jitter, n)
+        t_rel = t_input + np.random.default_rng(seed).uniform(0.0, jitter, n)
     ids = tlc.integer_column(trips[cols["id"]], p, cols["id"]) if "id" in cols else np.arange(n, dtype=np.int64)
     return _finish(
         source=src,
@@ -295,6 +296,7 @@ def load_node_trips(
         midnight=midnight,
         start=start,
         end=end,
+        t_input=t_input,
     )
 
 

@@ -85,7 +85,9 @@ def scale_demand(req: Requests, factor: float, *, seed: int = 0, jitter_s: float
         The network the nodes belong to (needed by ``displace``).
     window_s : float, optional
         The demand window's length (seconds); ``displace`` wraps times into ``[0, window_s)``.
-        Default: the whole hours the request times span (:func:`starsplus.types.day_span_s`).
+        Default: the demand's period (:attr:`~starsplus.types.Requests.period_s`: the window, or
+        the hours the input's own times cover, 24 h for the real Sunday whatever its jitter), else
+        the whole hours the request times span (:func:`starsplus.types.day_span_s`).
 
     Returns
     -------
@@ -114,7 +116,7 @@ def scale_demand(req: Requests, factor: float, *, seed: int = 0, jitter_s: float
     if method == "clone":
         t = np.clip(t, 0.0, last)
     else:
-        span = float(window_s) if window_s else day_span_s(req.request_time_s)
+        span = float(window_s or req.period_s or day_span_s(req.request_time_s))
         t = np.mod(t, span)
         moved = np.flatnonzero(copy_no > 0)
         if moved.size:
@@ -132,6 +134,7 @@ def scale_demand(req: Requests, factor: float, *, seed: int = 0, jitter_s: float
         origin_snap_m=None if req.origin_snap_m is None else req.origin_snap_m[src],
         destination_snap_m=None if req.destination_snap_m is None else req.destination_snap_m[src],
         cleaning=cleaning, source_files=req.source_files, start_datetime=req.start_datetime,
+        period_s=req.period_s,
     )
 
 

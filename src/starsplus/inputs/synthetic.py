@@ -295,6 +295,7 @@ def gravity_demand(
         origin=origin.astype(np.int32), destination=dest.astype(np.int32), passengers=pax.astype(np.int32),
         origin_snap_m=np.zeros(n_requests), destination_snap_m=np.zeros(n_requests),
         cleaning={"input_rows": n_requests, "kept": n_requests}, source_files=("synthetic",),
+        period_s=float(duration_s),
     )
 
 

@@ -19,7 +19,7 @@ import pandas as pd
 
 from starsplus.errors import StarsError
 from starsplus.inputs.cleaning import _Cleaning
-from starsplus.types import Requests
+from starsplus.types import Requests, day_span_s
 
 #: A time-window bound: ISO date-time, clock time, seconds after the reference midnight, or None.
 TimeBound: TypeAlias = str | float | int | _dt.datetime | _dt.time | _dt.timedelta | pd.Timestamp | None
@@ -96,8 +96,15 @@ def _finish(
     midnight: pd.Timestamp | None,
     start: TimeBound,
     end: TimeBound,
+    t_input: np.ndarray | None = None,
 ) -> Requests:
-    """Apply the time window, shift time 0 to the window start, sort and build :class:`Requests`."""
+    """Apply the time window, shift time 0 to the window start, sort and build :class:`Requests`.
+
+    ``t_input``: the rows' times as the input gives them (before a jitter added to ``t_rel``), for
+    the demand's period (:attr:`~starsplus.types.Requests.period_s`): the window ``[start, end)``
+    when both are given, else from ``start`` (or the reference midnight) to the end of the hour of
+    the last kept input time, at least one hour.
+    """
     keep = cleaning.keep
     n_clean = int(keep.sum())
     if n_clean == 0:
@@ -128,6 +135,9 @@ def _finish(
         )
     t0 = s if s is not None else 0.0
     t = t_rel[sel] - t0
+    if e is None:
+        last = float(np.max((t_rel if t_input is None else t_input)[sel]))
+        e = max(day_span_s(np.array([last])), t0 + 3600.0)
     order = np.lexsort((ids[sel], t))
     sel = sel[order]
     return Requests(
@@ -141,4 +151,5 @@ def _finish(
         cleaning=cleaning.report(n_clean - int(sel.size), int(sel.size)),
         source_files=source_files,
         start_datetime=None if midnight is None else (midnight + pd.Timedelta(seconds=t0)).isoformat(),
+        period_s=float(e - t0),
     )

@@ -8,14 +8,16 @@ Definitions (all means are over *served* requests unless said otherwise):
 * ``t_total_s``: total delay, t_wait + t_extra = dropoff time - request time - direct time.
 * ``vmt_mi``: miles driven per vehicle over the whole simulation (all vehicles, empty miles too).
 * ``occ``: the paper's occupancy, riders on board per vehicle averaged over the fleet and the
-  demand's day: sum over served requests of passengers x (dropoff time - pickup time), divided by
-  fleet size x ``day_h`` hours. (The paper's table values are consistent with this, not with a
+  demand's period: sum over served requests of passengers x (dropoff time - pickup time), divided
+  by fleet size x ``day_h`` hours. (The paper's table values are consistent with this, not with a
   per-mile ratio.) ``occ_pmi`` is what starsplus reported as ``occ`` before: passengers per
   occupied mile (passenger-miles / occupied vehicle-miles); ``occ_all`` divides by all vehicle miles.
 * ``bph``: the paper's boardings per vehicle-hour, served requests / fleet size / ``day_h``, where
-  ``day_h`` is the whole hours the request times span (a request at exactly 24:00 does not open a
-  25th hour: the real Sunday is 24 h). ``bph_horizon`` divides by the run's horizon instead
-  (``horizon_h``, whole hours covered: 25 h on the Sunday), as starsplus did before.
+  ``day_h`` is the demand's period in hours (``run.json`` ``demand.period_s``): a time window's
+  own length, else the whole hours the input's own times cover, before any jitter or scaling
+  (the real Sunday is 24 h whatever its 60 s jitter or its scaling). ``bph_horizon`` divides by
+  the run's horizon instead (``horizon_h``, whole hours the jittered times cover: 25 h on the
+  Sunday), as starsplus did before.
 * ``w_pick_m``, ``w_drop_m``, ``w_total_m``: mean walks to the pickup and from the dropoff (0 in RP).
 * ``d_hold_s``: mean time a vehicle spent holding at pickups for riders, per vehicle;
   ``d_hold_mi`` is that time as miles at the vehicle speed (the paper's "measured as distance"),
@@ -42,7 +44,8 @@ def _dist(prefix: str, values: np.ndarray, out: dict) -> None:
 
 
 def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.DataFrame | None,
-                    horizon_s: float, t_exe_s: float | None = None, speed_mps: float = 7.8232) -> dict:
+                    horizon_s: float, t_exe_s: float | None = None, speed_mps: float = 7.8232,
+                    period_s: float | None = None) -> dict:
     """Metrics of one run from its ``requests``, ``vehicles`` (and ``stops``) tables.
 
     Parameters
@@ -50,12 +53,15 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     requests, vehicles, stops
         The run directory's tables (:mod:`starsplus.rundir.write`); ``stops`` may be None.
     horizon_s
-        Length of the run in seconds (the denominator of ``bph_horizon``; ``bph`` and ``occ`` use
-        the hours the request times span, ``day_h``).
+        Length of the run in seconds (the denominator of ``bph_horizon``).
     t_exe_s
         Wall time of the simulation loop in seconds, reported as ``t_exe_s`` when given.
     speed_mps
         Vehicle speed in m/s that turns the mean hold time into the paper's ``d_hold`` distance.
+    period_s
+        The demand's period in seconds (:attr:`starsplus.types.Requests.period_s`), the
+        denominator of ``bph`` and ``occ`` (``day_h``); None: the whole hours the request times
+        span (:func:`starsplus.types.day_span_s`), as for run directories written before it.
 
     Returns
     -------
@@ -82,7 +88,8 @@ def compute_metrics(requests: pd.DataFrame, vehicles: pd.DataFrame, stops: pd.Da
     out["vmt_total_mi"] = dist / METRES_PER_MILE
     out["vmt_empty_mi"] = float(vehicles["distance_empty_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
     out["vmt_rebalance_mi"] = float(vehicles["distance_rebalance_m"].sum()) / METRES_PER_MILE / max(fleet, 1)
-    out["day_h"] = day_span_s(requests["request_time"].to_numpy(np.float64)) / 3600.0
+    day_s = period_s if period_s else day_span_s(requests["request_time"].to_numpy(np.float64))
+    out["day_h"] = float(day_s) / 3600.0
     ride_s = (served["dropoff_time"].to_numpy(np.float64) - served["pickup_time"].to_numpy(np.float64))
     rider_s = float(np.sum(ride_s * served["passengers"].to_numpy(np.float64)))
     out["occ"] = rider_s / (fleet * out["day_h"] * 3600.0) if fleet else 0.0

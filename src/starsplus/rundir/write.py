@@ -176,7 +176,8 @@ def run_tables(run: ScenarioRun) -> RunTables:
     edges = pd.DataFrame({"source": net.node_ids[net.edge_sources], "target": net.node_ids[net.indices],
                           "length_m": net.length_m, "travel_time_s": net.travel_time_s})
     metrics = compute_metrics(req_df, veh_df, stops_df, run_info["horizon_s"],
-                              speed_mps=run_info["resolved"]["speed_mph"] * 1609.344 / 3600.0)
+                              speed_mps=run_info["resolved"]["speed_mph"] * 1609.344 / 3600.0,
+                              period_s=run_info["demand"].get("period_s"))
     info = json.loads(run_json_text(run_info))
     t_end = time.perf_counter()
     info["timings_s"].update({"output": t_end - t_start, "total": t_end - run.t0})
