@@ -136,6 +136,22 @@ def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
     return max(3600.0, math.ceil((last + 1e-9) / 3600.0) * 3600.0)
 
 
+def source_revision() -> dict[str, Any] | None:
+    """The git commit of the package's source and whether it had local changes (``dirty``), when it
+    runs from a git checkout (an editable install); None otherwise (an installed wheel)."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no", "--",
+                                 str(here.parent)], capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(status.strip())} if commit else None
+
+
 def _hashes(files: list[Path]) -> dict[str, str]:
     out = {}
     for p in files:
@@ -218,6 +234,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     sim = simulate(cfg, net, oracle, req, progress, mp)
     run_info = {
         "starsplus_version": __version__,
+        "source": source_revision(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "config": cfg.model_dump(mode="json"),
