@@ -233,6 +233,10 @@ class OutputConfig(_Section):
     """``[output]``: where the run directory goes."""
 
     dir: str = "runs/latest"
+    checkpoint_s: float | None = Field(
+        None, gt=0, description="save the simulation's state every this many seconds of wall time, beside the run "
+                                "directory (<dir>.checkpoint); a run killed and started again with the same config, "
+                                "inputs and version resumes from it, with the same results")
 
 
 class ScenarioConfig(_Section):

@@ -131,18 +131,40 @@ def cells_of(grid: dict) -> list[Cell]:
     return out
 
 
+#: wall-clock seconds between checkpoints of a cell's run (``output.checkpoint_s``, unless the cell sets it)
+CELL_CHECKPOINT_S = 600.0
+
+
 def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
-    """One cell: run it, then audit it (a cell that fails its audit fails the experiment)."""
+    """One cell: run it, then audit it (a cell that fails its audit fails the experiment). A cell
+    interrupted after its first checkpoint resumes from it when the experiment runs again."""
     from starsplus.audit.runner import audit_run
     from starsplus.rundir.write import run_scenario
 
     cfg, folder = load_config(base, overrides)
+    if cfg.output.checkpoint_s is None:  # a cell killed after this long resumes where it was
+        cfg.output.checkpoint_s = CELL_CHECKPOINT_S
     metrics, out = run_scenario(cfg, folder, Path(out_dir) / "partial")
     report = audit_run(out)
     if not report.ok:
         raise StarsError(f"audit failed with {report.n_violations} violation(s)", source=str(out))
     os.replace(out, Path(out_dir + ".done"))  # only complete, audited cells count as done
     return metrics
+
+
+def _clear_cell(cell: Path) -> None:
+    """Remove what an interrupted cell left (its ``.done`` sibling, its partial run directory) except
+    the checkpoint of its run, from which the cell resumes."""
+    from starsplus.rundir.write import checkpoint_of
+
+    done = cell.with_name(cell.name + ".done")
+    if done.exists():
+        shutil.rmtree(done)
+    if cell.exists():
+        keep = checkpoint_of(cell / "partial")
+        for item in cell.iterdir():
+            if item != keep:
+                shutil.rmtree(item) if item.is_dir() and not item.is_symlink() else item.unlink()
 
 
 def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
@@ -202,10 +224,8 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
             shutil.rmtree(out / "cells" / c.key, ignore_errors=True)
             os.replace(done, out / "cells" / c.key)
     todo = [c for c in cells if not (out / "cells" / c.key / "metrics.json").exists()]
-    for c in todo:  # leftovers of an interrupted cell
-        for stale in (out / "cells" / c.key, out / "cells" / f"{c.key}.done"):
-            if stale.exists():
-                shutil.rmtree(stale)
+    for c in todo:  # leftovers of an interrupted cell, but its checkpoint (output.checkpoint_s): it resumes
+        _clear_cell(out / "cells" / c.key)
     say(f"experiment {grid['name']}: {len(cells)} cells, {len(cells) - len(todo)} already done")
     if not run:
         cells = [c for c in cells if c not in todo]

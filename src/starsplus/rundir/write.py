@@ -249,5 +249,14 @@ def run_scenario(cfg: ScenarioConfig, base: Path, out_dir: str | Path | None = N
     """
     out = Path(out_dir) if out_dir is not None else resolve_path(cfg.output.dir, base=Path.cwd())
     refuse_foreign(out)  # before simulating, not after
-    tables = run_tables(simulate_scenario(cfg, base, progress, log))
-    return tables.metrics, write_tables(out, tables)
+    checkpoint = checkpoint_of(out)
+    tables = run_tables(simulate_scenario(cfg, base, progress, log, checkpoint))
+    written = write_tables(out, tables)
+    checkpoint.unlink(missing_ok=True)  # written: nothing left to resume
+    return tables.metrics, written
+
+
+def checkpoint_of(run_dir: str | Path) -> Path:
+    """The checkpoint file of the run directory ``run_dir`` (``output.checkpoint_s``): beside it."""
+    out = Path(run_dir)
+    return out.with_name(out.name + ".checkpoint")

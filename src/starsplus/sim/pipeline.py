@@ -29,6 +29,7 @@ from starsplus.model.layouts import P_VMAX, STAT_NAMES, named
 from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
 from starsplus.oracle.walking import estimate_entries, meeting_points
+from starsplus.sim.checkpoint import Checkpoint, run_key
 from starsplus.sim.limits import check_run_fits
 from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
 from starsplus.types import Network, Requests
@@ -190,7 +191,7 @@ class ScenarioRun:
 
 
 def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, int, float], None] | None = None,
-                      log: Callable[[str], None] | None = None) -> ScenarioRun:
+                      log: Callable[[str], None] | None = None, checkpoint_path: Path | None = None) -> ScenarioRun:
     """Load a scenario's inputs, build its oracle and simulate it, in memory.
 
     Parameters
@@ -203,6 +204,9 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
         Called as ``progress(requests_done, requests_total, sim_time_s)`` during the simulation.
     log : callable, optional
         Called with one line of text per step (network, demand, oracle, meeting points).
+    checkpoint_path : Path, optional
+        With ``output.checkpoint_s`` set: the file the simulation's state is saved to and resumed
+        from (:mod:`starsplus.sim.checkpoint`).
 
     Returns
     -------
@@ -231,7 +235,14 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     if cfg.constraints.max_walk_m > 0:
         say(f"meeting points: within {cfg.constraints.max_walk_m:g} m, {mp.mean_size:.1f} per node on average "
             + ("(from cache)" if mp.cache_hit else f"(computed in {mp.build_s:.2f} s)"))
-    sim = simulate(cfg, net, oracle, req, progress, mp)
+    hashes = _hashes(files)
+    checkpoint = None
+    if checkpoint_path is not None and cfg.output.checkpoint_s:
+        checkpoint = Checkpoint(Path(checkpoint_path), cfg.output.checkpoint_s,
+                                run_key(cfg.model_dump(mode="json"), hashes))
+    sim = simulate(cfg, net, oracle, req, progress, mp, checkpoint)
+    if checkpoint is not None and checkpoint.resumed_at is not None:
+        say(f"resumed from {checkpoint_path} at interval {checkpoint.resumed_at:,}")
     run_info = {
         "starsplus_version": __version__,
         "source": source_revision(),
@@ -245,7 +256,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
                      "vmax_bound_mps": float(sim.params[P_VMAX])},
         "horizon_s": horizon_seconds(cfg, req),
         "start_datetime": req.start_datetime,
-        "input_files": _hashes(files),
+        "input_files": hashes,
         "network": {"name": net.name, "nodes": net.n_nodes, "edges": net.n_edges,
                     "dropped_nodes": net.dropped_nodes, "oracle_key": oracle.key, "info": net.info},
         "demand": {"requests": len(req), "period_s": req.period_s, "cleaning": req.cleaning},

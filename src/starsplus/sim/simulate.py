@@ -51,6 +51,7 @@ from starsplus.model.layouts import (
 from starsplus.oracle.protocol import NextHops, Oracle, TravelTimes
 from starsplus.oracle.walking import MeetingPoints, meeting_points
 from starsplus.sim.ahead import compile_ahead
+from starsplus.sim.checkpoint import Checkpoint
 from starsplus.sim.rebalance import make_rebalancer
 from starsplus.types import Network, Requests, max_speed_mps
 
@@ -112,10 +113,12 @@ def _grid(node_x: np.ndarray, node_y: np.ndarray, loc: np.ndarray, geom: np.ndar
 
 def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Requests,
              progress: Callable[[int, int, float], None] | None = None,
-             mp: MeetingPoints | None = None) -> Simulation:
+             mp: MeetingPoints | None = None, checkpoint: Checkpoint | None = None) -> Simulation:
     """Run the scenario; returns the final state (see :mod:`starsplus.rundir.write` for the files).
 
     ``mp``: the meeting-point sets for ``constraints.max_walk_m`` (computed when not given).
+    ``checkpoint``: save the loop's state there every so often, and resume from it when it holds
+    this run's (:mod:`starsplus.sim.checkpoint`); the result is the same either way.
     """
     t_start = time.perf_counter()
     if mp is None:
@@ -163,10 +166,18 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     log_per_vehicle = cfg.dispatch.max_stops + 4
     t_setup = time.perf_counter()
     t_dispatch = t_advance = t_rebalance = 0.0
+    k0 = 0
+    saved = checkpoint.load(sim) if checkpoint is not None else None
+    if saved is not None:  # the state of the loop at the start of interval k0, from an earlier process
+        sim, loop = saved
+        rq = sim.rq
+        dispatcher, rebalancer, shifts, shift_rng = loop["dispatcher"], loop["rebalancer"], loop["shifts"], loop["rng"]
+        k0, (t_dispatch, t_advance, t_rebalance) = loop["k"], loop["spent_s"]
     greedy = cfg.dispatch.strategy == "stars+"
     with compile_ahead(sim, rebalancer, net, dt, greedy) as ahead:  # a first run: a second process compiles too
-        sim.grid = _grid(node_x, node_y, initial, geom)
-        for k in range(n_ticks):
+        if saved is None:
+            sim.grid = _grid(node_x, node_y, initial, geom)
+        for k in range(k0, n_ticks):
             t_lo, t_hi = k * dt, (k + 1) * dt
             lo, hi = int(bounds[k]), int(bounds[k + 1])
             sim.fleet = ensure_log_space(sim.fleet, 3 * (hi - lo) + log_per_vehicle * cfg.fleet.size)
@@ -177,7 +188,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
             a = time.perf_counter()
             dispatcher.dispatch_window(sim, lo, hi, t_lo)
             b = time.perf_counter()
-            if k == 0:
+            if k == k0:
                 ahead.wait("advance")  # the fleet update's and the rebalancer's kernels are in the cache now
             advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
             c_ = time.perf_counter()
@@ -189,6 +200,10 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
             t_rebalance += d - c_
             if progress is not None:
                 progress(hi, n_req, t_hi)
+            if checkpoint is not None and k + 1 < n_ticks and checkpoint.due():
+                checkpoint.save(sim, {"k": k + 1, "dispatcher": dispatcher, "rebalancer": rebalancer,
+                                      "shifts": shifts, "rng": shift_rng,
+                                      "spent_s": (t_dispatch, t_advance, t_rebalance)})
         dispatcher.close(sim)  # dispatchers that hold requests back (batch carry-over) settle them
         sim.fleet = ensure_log_space(sim.fleet, log_per_vehicle * cfg.fleet.size)
         ahead.wait("finish")
@@ -201,6 +216,9 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     sim.rebalanced = rebalancer.moved
     sim.timings = {"setup_s": t_setup - t_start, "dispatch_s": t_dispatch, "advance_s": t_advance,
                    "rebalance_s": t_rebalance, "simulate_s": time.perf_counter() - t_start, "ticks": n_ticks}
+    if checkpoint is not None and checkpoint.resumed_at is not None:
+        # simulate_s is this process's alone; the three steps' times include the earlier processes'
+        sim.timings["resumed_at_tick"] = checkpoint.resumed_at
     sim.batch_log = list(dispatcher.batches)
     if sim.batch_log:  # the ILP: mean time of each step per batch, and how the solver did
         log = sim.batch_log
