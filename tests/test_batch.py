@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.dispatch.batch import match
+from starsplus.dispatch.batch import MATCHINGS, match
 from starsplus.rundir.write import run_scenario
 
 
@@ -49,25 +49,38 @@ def instances(draw):
 def test_matching_is_optimal(inst):
     req, veh, cost = inst
     n_best, total_best, _ = _brute(list(req), list(veh), list(cost))
-    for weighted in (False, True):
-        picked = match(req, veh, cost, weighted)
+    for weighted, matching in [(True, "hopcroft-karp"), *((False, m) for m in MATCHINGS)]:
+        picked = match(req, veh, cost, weighted, matching)
         assert len(set(req[picked])) == len(picked) == len(set(veh[picked]))  # one-to-one
-        assert len(picked) == n_best  # both maximise the number of matches
-        if weighted:
+        assert len(picked) == n_best  # every reading maximises the number of matches
+        if weighted or matching == "min-cost":
             assert cost[picked].sum() == pytest.approx(total_best)
+
+
+def test_nearest_first_takes_each_request_its_cheapest_vehicle_unless_a_match_needs_it():
+    # request 0 can take vehicles 7 (cost 1) or 8 (cost 9); request 1 only vehicle 8
+    req, veh, cost = np.array([0, 0, 1]), np.array([7, 8, 8]), np.array([1.0, 9.0, 5.0])
+    assert match(req, veh, cost, False, "nearest-first").tolist() == [0, 2]
+    # request 1 can also take 9: request 0 keeps its cheapest, 7, and 1 its cheapest, 8
+    req, veh, cost = np.array([0, 0, 1, 1]), np.array([7, 8, 7, 8]), np.array([1.0, 9.0, 2.0, 3.0])
+    assert match(req, veh, cost, False, "nearest-first").tolist() == [0, 3]
+    # request 1's only vehicle is 0's cheapest: 0 moves on to its next one (an augmenting path)
+    req, veh, cost = np.array([0, 0, 1]), np.array([7, 8, 7]), np.array([1.0, 2.0, 3.0])
+    assert match(req, veh, cost, False, "nearest-first").tolist() == [1, 2]
 
 
 def test_empty_batch():
     assert match(np.zeros(0, int), np.zeros(0, int), np.zeros(0), True).size == 0
 
 
-@pytest.mark.parametrize("strategy", ["ustars+", "wstars+"])
+@pytest.mark.parametrize("strategy", ["ustars+", "wstars+", "ustars+ nearest-first", "ustars+ min-cost"])
 @pytest.mark.parametrize("walk", [0, 300])
 def test_batch_runs_are_valid(tmp_path, strategy, walk):
     # without carry-over a request's batch is its decision batch (carry-over has its own test below)
+    strategy, _, matching = strategy.partition(" ")
     cfg, base = load_config(None, ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600",
                                    f'dispatch.strategy="{strategy}"', f"constraints.max_walk_m={walk}",
-                                   "dispatch.batch_carry_over=false"])
+                                   "dispatch.batch_carry_over=false", f'dispatch.matching="{matching or "hopcroft-karp"}"'])
     metrics, out = run_scenario(cfg, base, tmp_path / "run")
     report = audit_run(out)
     assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]

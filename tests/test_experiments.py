@@ -174,3 +174,23 @@ def test_only_selects_a_slice_of_the_grid():
         grid_cells(grid, ["variant=nothing"])
     # in a suite a member without the axis runs whole
     assert len(grid_cells(grid, ["fleet.size=10"], suite_member=True)) == len(cells)
+
+
+def test_a_grid_with_seeds_repeats_each_cell_and_tabulates_the_mean_and_range(tmp_path: Path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "grid.toml").write_text('name = "s"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\nseeds = [1, 2]\n'
+                                        '[axes]\n"rebalance.strategy" = ["none", { value = "stars+", seeds = [5] }]\n')
+    grid, _ = load_grid(str(tmp_path / "grid.toml"))
+    cells = cells_of(grid)
+    assert [c.key for c in cells] == ["strategy=none__seed=1", "strategy=none__seed=2", "strategy=stars+__seed=5"]
+    assert cells[1].overrides[-1] == "seed=2" and cells[1].values["seed"] == 2
+    table = run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=lambda _m: None)
+    runs = {c.key: json.loads((tmp_path / "out" / "cells" / c.key / "metrics.json").read_text())["service_rate_pct"]
+            for c in cells}
+    assert json.loads((tmp_path / "out" / "cells" / cells[1].key / "run.json").read_text())["config"]["seed"] == 2
+    lines = [line for line in table.read_text().splitlines() if line.startswith("| ")]
+    assert lines[0].startswith("| strategy | seeds | service_rate_pct |")
+    a, b = runs["strategy=none__seed=1"], runs["strategy=none__seed=2"]
+    assert a != b  # the seed moves the demand's jitter and the fleet's start
+    assert lines[1] == f"| none | 2 | {(a + b) / 2:,.2f} [{min(a, b):,.2f}, {max(a, b):,.2f}] |"
+    assert lines[2] == f"| stars+ | 1 | {runs['strategy=stars+__seed=5']:,.2f} |"

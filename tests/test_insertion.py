@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 from starsplus.dispatch.greedy import apply_insertion
 from starsplus.dispatch.insertion import best_insertion
 from starsplus.dispatch.insertion_reference import (
+    REFERENCES,
     best_insertion_reference,
     paper_insertion_reference,
 )
@@ -90,7 +91,7 @@ def kernel(*args, paper=0):
     return best_insertion(*args, paper)
 
 
-REFERENCE = {0: best_insertion_reference, 1: paper_insertion_reference}
+REFERENCE = REFERENCES  # by the search's code: 0 exhaustive, 1 two-stage, 2 joint
 
 
 def stop_list(f, v=0):
@@ -209,7 +210,7 @@ def scenarios(draw):
         "c2": draw(st.sampled_from([1.0, 0.0, 0.25, 2.0])),
         "crun": draw(st.sampled_from([0.0, 5.0])),
         "max_stops": draw(st.sampled_from([16, 16, 6])),
-        "paper": draw(st.sampled_from([0, 1])),  # the search whose choices build the vehicle's state
+        "paper": draw(st.sampled_from([0, 1, 2])),  # the search whose choices build the vehicle's state
     }
 
 
@@ -234,7 +235,7 @@ def check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper=0):
     assert cost == pytest.approx(kc, abs=1e-9)
     assert not violations(f, 0, new, times, rq, max_extra, onboard_of(rq))
     assert kb == times[ki][1], "t_board is not the pickup's departure"
-    if paper:
+    if paper == 1:
         # the two stages break ties the same way in both (exact times): the very same positions
         assert (ki, kj, kb) == (ri, rj, rb)
     elif (ki, kj) == (ri, rj):
@@ -264,11 +265,13 @@ def test_kernel_matches_reference_and_plans_are_feasible(sc):
         if f.onboard[0]:
             event("riders on board")
         before = stop_list(f)
-        both = [check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper) for paper in (0, 1)]
+        both = [check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper) for paper in (0, 1, 2)]
         args = kernel_args(f, rq, r, time_to, t_now, max_extra, c1, c2)
-        exh, heur = kernel(*args, paper=0)[0], kernel(*args, paper=1)[0]
-        # the heuristic looks at a subset of the exhaustive search's candidates: never better
-        assert exh <= heur
+        exh, heur, joint = (kernel(*args, paper=code)[0] for code in (0, 1, 2))
+        # each search looks at a subset of the next one's candidates: two-stage, joint, exhaustive
+        assert exh <= joint <= heur
+        if exh < joint:
+            event("the capacity prune of the joint search cost it the optimum")
         if exh < heur:
             event("paper's heuristic worse than exhaustive" + (" (infeasible)" if math.isinf(heur) else ""))
         ij = both[sc["paper"]]

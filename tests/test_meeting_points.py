@@ -380,7 +380,7 @@ def mp_scenarios(draw):
         "crun": draw(st.sampled_from([0.0, 5.0])),
         "max_stops": draw(st.sampled_from([16, 16, 6])),
         "apply": draw(st.sampled_from(["two-stage", "exhaustive"])),
-        "paper": draw(st.sampled_from([0, 1])),  # dispatch.insertion: exhaustive (0) or the paper's (1)
+        "paper": draw(st.sampled_from([0, 1, 2])),  # dispatch.insertion: exhaustive 0, two-stage 1, joint 2
     }
 
 
@@ -490,8 +490,8 @@ def test_mp_kernel_matches_reference(sc):
             rp = best_insertion(f, 0, time_to, t_now, s["o"], s["d"], t_now, lp, base + direct, direct, s["p"],
                                 max_extra, c1, c2, rq.board_time, rq.direct, paper)
             assert two[:3] == exh[:3] == tuple(rp[:3])
-        # 5. every pair of points: the paper's insertion heuristic is never better than every (i, j)
-        other = run_kernel(*common, True, 1 - paper)
+        # 5. every pair of points: the paper's insertion readings are never better than every (i, j)
+        other = run_kernel(*common, True, 0 if paper else 1)
         heur, full = (exh, other) if paper else (other, exh)
         assert full[0] <= heur[0] + 1e-9
         if full[0] < heur[0] - 1e-9:

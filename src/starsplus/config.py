@@ -11,7 +11,14 @@ import sys
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import ErrorDetails
 
 from starsplus.datadir import resolve_path
@@ -151,14 +158,25 @@ class DispatchConfig(_Section):
     pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
     batch_cost: Literal["vmt", "insertion"] = Field(
         "vmt", description="WSTaRS+ cost: added driving time (the paper's VMT), or c1*delta + c2*t_hold")
+    matching: Literal["hopcroft-karp", "nearest-first", "min-cost"] = Field(
+        "hopcroft-karp", description="USTaRS+: which maximum matching of a batch it takes: Hopcroft-Karp's (blind to "
+                                     "cost), augmenting paths over each request's candidates cheapest insertion "
+                                     "first, or the least total insertion cost")
     batch_carry_over: bool = Field(
         True, description="batch: carry unmatched requests to the next batch while their pickup window allows")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
-    insertion: Literal["paper", "exhaustive"] = Field(
-        "paper", description="insertion search in a stop list: the paper's STaRS heuristic (dropoff at the end, "
-                             "best pickup index from the first one capacity allows, then the best dropoff index "
-                             "for it; O(n) candidates) or every (pickup, dropoff) index pair (O(n^2), the optimum)")
+    insertion: Literal["two-stage", "joint", "exhaustive"] = Field(
+        "two-stage", description="insertion search in a stop list, each a reading of the paper's STaRS heuristic: "
+                                 "two-stage (dropoff at the end, the best pickup index from the first one capacity "
+                                 "allows, then the best dropoff index for it; O(n)), joint (every (pickup, dropoff) "
+                                 "index pair from that first pickup index on), or exhaustive (every pair, the "
+                                 "optimum; O(n^2)); 'paper' is read as two-stage (its name before there were two)")
+
+    @field_validator("insertion", mode="before")
+    @classmethod
+    def _insertion_alias(cls, value: Any) -> Any:
+        return "two-stage" if value == "paper" else value
 
 
 class IlpConfig(_Section):

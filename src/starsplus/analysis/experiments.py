@@ -39,16 +39,23 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from starsplus._pool import process_pool
+from starsplus.analysis.tables import (  # noqa: F401 (re-exported: experiments' tables, as they were here)
+    DEFAULT_COLUMNS,
+    SEED_AXIS,
+    aggregate,
+    cell_values,
+    region_table,
+    table_rows,
+    tabulate,
+    tabulate_regions,
+)
 from starsplus.config import load_config, read_toml, scenario_file
-from starsplus.datadir import data_dir, resolve_path
+from starsplus.datadir import resolve_path
 from starsplus.diskcache import write_atomic
 from starsplus.errors import StarsError
-
-DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
 
 
 @dataclass
@@ -89,8 +96,6 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
 
 #: An axis that only names its cells (no config key): each value brings its settings with ``set``.
 LABEL_AXIS = "variant"
-#: The replicate axis: the scenario's ``seed`` (demand jitter, scaling, fleet start, rebalancing draws).
-SEED_AXIS = "seed"
 
 
 def cells_of(grid: dict) -> list[Cell]:
@@ -263,11 +268,13 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
         text = tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder))
         write_atomic(by_region, lambda tmp: tmp.write_text(text))
         say(f"  by region: {by_region}")
-    rows = [(c.values, cell_values(out / "cells" / c.key)) for c in cells]
+    columns = grid.get("columns", DEFAULT_COLUMNS)
+    folded = aggregate(table_rows(grid, cells, out), list(grid["axes"]), columns)  # one point per seeds' mean
+    rows = [({k: r[k] for k in grid["axes"]}, r) for r in folded]
     # matplotlib.pyplot takes 0.8 s to import: only an experiment's figures need it
     from starsplus.analysis.figures import plot_experiment
 
-    for png in plot_experiment(grid["name"], grid["axes"], rows, grid.get("columns", DEFAULT_COLUMNS), out):
+    for png in plot_experiment(grid["name"], grid["axes"], rows, columns, out):
         say(f"  figure: {png}")
     return path
 
@@ -324,167 +331,6 @@ def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: lis
     text = "\n".join(parts).rstrip() + "\n"
     write_atomic(report, lambda tmp: tmp.write_text(text))
     return report
-
-
-PAPER_NAMES = {"vmt_plus_d_hold_mi": "vmt_plus_d_hold"}  # our column -> the paper table's
-
-
-def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
-    """The paper's value for a cell, when the grid maps onto one of its tables (the cell's axis
-    values first, then the grid's ``[set]``)."""
-    values = {**grid.get("set", {}), **values}
-    service = "RPMP" if float(values.get("constraints.max_walk_m", 0)) > 0 else "RP"
-    if grid.get("paper") == "rebalancing":
-        names: dict[Any, str] = {"none": "None", "stars": "STaRS", "stars+": "STaRS+"}  # keyed by a grid value
-        row = paper.get("rebalancing_manhattan", {}).get(service, {}).get(names.get(values.get("rebalance.strategy")))
-        cols = paper.get("rebalancing_manhattan", {}).get("columns", [])
-    elif grid.get("paper") == "strategies":
-        names = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP", "ilp-earlier": "ILP"}
-        row = paper.get("strategies_manhattan", {}).get(service, {}).get(names.get(values.get("dispatch.strategy")))
-        cols = paper.get("strategies_manhattan", {}).get("columns", [])
-    elif grid.get("paper") == "nyc":
-        table = paper.get("nyc_metro", {}).get(service, {})
-        cols = table.get("columns", [])
-        fleet = values.get("fleet.size")
-        row = next((r for r in table.get("rows", []) if r and r[0] == fleet), None)
-    else:
-        return None
-    column = PAPER_NAMES.get(column, column)
-    if row is None or column not in cols:
-        return None
-    return row[cols.index(column)]
-
-
-TIMING_COLUMNS = {"t_exe_s": "simulate_s", "t_iteration_s": "t_iteration_mean_s"}
-
-
-def cell_values(cell: Path) -> dict:
-    """A cell's metrics, plus its timings (``t_exe_s``: the simulation loop; ``t_iteration_s``: mean
-    batch time), which live in ``run.json`` because they are not deterministic."""
-    m = json.loads((cell / "metrics.json").read_text())
-    timings = json.loads((cell / "run.json").read_text()).get("timings_s", {})
-    m.update({col: timings[key] for col, key in TIMING_COLUMNS.items() if key in timings})
-    return m
-
-
-def region_table(requests: pd.DataFrame, where: np.ndarray, groups: dict[str, str] | None = None) -> pd.DataFrame:
-    """:func:`~starsplus.rundir.metrics.metrics_by_region` of ``requests`` (origin regions ``where``),
-    plus one row per group of regions (``groups``: region -> group name) before the total row."""
-    from starsplus.rundir.metrics import metrics_by_region
-
-    table = metrics_by_region(requests, where)
-    if not groups:
-        return table
-    grouped = metrics_by_region(requests, np.array([groups.get(r, r) for r in where], dtype=object))
-    extra = grouped[grouped["region"].isin(set(groups.values()))]
-    return pd.concat([table.iloc[:-1], extra, table.iloc[-1:]], ignore_index=True)
-
-
-def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
-    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
-    from starsplus.inputs.clip import read_named_polygons
-    from starsplus.rundir.metrics import region_of
-    from starsplus.rundir.read import RunDir
-
-    regions = read_named_polygons(regions_file)
-    # region_groups = {"Other boroughs" = ["Bronx", ...]}: extra rows for regions combined (the paper's split)
-    groups = {r: g for g, members in grid.get("region_groups", {}).items() for r in members}
-    keys = list(grid["axes"])
-    cols = ["n_requests", "service_rate_pct", "t_wait_s", "t_total_s", "w_pick_m", "w_drop_m"]
-    head = [k.split(".")[-1] for k in keys] + ["region"] + cols
-    lines = [f"# {grid['name']}: by region of origin ({regions_file.name})", "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for cell in cells:
-        run = RunDir(out / "cells" / cell.key)
-        lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
-        table = region_table(run.requests, region_of(lon, lat, regions), groups)
-        for row in table.to_dict("records"):
-            vals = ["-" if row[c] is None or pd.isna(row[c]) else f"{row[c]:,.2f}" if isinstance(row[c], float)
-                    else f"{row[c]:,}" for c in cols]
-            region = str(row["region"]).replace("|", "/")  # a bar would end the Markdown cell
-            lines.append("| " + " | ".join([*(str(cell.values[k]) for k in keys), region, *vals]) + " |")
-    if grid.get("note"):
-        lines += ["", str(grid["note"]).strip()]
-    return "\n".join(lines) + "\n"
-
-
-def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
-    """The experiment's Markdown table, one row per cell.
-
-    The grid's ``columns`` (each with the paper's value beside it when the grid names a paper
-    table), then a note on the demand of the first cell.
-
-    Parameters
-    ----------
-    grid
-        The grid (as read by :func:`load_grid`).
-    cells
-        Its cells (:func:`cells_of`), all finished.
-    out
-        The experiment's output folder (holding ``cells/<key>/``).
-
-    Returns
-    -------
-    str
-        The Markdown text.
-    """
-    columns = grid.get("columns", DEFAULT_COLUMNS)
-    keys = list(grid["axes"])
-    head = [k.split(".")[-1] for k in keys]
-    for c in columns:
-        head += [c] + ([f"{c} (paper)"] if grid.get("paper") else [])
-    lines = [f"# {grid['name']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for values in table_rows(grid, cells, out):
-        row = [str(values[k]) for k in keys]
-        row += ["-" if values[c] is None else f"{values[c]:,.2f}" for c in values if c not in keys and c != "cell"]
-        lines.append("| " + " | ".join(row) + " |")
-    run0 = json.loads((out / "cells" / cells[0].key / "run.json").read_text())
-    cleaning = run0["demand"]["cleaning"]
-    scale = cleaning.get("scale_factor", 1.0)
-    source = run0["config"]["demand"].get("path") or "synthetic demand"
-    demand = f"{run0['demand']['requests']:,} requests from {Path(source).name}"
-    if scale != 1.0:
-        demand += f", scaled x{scale} from {cleaning.get('scaled_from', 0):,} by resampling"
-    lines += ["", f"Demand (first cell): {demand}.",
-              f"Run directories: `{out / 'cells'}` (each passed `starsplus audit` when it finished)."]
-    if grid.get("note"):  # e.g. what the paper's values beside ours are of
-        lines += ["", str(grid["note"]).strip()]
-    return "\n".join(lines) + "\n"
-
-
-def table_rows(grid: dict, cells: list[Cell], out: Path) -> list[dict[str, Any]]:
-    """The values of the experiment's table, one mapping per cell, in the table's order.
-
-    Parameters
-    ----------
-    grid
-        The grid (as read by :func:`load_grid`).
-    cells
-        Its cells (:func:`cells_of`), all finished.
-    out
-        The experiment's output folder (holding ``cells/<key>/``).
-
-    Returns
-    -------
-    list of dict
-        ``cell`` (the cell's folder name), each axis by its dotted key, then each of the grid's
-        ``columns`` followed, when the grid names a paper table, by ``"<column> (paper)"``; None
-        where a value is missing.
-    """
-    d = data_dir()
-    tables = d.parent / "paper" / "tables.json" if d else None  # the paper's tables sit beside the data
-    paper = json.loads(tables.read_text()) if tables and tables.exists() else {}
-    columns = grid.get("columns", DEFAULT_COLUMNS)
-    rows = []
-    for cell in cells:
-        m = cell_values(out / "cells" / cell.key)
-        row: dict[str, Any] = {"cell": cell.key, **{k: cell.values[k] for k in grid["axes"]}}
-        for c in columns:
-            row[c] = m.get(c)
-            if grid.get("paper"):
-                row[f"{c} (paper)"] = _paper_value(grid, cell.values, c, paper)
-        rows.append(row)
-    return rows
 
 
 def experiment_table(name_or_path: str, out: str | os.PathLike, only: list[str] | None = None,

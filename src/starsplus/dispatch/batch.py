@@ -7,7 +7,13 @@ evaluation as the greedy dispatcher, each on the vehicle as it is at the decisio
 requests and vehicles are matched one-to-one (at most one new request per vehicle per batch:
 the paper's linear-assignment framing), so every chosen insertion stays valid.
 
-* ``ustars+``: the most matches (maximum bipartite matching, scipy's Hopcroft-Karp).
+* ``ustars+``: the most matches, a maximum bipartite matching. The paper gives its objective ("the
+  number of matches") and its time ("O(|V|^2)"), not which of the many maximum matchings it
+  takes; ``dispatch.matching`` names three readings: ``hopcroft-karp`` (scipy's, blind to cost:
+  among equally many matches any vehicle may go to any request), ``nearest-first`` (augmenting
+  paths, Kuhn's algorithm: each request, in request order, takes its cheapest free candidate, and
+  when none is free moves an earlier request on to another of its own, cheapest first) and ``min-cost`` (the maximum matchings of least total insertion cost, by
+  ``linear_sum_assignment``; WSTaRS+ is the same on the added driving time).
 * ``wstars+``: the least total cost (scipy's ``linear_sum_assignment``); an infeasible pair
   costs more than any feasible one, so it also matches as many requests as it can. The cost is
   pluggable (``dispatch.batch_cost``): ``vmt`` (default, the paper: added driving time, a proxy
@@ -141,15 +147,75 @@ def apply_matches(f, rq, time_to, out_i, out_f, chosen, t_dec, params, stats):
         stats[ST_SERVED] += 1
 
 
-def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool) -> np.ndarray:
-    """Indices of the pairs chosen one-to-one (requests x vehicles), deterministic."""
+@njit(cache=True)
+def augmenting_matching(ptr, col, n_cols):
+    """A maximum matching by augmenting paths (Kuhn's algorithm), rows in order, each row's columns
+    tried in their order (``col[ptr[r]:ptr[r + 1]]``): a row takes its first free column; when none
+    is free, a column whose row can move on to another of its own (depth first, each row again
+    taking its first free column when it has one). Returns, per row, the position in ``col`` of its
+    matched column, -1 for none."""
+    n_rows = ptr.shape[0] - 1
+    row_of = np.full(n_cols, -1, np.int64)  # the row matched to each column
+    pos_of = np.full(n_rows, -1, np.int64)  # the position in col of each row's column
+    seen = np.zeros(n_cols, np.int64)  # the search (row + 1) that last visited a column
+    stack_row = np.empty(n_rows + 1, np.int64)
+    stack_pos = np.empty(n_rows + 1, np.int64)
+    for r0 in range(n_rows):
+        depth = 0
+        stack_row[0] = r0
+        stack_pos[0] = ptr[r0]
+        fresh = True  # the row on top has not been scanned for a free column yet
+        while depth >= 0:
+            r = stack_row[depth]
+            if fresh:
+                fresh = False
+                free = -1
+                for k in range(ptr[r], ptr[r + 1]):
+                    if row_of[col[k]] < 0:
+                        free = k
+                        break
+                if free >= 0:  # flip the path: each row takes the column it came by, the top one `free`
+                    stack_pos[depth] = free + 1
+                    for dd in range(depth, -1, -1):
+                        kk = stack_pos[dd] - 1
+                        row_of[col[kk]] = stack_row[dd]
+                        pos_of[stack_row[dd]] = kk
+                    break
+            k = stack_pos[depth]
+            if k == ptr[r + 1]:
+                depth -= 1  # no column of this row leads to a free one: back up
+                continue
+            stack_pos[depth] = k + 1
+            c = col[k]
+            if seen[c] == r0 + 1:
+                continue
+            seen[c] = r0 + 1
+            depth += 1  # c is taken (the scan found no free column): can its row move on?
+            stack_row[depth] = row_of[c]
+            stack_pos[depth] = ptr[row_of[c]]
+            fresh = True
+    return pos_of
+
+
+#: the ways :func:`match` picks among maximum matchings (``dispatch.matching``, USTaRS+)
+MATCHINGS = ("hopcroft-karp", "nearest-first", "min-cost")
+
+
+def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool,
+          matching: str = "hopcroft-karp") -> np.ndarray:
+    """Indices of the pairs chosen one-to-one (requests x vehicles), deterministic.
+
+    ``weighted``: the maximum matchings of least total ``cost`` (WSTaRS+). Else a maximum matching
+    chosen by ``matching`` (:data:`MATCHINGS`, USTaRS+): Hopcroft-Karp's (blind to cost), the
+    augmenting paths over each request's candidates in order of ``cost``, or the least total cost.
+    """
     if req.size == 0:
         return np.zeros(0, dtype=np.int64)
     ur, r_idx = np.unique(req, return_inverse=True)
     uv, v_idx = np.unique(veh, return_inverse=True)
-    pair_of = np.full((ur.size, uv.size), -1, dtype=np.int64)
-    pair_of[r_idx, v_idx] = np.arange(req.size)
-    if weighted:
+    if weighted or matching == "min-cost":
+        pair_of = np.full((ur.size, uv.size), -1, dtype=np.int64)
+        pair_of[r_idx, v_idx] = np.arange(req.size)
         big = float(cost.max()) * 2 + 1e6  # above any feasible total: more matches always win
         mat = np.full((ur.size, uv.size), big)
         mat[r_idx, v_idx] = cost
@@ -159,6 +225,13 @@ def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool) ->
         rows, cols = linear_sum_assignment(mat)
         picked = pair_of[rows, cols]
         return np.sort(picked[(picked >= 0) & (mat[rows, cols] < big)])
+    if matching == "nearest-first":
+        order = np.lexsort((v_idx, cost, r_idx))  # by request, then cheapest, then vehicle
+        ptr = np.searchsorted(r_idx[order], np.arange(ur.size + 1)).astype(np.int64)
+        pos = augmenting_matching(ptr, v_idx[order].astype(np.int64), uv.size)
+        return np.sort(order[pos[pos >= 0]])
+    pair_of = np.full((ur.size, uv.size), -1, dtype=np.int64)
+    pair_of[r_idx, v_idx] = np.arange(req.size)
     graph = csr_matrix((np.ones(req.size), (r_idx, v_idx)), shape=(ur.size, uv.size))
     col_of_row = maximum_bipartite_matching(graph, perm_type="column")
     rows = np.flatnonzero(col_of_row >= 0)
@@ -172,6 +245,7 @@ class BatchDispatcher(DispatcherBase):
         self.prune = bool(cfg.dispatch.pruning)
         self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
         self.weighted = weighted
+        self.matching = cfg.dispatch.matching
         self.vmt_cost = cfg.dispatch.batch_cost == "vmt"
         self.dt = cfg.rebalance.interval_s
         self.carry_over = bool(cfg.dispatch.batch_carry_over)
@@ -197,7 +271,7 @@ class BatchDispatcher(DispatcherBase):
         k = batch_pairs(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
                         sim.node_y, reqs, t_dec, t_grid, params, sim.stats, self.prune, sim.cand, mp.indptr,
                         mp.nodes, mp.dist_m, self.exhaustive, out_f, out_i)
-        chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted)
+        chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted, self.matching)
         apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
         sim.rq.status[unmatched] = RequestStatus.REJECTED

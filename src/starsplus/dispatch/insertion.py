@@ -13,14 +13,16 @@ re-checked with their stops shifted. Vehicles hold at a pickup until the rider i
 Cost (paper): ``C = c1 * delta + c2 * t_hold`` with ``delta`` the added driving time and
 ``t_hold`` the added holding time over the whole stop list.
 
-Two searches (``dispatch.insertion``):
+Three searches (``dispatch.insertion``), each a reading of the paper's sentences (its 'Sharing
+Cost Estimation'): "The heuristic tries to find the best pair of indices for inserting the pickup
+and dropoff of request r_i into vehicle v_j's stop list S_vj. Assuming the dropoff has been added
+to the end of the stop list, the algorithm finds the index for which adding the pickup stop
+imposes the minimal extra cost. To prune the search space for the optimal index, STaRS finds the
+minimum index (in the stop list) after which the vehicle's capacity allows accommodation of the
+new request. Next, it searches for the optimal pickup and dropoff index while maintaining the
+global simulation constraints."
 
-* ``paper`` (default), the paper's STaRS heuristic: "Assuming the dropoff has been added to the
-  end of the stop list, the algorithm finds the index for which adding the pickup stop imposes
-  the minimal extra cost. To prune the search space for the optimal index, STaRS finds the
-  minimum index (in the stop list) after which the vehicle's capacity allows accommodation of the
-  new request. Next, it searches for the optimal pickup and dropoff index while maintaining the
-  global simulation constraints." Our reading, in two stages. Stage 1: ``D`` at the end
+* ``two-stage``: the sentences as two stages. Stage 1: ``D`` at the end
   (``j = n``); ``i_cap`` is the least index from which the load plus the group fits the capacity
   at every later position (the new rider rides to the end); the pickup index ``i*`` is the
   cheapest feasible ``i`` in ``[i_cap, n]`` (ties: the lowest). Stage 2: ``i*`` fixed, the
@@ -34,8 +36,13 @@ Two searches (``dispatch.insertion``):
   instead lets stage 1 pick an ``i*`` for which no ``j`` is feasible while another ``i`` had one:
   on the real Sunday (RP, 1000 vehicles) that variant served 95.17 % against 96.45 % with the
   check (and 95.11 % for ``exhaustive``).
+* ``joint``: "the best pair of indices", searched jointly ("Next, it searches for the optimal
+  pickup and dropoff index") over the pickup indices the capacity prune leaves: every ``(i, j)``
+  with ``i >= i_cap`` (``i_cap`` as above), the cheapest feasible one (the earliest on ties).
+  The prune assumes the new rider to the end of the list, so it can leave out a pickup before a
+  full stretch whose dropoff comes before it (``exhaustive`` keeps those).
 * ``exhaustive``: every ``(i, j)``, the cheapest feasible insertion (the earliest ``(i, j)`` on
-  ties); never worse than ``paper`` for this one request (not necessarily over a day).
+  ties); never worse than the other two for this one request (not necessarily over a day).
 
 Pruning of the ``(i, j)`` search, all exact (they follow from the triangle inequality and from
 times only growing along a schedule): positions before which capacity is already full are
@@ -43,12 +50,12 @@ skipped; once ``P`` misses its deadline at position ``i`` every later ``i`` miss
 ``D`` or an existing stop between ``P`` and ``D`` misses its deadline (or the load between them
 overflows) every later ``j`` does too; and the stops after the insertion stop being simulated as
 soon as they are back on the original timetable; after the first, their legs are read off
-the timetable. Stage 2 of ``paper`` is the same ``j`` loop for ``i*`` alone; stage 1 decides
+the timetable. Stage 2 of ``two-stage`` is the same ``j`` loop for ``i*`` alone; stage 1 decides
 each ``i`` in ``O(1)``: one comparison of the delay P causes at stop ``i`` with a suffix minimum
 of the existing stops' slacks (plus the holds that absorb delay), computed once per vehicle
 (with ``T_extra`` set, the stops after P are re-simulated instead).
 
-:func:`best_insertion` is the numba kernel (``paper`` = 1 or 0); its plain-Python twins,
+:func:`best_insertion` is the numba kernel (``paper``: :data:`SEARCHES`); its plain-Python twins,
 which rebuild and re-simulate each candidate route, are in
 :mod:`starsplus.dispatch.insertion_reference`; the tests check that the kernel agrees with both.
 """
@@ -69,6 +76,8 @@ INF = np.inf
 BOUND_SLACK_S = 0.01
 #: rows of the insertion scratch space (see :func:`timetable` and :func:`insert_pairs`)
 SCRATCH_ROWS = 7
+#: the kernels' code of each ``dispatch.insertion`` search (their ``paper`` argument)
+SEARCHES = {"exhaustive": 0, "two-stage": 1, "joint": 2}
 
 
 @njit(cache=True, inline="always")  # scalars only: inlined, it costs nothing to call
@@ -126,7 +135,8 @@ def best_insertion(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, dire
     board_time, direct : float64 arrays
         Per request: boarding time (NaN if not yet) and direct time, for re-checking ``max_extra``.
     paper : int
-        1: the paper's two-stage heuristic (``dispatch.insertion = "paper"``); 0: every ``(i, j)``.
+        The search (:data:`SEARCHES`): 1 the two stages, 2 the joint search after the capacity
+        prune, 0 every ``(i, j)``.
 
     Returns
     -------
@@ -330,8 +340,9 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
     time between them) for ``q < npairs``; meeting points evaluate dozens of pairs per vehicle, and
     doing them in one call matters: numba increfs every array argument at each call, and that
     cost more than the insertion itself. Row 5 of ``scratch`` receives the new departures of the
-    stops between P and D, row 6 stage 1's slacks. ``paper``: 0 searches every ``(i, j)``; 1 the paper's two stages (see
-    the module docstring). Returns ``(cost, i, j, t_board, q)``, ties to the lowest ``q``.
+    stops between P and D, row 6 stage 1's slacks. ``paper``: the search (:data:`SEARCHES`, the
+    module docstring): 0 every ``(i, j)``, 1 the two stages, 2 every ``(i, j)`` with ``i >= i_cap``.
+    Returns ``(cost, i, j, t_board, q)``, ties to the lowest ``q``.
     """
     best = INF
     bi = -1
@@ -345,13 +356,15 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
     onboard = onboard_all[v]
     check_extra = max_extra < INF
     imin = 1 if (n > 0 and arrived_all[v] == 1) else 0
-    if paper and n > 0:
+    two_stage = paper == 1
+    if paper != 0 and n > 0:
         # i_cap: the first index from which the group fits at every later position, the new rider
         # riding to the end of the list (stage 1 puts D there)
         for m in range(n, -1, -1):
             if (onboard if m == 0 else scratch[2, m - 1]) + p > cap:
                 imin = max(imin, m + 1)
                 break
+    if two_stage and n > 0:
         # stage 1's slack row: least (slack + holds before k) over the stops k >= i. A stop's
         # slack is how late it may arrive: latest - arrival, or its hold if larger (a delay its
         # hold absorbs is back on the timetable, which the j loop does not re-check either)
@@ -386,7 +399,7 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
             continue
         i_lo, i_hi = imin, n + 1
         istar, cost1, board1 = -1, INF, INF
-        if paper:
+        if two_stage:
             # stage 1: D at the end, the cheapest feasible pickup index i*; stage 2 is the j loop
             # below for i* alone, up to j = n - 1 (stage 1 priced (i*, n), taken after the loop)
             istar, cost1, board1 = _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_all,
@@ -416,7 +429,7 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
             cdrive = pdrive + leg
             chold = phold + (dP - aP)
             for j in range(i, n + 1):
-                if paper and j == n:
+                if two_stage and j == n:
                     break
                 legd = tt(time_to, cn, d)
                 aD = ct + legd
@@ -463,7 +476,7 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
                 chold += dd - a
                 cn = node
                 ct = dd
-        if paper and cost1 < best:
+        if two_stage and cost1 < best:
             # (i*, n) last, as in the j order: a j < n of the same cost keeps the lower index
             best, bi, bj, bboard, bq = cost1, istar, n, board1, q
     return best, bi, bj, bboard, bq

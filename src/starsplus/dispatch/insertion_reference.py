@@ -1,10 +1,11 @@
 """Plain-Python twins of the insertion kernel (:mod:`starsplus.dispatch.insertion`), for the tests.
 
 :func:`best_insertion_reference` is the brute force over every ``(i, j)`` (``dispatch.insertion =
-"exhaustive"``), :func:`paper_insertion_reference` the paper's two stages written out
-(``"paper"``); both take :func:`starsplus.dispatch.insertion.best_insertion`'s arguments but
+"exhaustive"``), :func:`joint_insertion_reference` the same from the capacity prune's ``i_cap`` on
+(``"joint"``), :func:`paper_insertion_reference` the paper's two stages written out
+(``"two-stage"``); all take :func:`starsplus.dispatch.insertion.best_insertion`'s arguments but
 ``paper``, and rebuild and re-simulate every candidate route in full, with none of the kernel's
-pruning or shortcuts.
+pruning or shortcuts. :data:`REFERENCES` gives each by the kernel's code of its search.
 """
 
 from __future__ import annotations
@@ -112,6 +113,24 @@ def best_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, late
     return _cheapest(price(i, j) for i in range(imin, n + 1) for j in range(i, n + 1))
 
 
+def _i_cap(loads: np.ndarray, n: int, p: int, cap: int) -> int:
+    """The capacity prune: the first pickup index from which the group fits every later position."""
+    return next((i for i in range(n + 1) if loads[i:].max() + p <= cap), n + 1)
+
+
+def joint_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
+                              max_extra, c1, c2, board_time, direct):
+    """Plain-Python twin of :func:`best_insertion` with ``paper = 2``: every ``(i, j)`` with ``i`` from
+    the capacity prune's ``i_cap`` on, each route rebuilt and re-simulated in full."""
+    got = _pricer(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p, max_extra, c1, c2,
+                  board_time, direct)
+    if got is None:
+        return math.inf, -1, -1, math.inf
+    n, imin, loads, price = got
+    lo = max(imin, _i_cap(loads, n, p, int(f.cap[v]))) if n > 0 else imin
+    return _cheapest(price(i, j) for i in range(lo, n + 1) for j in range(i, n + 1))
+
+
 def paper_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
                               max_extra, c1, c2, board_time, direct):
     """Plain-Python twin of :func:`best_insertion` with ``paper = 1``: the paper's rule, written out.
@@ -127,8 +146,11 @@ def paper_insertion_reference(f, v, time_to, t_now, o, d, ready_p, latest_p, lat
     if got is None:
         return math.inf, -1, -1, math.inf
     n, imin, loads, price = got
-    i_cap = next((i for i in range(n + 1) if loads[i:].max() + p <= int(f.cap[v])), n + 1)
-    i = _cheapest(price(i, n) for i in range(max(imin, i_cap), n + 1))[1]
+    i = _cheapest(price(i, n) for i in range(max(imin, _i_cap(loads, n, p, int(f.cap[v]))), n + 1))[1]
     if i < 0:
         return math.inf, -1, -1, math.inf
     return _cheapest(price(i, j) for j in range(i, n + 1))
+
+
+#: each twin by the kernel's code of its search (:data:`starsplus.dispatch.insertion.SEARCHES`)
+REFERENCES = {0: best_insertion_reference, 1: paper_insertion_reference, 2: joint_insertion_reference}

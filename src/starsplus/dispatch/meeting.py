@@ -45,7 +45,7 @@ N_ARGS = len(ARG_NAMES)
 def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, c2, paper):
     """Scratch space for :func:`mp_insertion`, made once per batch of requests.
 
-    ``paper`` (1 or 0): the insertion search, ``params[P_INSERTION]``. Returns ``(scratch, pairs,
+    ``paper``: the insertion search's code (:data:`starsplus.dispatch.insertion.SEARCHES`), ``params[P_INSERTION]``. Returns ``(scratch, pairs,
     args)`` with the request-independent entries of ``args`` filled.
     """
     scratch = np.empty((SCRATCH_ROWS, max_stops + 1))
@@ -75,7 +75,8 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
     time + T_total (the dropoff at ``m_d`` is due by ``dropoff_base + tt(m_p, m_d)``); walking
     speed (m/s); T_extra; c1, c2; ``t_start_lb``, when the vehicle can leave ``loc`` at the
     earliest (pickup points it cannot reach in time even driving straight there are skipped); and
-    the insertion search of each pair (1: the paper's heuristic, 0: every ``(i, j)``).
+    the insertion search of each pair (:data:`starsplus.dispatch.insertion.SEARCHES`: 1 the two stages, 2 the
+    joint search after the capacity prune, 0 every ``(i, j)``).
     ``pairs`` is scratch space, ``(max |M_o| * |M_d|, 7)`` for exhaustive, ``(max |M|, 7)`` else.
 
     Returns
@@ -147,13 +148,11 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
 
 def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p, dropoff_base, p,
                            max_extra, c1, c2, board_time, direct, exhaustive, paper):
-    """Plain-Python twin of :func:`mp_insertion` on top of the insertion references (``paper``: 1 or 0)."""
-    from starsplus.dispatch.insertion_reference import (
-        best_insertion_reference,
-        paper_insertion_reference,
-    )
+    """Plain-Python twin of :func:`mp_insertion` on top of the insertion references (``paper``: the
+    search's code, :data:`starsplus.dispatch.insertion.SEARCHES`)."""
+    from starsplus.dispatch.insertion_reference import REFERENCES
 
-    insertion = paper_insertion_reference if paper else best_insertion_reference
+    insertion = REFERENCES[int(paper)]
 
     nodes_p, dist_p = mp.of(o)
     nodes_d, dist_d = mp.of(d)

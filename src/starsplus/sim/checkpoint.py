@@ -109,7 +109,7 @@ class Checkpoint:
         ext = _externals(sim)
 
         class _Pickler(pickle.Pickler):
-            def persistent_id(self, obj: Any) -> str | None:  # noqa: ANN401 (pickle's signature)
+            def persistent_id(self, obj: Any) -> str | None:
                 return ext.get(id(obj))
 
         buf = io.BytesIO()
@@ -131,7 +131,7 @@ class Checkpoint:
             return None
 
         class _Unpickler(pickle.Unpickler):
-            def persistent_load(self, pid: Any) -> Any:  # noqa: ANN401 (pickle's signature)
+            def persistent_load(self, pid: Any) -> Any:
                 return _resolve(sim, str(pid))
 
         try:

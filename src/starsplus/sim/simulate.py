@@ -21,6 +21,7 @@ import numpy as np
 
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Grid, build_grid, grid_geometry
+from starsplus.dispatch.insertion import SEARCHES
 from starsplus.dispatch.registry import make_dispatcher
 from starsplus.errors import StarsError
 from starsplus.model.fleet import (
@@ -144,7 +145,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     params[P_WALK] = c.max_walk_m
     params[P_WALK_SPEED] = c.walk_speed_mps
     params[P_MAX_TOTAL] = c.max_total_delay_s
-    params[P_INSERTION] = 1.0 if cfg.dispatch.insertion == "paper" else 0.0
+    params[P_INSERTION] = float(SEARCHES[cfg.dispatch.insertion])
     dt = cfg.rebalance.interval_s
     # cells of about a third of the pruning radius keep the scanned area close to the circle
     geom = grid_geometry(node_x, node_y, max(200.0, params[P_VMAX] * c.max_wait_s / 3))
