@@ -34,7 +34,7 @@ import os
 import shutil
 from collections.abc import Callable
 from concurrent.futures import as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -60,11 +60,13 @@ from starsplus.errors import StarsError
 
 @dataclass
 class Cell:
-    """One cell of an experiment grid: a folder name, its ``--set`` overrides and its axis values."""
+    """One cell of an experiment grid: a folder name, its ``--set`` overrides, its axis values and
+    every setting the grid gives it (``[set]``, the axis values and what axis values bring)."""
 
     key: str  #: folder name, e.g. "max_walk_m=400__strategy=stars+"
     overrides: list[str]
     values: dict[str, Any]
+    settings: dict[str, Any] = field(default_factory=dict)  #: dotted key -> value
 
 
 def builtin_grids() -> dict[str, Path]:
@@ -116,28 +118,27 @@ def cells_of(grid: dict) -> list[Cell]:
     seeds = grid.get(SEED_AXIS + "s")
     out = []
     for combo in itertools.product(*(grid["axes"][k] for k in keys)):
-        values, extra = {}, []
+        values, extra = {}, {}
         own_seeds = None
         for k, v in zip(keys, combo):
             if isinstance(v, dict):
-                extra += [f"{kk}={json.dumps(vv)}" for kk, vv in v.get("set", {}).items()]
+                extra.update(v.get("set", {}))
                 if own_seeds is None and "seeds" in v:
                     own_seeds = v["seeds"]
                 v = v["value"]
             values[k] = v
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
-        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in values.items() if k != LABEL_AXIS] + extra
+        own = {k: v for k, v in values.items() if k != LABEL_AXIS}
+        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in own.items()] + \
+            [f"{k}={json.dumps(v)}" for k, v in extra.items()]
+        settings = {**grid.get("set", {}), **own, **extra}
         if seeds is None:
-            out.append(Cell(name.replace("/", "_"), overrides, values))
+            out.append(Cell(name.replace("/", "_"), overrides, values, settings))
             continue
         for seed in (own_seeds if own_seeds is not None else seeds):
             out.append(Cell(f"{name}__{SEED_AXIS}={seed}".replace("/", "_"), overrides + [f"{SEED_AXIS}={int(seed)}"],
-                            {**values, SEED_AXIS: int(seed)}))
+                            {**values, SEED_AXIS: int(seed)}, {**settings, SEED_AXIS: int(seed)}))
     return out
-
-
-#: wall-clock seconds between checkpoints of a cell's run (``output.checkpoint_s``, unless the cell sets it)
-CELL_CHECKPOINT_S = 600.0
 
 
 def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:

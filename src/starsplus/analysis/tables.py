@@ -37,8 +37,9 @@ PAPER_NAMES = {"vmt_plus_d_hold_mi": "vmt_plus_d_hold"}  # our column -> the pap
 
 
 def _paper_value(grid: dict, values: dict, column: str, paper: dict) -> Any:
-    """The paper's value for a cell, when the grid maps onto one of its tables (the cell's axis
-    values first, then the grid's ``[set]``)."""
+    """The paper's value for a cell, when the grid maps onto one of its tables (``values``: every
+    setting of the cell, :attr:`~starsplus.analysis.experiments.Cell.settings`, over the grid's
+    ``[set]``)."""
     values = {**grid.get("set", {}), **values}
     service = "RPMP" if float(values.get("constraints.max_walk_m", 0)) > 0 else "RP"
     if grid.get("paper") == "rebalancing":
@@ -205,7 +206,7 @@ def table_rows(grid: dict, cells: list[Cell], out: Path) -> list[dict[str, Any]]
         for c in columns:
             row[c] = m.get(c)
             if grid.get("paper"):
-                row[f"{c} (paper)"] = _paper_value(grid, cell.values, c, paper)
+                row[f"{c} (paper)"] = _paper_value(grid, {**cell.values, **cell.settings}, c, paper)
         rows.append(row)
     return rows
 
