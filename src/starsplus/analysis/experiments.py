@@ -141,6 +141,10 @@ def cells_of(grid: dict) -> list[Cell]:
     return out
 
 
+#: wall-clock seconds between checkpoints of a cell's run (``output.checkpoint_s``, unless the cell sets it)
+CELL_CHECKPOINT_S = 600.0
+
+
 def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     """One cell: run it, then audit it (a cell that fails its audit fails the experiment). A cell
     interrupted after its first checkpoint resumes from it when the experiment runs again."""
