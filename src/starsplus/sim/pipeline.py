@@ -153,6 +153,23 @@ def source_revision() -> dict[str, Any] | None:
     return {"commit": commit, "dirty": bool(status.strip())} if commit else None
 
 
+def machine() -> dict[str, Any]:
+    """The CPU's model name and the cores this process may use (timings are only comparable on one
+    machine: machines of one kind differ 3-4x)."""
+    import os
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu": cpu, "cores": cores}
+
+
 def _hashes(files: list[Path]) -> dict[str, str]:
     out = {}
     for p in files:
@@ -246,6 +263,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     run_info = {
         "starsplus_version": __version__,
         "source": source_revision(),
+        "machine": machine(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "config": cfg.model_dump(mode="json"),
