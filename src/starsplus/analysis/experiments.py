@@ -331,8 +331,12 @@ def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: lis
         note = str(grid.get("description", "")).strip()
         if note:
             parts += [note, ""]
-    report = out / f"{suite['name']}.md"
     out.mkdir(parents=True, exist_ok=True)
+    if suite.get("report") == "paper":  # the paper's own report: its tables, readings, gaps, every item's status
+        from starsplus.analysis.paper.report import write_paper_report
+
+        return write_paper_report(suite, folder, out, only)
+    report = out / f"{suite['name']}.md"
     text = "\n".join(parts).rstrip() + "\n"
     write_atomic(report, lambda tmp: tmp.write_text(text))
     return report

@@ -1,0 +1,273 @@
+"""The paper report: every table of the paper's Manhattan experiments, ours beside the paper's.
+
+:func:`write_paper_report` reads the finished cells of a suite's members (``starsplus experiment
+paper``) and writes ``paper.md``, ``paper.html`` (one page, figures embedded) and ``paper.json``
+(the same numbers, machine-readable) into the suite's folder, with the figures as PNGs in
+``paper_files/``. Each member's grid says which section it makes (``section``): ``strategies`` and
+``rebalancing`` (the paper's two tables), ``readings`` (a grid with ``reading``: which reading of
+the paper's text is closest to its tables), ``ilp`` (the ILP's gain and its rebalancer),
+``ablation`` and ``stranding`` (the fleet without rebalancing); any other member is tabulated as
+it is. The report ends with every remaining difference over the bars (2 points of service, 15 s
+of delay), each with its measured cause or "unexplained", and the list of every table and figure
+of the paper with its status here (``items.toml``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import sys
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from starsplus.analysis.paper import blocks as B
+from starsplus.analysis.paper.sections import (
+    COLUMNS,
+    REBALANCER_NAMES,
+    STRATEGY_NAMES,
+    Member,
+    fmt,
+    ilp_section,
+    mode_of,
+    ours,
+    paper_table,
+    provenance,
+    readings_section,
+    stranding,
+)
+from starsplus.analysis.tables import aggregate, table_rows
+from starsplus.diskcache import write_atomic
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: a difference from the paper above these is a gap the report lists: points of service, seconds of delay
+GAP_SERVICE_PTS = 2.0
+GAP_DELAY_S = 15.0
+
+
+def items() -> dict[str, list[dict[str, Any]]]:
+    """``items.toml``: the paper's tables and figures (``item``) and the measured causes of gaps (``gap``)."""
+    text = files("starsplus.analysis.paper").joinpath("items.toml").read_text()
+    data = tomllib.loads(text)
+    return {"item": data.get("item", []), "gap": data.get("gap", [])}
+
+
+def _flat(d: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def load_members(suite: dict, folder: Path, out: Path, only: list[str] | None) -> list[Member]:
+    """The suite's members with their finished cells."""
+    from starsplus.analysis.experiments import _suite_member, grid_cells, load_grid
+    from starsplus.config import scenario_file
+
+    members = []
+    for ref in suite["suite"]:
+        grid, grid_folder = load_grid(_suite_member(ref, folder))
+        mout = out / grid["name"]
+        cells = [c for c in grid_cells(grid, only, True, grid["name"]) if (mout / "cells" / c.key / "metrics.json").exists()]
+        rows = table_rows(grid, cells, mout) if cells else []
+        folded = aggregate(rows, list(grid["axes"]), grid.get("columns", [])) if rows else []
+        members.append(Member(grid["name"], grid, scenario_file(grid["base"], base=grid_folder), mout, cells, rows,
+                              folded))
+    return members
+
+
+def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[dict]) -> list[dict[str, Any]]:
+    """The differences of a paper table's member over the bars, each with its note from ``items.toml``."""
+    out = []
+    for r in m.folded:
+        row = names.get(str(r[label]), str(r[label]))
+        for col in ("service_rate_pct", "t_wait_s", "t_total_s", "t_extra_s"):
+            o, pv = r.get(col), r.get(f"{col} (paper)")
+            if o is None or pv is None:
+                continue
+            bar = GAP_SERVICE_PTS if col == "service_rate_pct" else GAP_DELAY_S
+            if abs(o - pv) <= bar:
+                continue
+            mode = "RP" if mode_of(r) == "RP" else "RPMP"
+            note = next((n for n in notes if n.get("table") == table and n.get("mode") == mode
+                         and n.get("row") == row and col in n.get("columns", [n.get("column")])), None)
+            out.append({"table": table, "mode": mode, "row": row, "column": col, "ours": o, "paper": pv,
+                        "difference": o - pv, "cause": note["cause"] if note else None,
+                        "evidence": note.get("evidence") if note else None})
+    return out
+
+
+def _figure_service(members: dict[str, Member], folder: Path) -> Path | None:
+    """Service rate, ours (seeds' mean, range) beside the paper's, per strategy and mode."""
+    m = members.get("strategies")
+    if m is None or not m.folded:
+        return None
+    rows = m.folded
+    fig, ax = plt.subplots(figsize=(8.0, 3.8), dpi=110)
+    labels = [f"{STRATEGY_NAMES.get(str(r['dispatch.strategy']), r['dispatch.strategy'])}\n{mode_of(r).split(' ')[0]}"
+              for r in rows]
+    x = range(len(rows))
+    mean = [r["service_rate_pct"] or 0 for r in rows]
+    err = [[mv - (r["service_rate_pct min"] or mv) for mv, r in zip(mean, rows)],
+           [(r["service_rate_pct max"] or mv) - mv for mv, r in zip(mean, rows)]]
+    ax.bar([i - 0.2 for i in x], mean, 0.4, yerr=err, capsize=3, label="ours (mean, range over seeds)", color="#4C72B0")
+    ax.bar([i + 0.2 for i in x], [r.get("service_rate_pct (paper)") or 0 for r in rows], 0.4, label="paper",
+           color="#DD8452")
+    ax.set_xticks(list(x), labels, fontsize=8)
+    ax.set_ylabel("service rate (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    path = folder / "service.png"
+    write_atomic(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}))
+    plt.close(fig)
+    return path
+
+
+def _section(m: Member) -> str:
+    return str(m.grid.get("section", ""))
+
+
+def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | None = None) -> Path:
+    """Write ``paper.md``, ``paper.html`` and ``paper.json`` of a suite's finished cells; returns the Markdown's path.
+
+    Parameters
+    ----------
+    suite
+        The suite (``paper.toml``: ``suite = [...]``, ``description``).
+    folder
+        The suite file's folder (its members' paths are relative to it).
+    out
+        The suite's output folder (each member in ``out/<grid name>``).
+    only
+        The slice that was run (``--only``).
+    """
+    from starsplus.analysis.report.html import CSS
+    from starsplus.config import load_config
+    from starsplus.sim.pipeline import machine, source_revision
+
+    members = load_members(suite, folder, out, only)
+    by_section = {_section(m): m for m in members if _section(m)}
+    meta = items()
+    src = source_revision() or {}
+    prov = provenance(members)
+    made = {"commit": src.get("commit"), "dirty": src.get("dirty"), "machine": machine(),
+            "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), **prov}
+    figs = out / f"{suite['name']}_files"
+    figs.mkdir(parents=True, exist_ok=True)
+    doc: list[B.Block] = [B.h(f"{suite['name']}: the paper's Manhattan tables, ours beside the paper's", 1),
+                          B.p(str(suite.get("description", "")).strip()),
+                          B.p(f"Made by `starsplus experiment {suite['name']}` at commit `{(made['commit'] or '?')[:10]}`"
+                              f"{' with local changes' if made['dirty'] else ''} on {made['date']}. Cells by commit: "
+                              + ", ".join(f"`{k}` {v}" for k, v in prov["commits"].items())
+                              + "; by machine: " + ", ".join(f"{k} ({v})" for k, v in prov["machines"].items())
+                              + f"; seeds {', '.join(map(str, prov['seeds']))}. Ours: the seeds' mean (least-largest).")]
+    twin: dict[str, Any] = {"suite": suite["name"], "made": made, "members": {}}
+    gaps: list[dict[str, Any]] = []
+    for m in members:
+        twin["members"][m.name] = {"grid": m.grid, "rows": m.folded}
+        if not m.folded:
+            doc += [B.h(m.name), B.p("(no cell finished yet)")]
+            continue
+        sec = _section(m)
+        text = str(m.grid.get("description") or "").strip()
+        if sec == "strategies":
+            doc += [B.h("The strategy table (the paper's Table 'Comparing STaRS+ and ILP-method')"), *_para(text)]
+            doc += paper_table(m.folded, "dispatch.strategy", STRATEGY_NAMES,
+                               [c for c in COLUMNS if c[0] != "vmt_rebalance_mi"])
+            path = _figure_service(by_section, figs)
+            if path:
+                doc.append(B.img(path, "Service rate per strategy, ours beside the paper's"))
+            gaps += _gaps(m, "strategies", "dispatch.strategy", STRATEGY_NAMES, meta["gap"])
+        elif sec == "rebalancing":
+            doc += [B.h("The rebalancing table (the paper's Table 'rebalancing')"), *_para(text)]
+            doc += paper_table(m.folded, "rebalance.strategy", REBALANCER_NAMES,
+                               [c for c in COLUMNS if c[0] in ("service_rate_pct", "vmt_mi", "vmt_rebalance_mi",
+                                                              "t_wait_s", "t_total_s", "bph", "occ")])
+            gaps += _gaps(m, "rebalancing", "rebalance.strategy", REBALANCER_NAMES, meta["gap"])
+        elif sec == "readings":
+            blocks, data = readings_section(m, _flat(load_config(m.base)[0].model_dump(mode="json")))
+            if not any(_section(x) == "readings" for x in members[: members.index(m)]):
+                doc += [B.h("Readings of the paper decided by its tables"), B.p(
+                    "Where the paper's text allows more than one mechanism, each reading is an option and every "
+                    "cell of the paper's table it touches is run with each, 3 seeds. The distance of a reading is "
+                    "the mean over every column of every cell of |ours - paper| / tolerance, the tolerance being "
+                    "3 points of service, 15 s for t_wait, t_total and t_extra, and 10 % of the paper's value for "
+                    "the other columns (timings left out): 1 is a value at the bar. The default is the closest.")]
+            doc += blocks
+            twin["members"][m.name]["readings"] = data
+        elif sec == "stranding":
+            frame = stranding(m)
+            keys = [k for k in m.grid["axes"]]
+            table = frame.groupby([k for k in keys if k in frame], sort=False, dropna=False).mean(numeric_only=True)
+            doc += [B.h("No rebalancing: what strands the fleet"), *_para(text), B.table(
+                [k.split(".")[-1] for k in keys] + ["never pick up", "last pickup before 06:00", "pick up after 20:00",
+                                                    "service before 06:00 %", "service from 06:00 %"],
+                [[*(str(i) for i in (idx if isinstance(idx, tuple) else (idx,))),
+                  *(fmt(r[c], 1) for c in ("never_pick_up", "last_pickup_before_6h", "pick_up_after_20h",
+                                           "service_before_6h_pct", "service_after_6h_pct"))]
+                 for idx, r in table.iterrows()])]
+            twin["members"][m.name]["stranding"] = frame.to_dict("records")
+            doc += _generic(m)
+        elif sec == "ilp":
+            blocks, data = ilp_section(by_section.get("strategies"), m)
+            doc += [B.h("The ILP's gain and its rebalancer"), *_para(text), *blocks]
+            twin["members"][m.name]["gain"] = data
+        else:
+            title = {"ablation": "Ablation: our own choices, one at a time"}
+            doc += [B.h(title.get(sec, m.name)), *_para(text)] + _generic(m)
+    doc += [B.h("Differences over the bars (2 points of service, 15 s of delay)")]
+    if gaps:
+        doc.append(B.table(["table", "mode", "row", "column", "ours", "paper", "difference", "cause (measured)"],
+                           [[g["table"], g["mode"], g["row"], g["column"], fmt(g["ours"], 2), fmt(g["paper"], 2),
+                             fmt(g["difference"], 2), g["cause"] or "**unexplained**"] for g in gaps]))
+    else:
+        doc.append(B.p("None: every cell is within the bars."))
+    twin["gaps"] = gaps
+    status = []
+    for it in meta["item"]:
+        st = it["status"]
+        if st == "computed":
+            own = [g for g in gaps if g["table"] == it.get("computed")]
+            done = bool(by_section.get(it.get("computed", "")) and by_section[it["computed"]].folded)
+            st = "not run" if not done else "reproduced" if not own else \
+                f"partly ({len(own)} differences over the bars, {sum(1 for g in own if g['cause'])} attributed)"
+        status.append({**it, "status": st})
+    doc += [B.h("Every table and figure of the paper"),
+            B.table(["item", "kind", "status", "where", "why"],
+                    [[f"{it['id']}: {it['title']}", it["kind"], it["status"], it["where"], it["why"]] for it in status])]
+    twin["items"] = status
+    md = out / f"{suite['name']}.md"
+    write_atomic(md, lambda tmp: tmp.write_text(B.markdown(doc, out)))
+    write_atomic(out / f"{suite['name']}.html", lambda tmp: tmp.write_text(B.page(suite["name"], doc, CSS)))
+    write_atomic(out / f"{suite['name']}.json",
+                 lambda tmp: tmp.write_text(json.dumps(twin, indent=1, sort_keys=True, default=str) + "\n"))
+    return md
+
+
+def _para(text: str) -> list[B.Block]:
+    """A paragraph, or nothing for no text."""
+    return [B.p(text)] if text else []
+
+
+def _generic(m: Member) -> list[B.Block]:
+    """A member's folded rows: its axes and columns, ours (mean and range) / the paper's where it has one."""
+    keys = list(m.grid["axes"])
+    cols = [c for c in COLUMNS if c[0] in m.grid.get("columns", [])]
+    body = [[*(str(r[k]) for k in keys),
+             *(ours(r, c, d) + (f" / {fmt(r[f'{c} (paper)'], d)}" if r.get(f"{c} (paper)") is not None else "")
+               for c, _, d in cols)] for r in m.folded]
+    return [B.table([k.split(".")[-1] for k in keys] + [h for _, h, _ in cols], body)]
