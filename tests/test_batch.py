@@ -116,3 +116,22 @@ def test_carry_over_retries_unmatched_requests(tmp_path, walk):
     # some requests were matched only in a later batch, and none boarded after its pickup window
     assert (served["pickup_time"] > own_batch_end + cfg.rebalance.interval_s).any()
     assert (served["pickup_time"] <= served["request_time"] + cfg.constraints.max_wait_s + 1e-6).all()
+
+
+@pytest.mark.parametrize("strategy", ["ustars+", "wstars+"])
+def test_a_batch_decided_one_interval_late(tmp_path, strategy):
+    # dispatch.batch_decision = "next-interval": a request waits for the end of the interval after its own
+    common = ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600", f'dispatch.strategy="{strategy}"',
+              "dispatch.batch_carry_over=false"]
+    cfg, base = load_config(None, [*common, 'dispatch.batch_decision="next-interval"'])
+    metrics, out = run_scenario(cfg, base, tmp_path / "late")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    req = pd.read_parquet(out / "requests.parquet")
+    assert (req["status"] != "pending").all() and len(req) == cfg.demand.n_requests  # the last batch decided too
+    served = req[req["status"] == "served"]
+    batch = np.floor((served["request_time"] + cfg.constraints.compute_delay_s) / cfg.rebalance.interval_s)
+    assert (served["pickup_time"] >= (batch + 2) * cfg.rebalance.interval_s - 1e-9).all()
+    assert served.groupby([served["vehicle_id"], batch]).size().max() == 1
+    on_time, _ = run_scenario(load_config(None, common)[0], base, tmp_path / "on-time")
+    assert metrics["t_wait_s"] > on_time["t_wait_s"]  # half an interval more on average, at least

@@ -162,6 +162,10 @@ class DispatchConfig(_Section):
         "hopcroft-karp", description="USTaRS+: which maximum matching of a batch it takes: Hopcroft-Karp's (blind to "
                                      "cost), augmenting paths over each request's candidates cheapest insertion "
                                      "first, or the least total insertion cost")
+    batch_decision: Literal["interval-end", "next-interval"] = Field(
+        "interval-end", description="USTaRS+ / WSTaRS+: a batch of the requests of one interval is decided at the end of "
+                                    "that interval, or at the end of the next one (collected for Δ, decided while the "
+                                    "next batch is collected)")
     batch_carry_over: bool = Field(
         True, description="batch: carry unmatched requests to the next batch while their pickup window allows")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(

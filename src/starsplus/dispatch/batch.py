@@ -19,6 +19,12 @@ the paper's linear-assignment framing), so every chosen insertion stays valid.
   pluggable (``dispatch.batch_cost``): ``vmt`` (default, the paper: added driving time, a proxy
   of vehicle miles) or ``insertion`` (c1·δ + c2·t_hold).
 
+When a batch is decided (``dispatch.batch_decision``): ``interval-end``, at the end of the interval
+its requests fall in (on the vehicles as they are then), or ``next-interval``, at the end of the
+next one (a batch is collected for Δ, then decided while the next is collected: every request waits
+one interval more). The paper: "requests and potential matching vehicles are grouped into batching
+windows of Δ time. Then, we assign vehicles to requests that optimizes a cost function".
+
 A request left without a vehicle is rejected (``not_matched`` when it had candidates), or, with
 ``dispatch.batch_carry_over``, carried to the next batch while its pickup window still allows
 (``latest_pickup`` after the next decision time); it is retried there with the new batch, on the
@@ -251,15 +257,26 @@ class BatchDispatcher(DispatcherBase):
         self.carry_over = bool(cfg.dispatch.batch_carry_over)
         self.carried = np.zeros(0, dtype=np.int64)  # requests waiting for the next batch
         self.iterations: list[float] = []
+        self.late = cfg.dispatch.batch_decision == "next-interval"
+        self.held = np.zeros(0, dtype=np.int64)  # late: the last interval's requests, decided in the next one
+        self.decided: tuple[int, int] | None = (0, 0) if self.late else None
+        self._held_range = (0, 0)
+        self._t_next = 0.0  # late: the start of the interval after the last one dispatched
 
     def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
-        """One batch: this interval's requests ``lo .. hi-1`` and those carried over, decided together at
-        the end of the interval (``t_grid + interval_s``, seconds) by a one-to-one request-vehicle
-        matching (most matches; ``weighted``: then least cost). Unmatched requests are rejected, or kept
-        for the next batch when carry-over is on and they can still be picked up.
+        """One batch: this interval's requests ``lo .. hi-1`` (``next-interval``: the last interval's) and
+        those carried over, decided together at the end of the interval (``t_grid + interval_s``,
+        seconds) by a one-to-one request-vehicle matching (most matches; ``weighted``: then least
+        cost). Unmatched requests are rejected, or kept for the next batch when carry-over is on and
+        they can still be picked up.
         """
         t0 = time.perf_counter()
-        reqs = np.concatenate([self.carried, np.arange(lo, hi, dtype=np.int64)])
+        new = np.arange(lo, hi, dtype=np.int64)
+        if self.late:  # this interval's requests wait for the next one; the last interval's are decided now
+            new, self.held = self.held, new
+            self.decided, self._held_range = self._held_range, (lo, hi)
+            self._t_next = t_grid + self.dt
+        reqs = np.concatenate([self.carried, new])
         n_v = sim.fleet.cap.shape[0]
         out_i = np.empty((reqs.size * n_v, 6), dtype=np.int64)
         out_f = np.empty((reqs.size * n_v, 3))
@@ -288,6 +305,10 @@ class BatchDispatcher(DispatcherBase):
         self.carried = keep
 
     def close(self, sim: SimState) -> None:
-        """End of the day: requests still carried are rejected with the reason of their last try."""
+        """End of the day: the last interval's requests held for a late decision are decided (with the
+        fleet as the loop left it); requests still carried are rejected with the reason of their last try."""
+        if self.late and self.held.size:
+            hi = int(self.held[-1]) + 1
+            self.dispatch_window(sim, hi, hi, self._t_next)
         sim.rq.status[self.carried] = RequestStatus.REJECTED
         self.carried = self.carried[:0]

@@ -97,6 +97,10 @@ class DispatcherBase:
 
     batches: Sequence[dict[str, Any]] = ()
     iterations: Sequence[float] = ()
+    #: optional: the requests (index range ``lo, hi``) the last ``dispatch_window`` decided, when they are
+    #: not that interval's own (a batch decided one interval late); the rebalancer reads what they left
+    #: unserved. None: the interval's own requests
+    decided: tuple[int, int] | None = None
 
     def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
         """Assign or reject requests ``lo .. hi-1`` (see :class:`Dispatcher`)."""

@@ -193,7 +193,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
                 ahead.wait("advance")  # the fleet update's and the rebalancer's kernels are in the cache now
             advance_all(sim.fleet, rq, time_to, next_hop_to, t_hi)
             c_ = time.perf_counter()
-            rebalancer.rebalance(sim, t_hi, lo, hi)
+            rebalancer.rebalance(sim, t_hi, *(getattr(dispatcher, "decided", None) or (lo, hi)))
             sim.grid = _grid(node_x, node_y, sim.fleet.loc, geom)
             d = time.perf_counter()
             t_dispatch += b - a
