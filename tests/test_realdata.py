@@ -71,3 +71,28 @@ def test_real_manhattan_rebalancers_differ(shared_data, tmp_path):
     # in the interval) at the price of more miles
     assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"] + 3
     assert stars["vmt_mi"] > none["vmt_mi"]
+
+
+def test_bph_and_occ_divide_by_the_demands_period_not_by_its_jittered_span(shared_data, evening_run):
+    """The Sunday's file runs to minute 1440; its 60 s jitter and the 3.5x copies spill past 24:00,
+    but the day is 24 h (the paper's BPH divides by it); a window is its own length."""
+    from starsplus.sim.pipeline import load_inputs
+
+    for extra, period in (([], 24 * 3600.0), (["demand.scale=3.5"], 24 * 3600.0),
+                          (["demand.start=17:00", "demand.end=19:00"], 2 * 3600.0),
+                          (["demand.start=06:00"], 18 * 3600.0)):
+        cfg, base = load_config(EXAMPLE, [*extra, f"data_dir={json.dumps(str(shared_data))}"])
+        _, req, _ = load_inputs(cfg, base)
+        assert req.period_s == period, extra
+        if not extra:
+            assert req.request_time_s.max() > 24 * 3600.0  # the jitter does spill over
+        if "demand.scale=3.5" in extra:
+            assert req.request_time_s[req.request_id % 16 > 0].max() < 24 * 3600.0  # copies wrap into the day
+    cfg, metrics, out = evening_run  # 17:00-19:00
+    run = json.loads((out / "run.json").read_text())
+    req = pd.read_parquet(out / "requests.parquet")
+    served = req[req["status"] == "served"]
+    assert run["demand"]["period_s"] == 7200.0 and metrics["day_h"] == 2.0
+    assert metrics["bph"] == pytest.approx(len(served) / cfg.fleet.size / 2.0)
+    ride_s = (served["dropoff_time"] - served["pickup_time"]) * served["passengers"]
+    assert metrics["occ"] == pytest.approx(ride_s.sum() / (cfg.fleet.size * 7200.0))
