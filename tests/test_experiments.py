@@ -194,3 +194,11 @@ def test_a_grid_with_seeds_repeats_each_cell_and_tabulates_the_mean_and_range(tm
     assert a != b  # the seed moves the demand's jitter and the fleet's start
     assert lines[1] == f"| none | 2 | {(a + b) / 2:,.2f} [{min(a, b):,.2f}, {max(a, b):,.2f}] |"
     assert lines[2] == f"| stars+ | 1 | {runs['strategy=stars+__seed=5']:,.2f} |"
+
+
+def test_a_grid_excludes_combinations():
+    grid = {"name": "x", "base": "b", "axes": {"a": [0, 400], "variant": [{"value": "p"}, {"value": "q", "seeds": [1]}]},
+            "seeds": [1, 2], "exclude": [{"a": 400, "variant": "q"}]}
+    assert [c.key for c in cells_of(grid)] == ["a=0__variant=p__seed=1", "a=0__variant=p__seed=2",
+                                               "a=0__variant=q__seed=1", "a=400__variant=p__seed=1",
+                                               "a=400__variant=p__seed=2"]

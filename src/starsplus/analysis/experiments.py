@@ -108,6 +108,9 @@ def cells_of(grid: dict) -> list[Cell]:
     ``variant`` is a label, not a config key: its values are such tables (an ablation: one
     choice changed per value).
 
+    ``exclude = [{axis = value, ...}, ...]`` leaves out the combinations that match every axis
+    value of one entry (e.g. an ILP cell that would take a day).
+
     ``seeds = [...]`` (grid level) repeats every cell once per scenario seed, as a last axis
     ``seed`` (folder names end in ``__seed=<s>``); the tables then give each metric's mean and
     range over the seeds. An axis value's table may bring its own ``seeds`` (fewer, e.g. one for
@@ -127,6 +130,8 @@ def cells_of(grid: dict) -> list[Cell]:
                     own_seeds = v["seeds"]
                 v = v["value"]
             values[k] = v
+        if any(all(values.get(k) == v for k, v in ex.items()) for ex in grid.get("exclude", [])):
+            continue
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
         own = {k: v for k, v in values.items() if k != LABEL_AXIS}
         overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in own.items()] + \

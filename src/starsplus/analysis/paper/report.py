@@ -160,7 +160,9 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
     from starsplus.sim.pipeline import machine, source_revision
 
     members = load_members(suite, folder, out, only)
-    by_section = {_section(m): m for m in members if _section(m)}
+    by_section: dict[str, Member] = {}
+    for m in members:  # the first member of each section (the ILP's window comes after the day)
+        by_section.setdefault(_section(m), m)
     meta = items()
     src = source_revision() or {}
     prov = provenance(members)
@@ -223,12 +225,14 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             twin["members"][m.name]["stranding"] = frame.to_dict("records")
             doc += _generic(m)
         elif sec == "ilp":
-            blocks, data = ilp_section(by_section.get("strategies"), m)
-            doc += [B.h("The ILP's gain and its rebalancer"), *_para(text), *blocks]
+            base_member = by_section.get(str(m.grid["baseline"])) if m.grid.get("baseline") else None
+            blocks, data = ilp_section(base_member, m)
+            title = "The ILP's gain and its rebalancer" + ("" if base_member else f" ({m.name})")
+            doc += [B.h(title), *_para(text), *blocks]
             twin["members"][m.name]["gain"] = data
         else:
-            title = {"ablation": "Ablation: our own choices, one at a time"}
-            doc += [B.h(title.get(sec, m.name)), *_para(text)] + _generic(m)
+            titles = {"ablation": "Ablation: our own choices, one at a time"}
+            doc += [B.h(titles.get(sec, m.name)), *_para(text)] + _generic(m)
     doc += [B.h("Differences over the bars (2 points of service, 15 s of delay)")]
     if gaps:
         doc.append(B.table(["table", "mode", "row", "column", "ours", "paper", "difference", "cause (measured)"],
