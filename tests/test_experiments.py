@@ -166,8 +166,8 @@ def test_only_selects_a_slice_of_the_grid():
     cells = cells_of(grid)
     rp = select_cells(cells, ["max_walk_m=0"])
     assert len(rp) == len(cells) // 2 and all(c.values["constraints.max_walk_m"] == 0 for c in rp)
-    assert [c.key for c in select_cells(cells, ["constraints.max_walk_m=400", "variant=paper"])] == \
-        ["max_walk_m=400__variant=paper"]
+    assert [c.key for c in select_cells(cells, ["constraints.max_walk_m=400", "variant=defaults", "seed=43"])] == \
+        ["max_walk_m=400__variant=defaults__seed=43"]
     with pytest.raises(StarsError, match="no axis"):
         select_cells(cells, ["fleet.size=10"])
     with pytest.raises(StarsError, match="no cell matches"):
