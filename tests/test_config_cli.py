@@ -268,3 +268,12 @@ def test_explicit_data_dir_wins_over_the_environment(tmp_path, monkeypatch):
     assert data_dir(mine) == mine.resolve()  # a wrong variable does not spoil a right --data-dir
     with pytest.raises(StarsError, match="STARSPLUS_DATA"):
         data_dir()
+
+
+def test_the_insertion_search_formerly_named_paper_is_two_stage():
+    from starsplus.config import load_config
+
+    cfg, _ = load_config(None, ['dispatch.insertion="paper"'])
+    assert cfg.dispatch.insertion == "two-stage"
+    with pytest.raises(StarsError, match="dispatch.insertion"):
+        load_config(None, ['dispatch.insertion="both"'])

@@ -202,3 +202,23 @@ def test_a_grid_excludes_combinations():
     assert [c.key for c in cells_of(grid)] == ["a=0__variant=p__seed=1", "a=0__variant=p__seed=2",
                                                "a=0__variant=q__seed=1", "a=400__variant=p__seed=1",
                                                "a=400__variant=p__seed=2"]
+
+
+def test_cells_that_are_the_same_run_run_once(tmp_path: Path):
+    (tmp_path / "tiny.toml").write_text(SCENARIO)
+    (tmp_path / "a.toml").write_text('name = "a"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\n[axes]\n'
+                                     'variant = [{ value = "x", set = { "fleet.size" = 12 } }, '
+                                     '{ value = "y", set = { "fleet.size" = 12 } }, { value = "z" }]\n')
+    (tmp_path / "b.toml").write_text('name = "b"\nbase = "tiny.toml"\ncolumns = ["service_rate_pct"]\n[axes]\n'
+                                     '"fleet.size" = [12, 13]\n')
+    (tmp_path / "s.toml").write_text('name = "s"\nsuite = ["a.toml", "b.toml"]\n')
+    said: list[str] = []
+    run_experiment(str(tmp_path / "s.toml"), tmp_path / "out", jobs=2, say=said.append)
+    copied = [line for line in said if "copied" in line]
+    assert len(copied) == 2, said  # a's y is a's x; b's size=12 is a's x too
+    assert any("variant=y" in line for line in copied) and any("size=12" in line for line in copied)
+    x = tmp_path / "out" / "a" / "cells" / "variant=x"
+    for twin in (tmp_path / "out" / "a" / "cells" / "variant=y", tmp_path / "out" / "b" / "cells" / "size=12"):
+        for f in ("requests.parquet", "stops.parquet", "metrics.json", "run.json"):
+            assert (twin / f).read_bytes() == (x / f).read_bytes()
+    assert (tmp_path / "out" / "b" / "cells" / "size=13" / "metrics.json").exists()

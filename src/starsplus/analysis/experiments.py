@@ -167,6 +167,35 @@ def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     return metrics
 
 
+def _identity(base: str, overrides: list[str]) -> str:
+    """The identity of a cell's run (:func:`starsplus.sim.pipeline.run_identity`)."""
+    from starsplus.sim.pipeline import run_identity
+
+    cfg, folder = load_config(base, overrides)
+    return run_identity(cfg, folder)
+
+
+def _register(index: Path, identity: str, cell: Path) -> None:
+    """Point ``index/identity`` at a finished cell (a relative symbolic link, replaced atomically)."""
+    index.mkdir(parents=True, exist_ok=True)
+    tmp = index / f".{identity}.{os.getpid()}"
+    tmp.unlink(missing_ok=True)
+    os.symlink(os.path.relpath(cell, index), tmp)
+    os.replace(tmp, index / identity)
+
+
+def _copy_run(src: Path, dst: Path) -> None:
+    """Copy a run directory, its files as hard links where the file system allows."""
+    def link(a: str, b: str) -> None:
+        try:
+            os.link(a, b)
+        except OSError:
+            shutil.copy2(a, b)
+
+    shutil.rmtree(dst, ignore_errors=True)
+    shutil.copytree(src, dst, copy_function=link)
+
+
 def _clear_cell(cell: Path) -> None:
     """Remove what an interrupted cell left (its ``.done`` sibling, its partial run directory) except
     the checkpoint of its run, from which the cell resumes."""
@@ -211,8 +240,14 @@ def select_cells(cells: list[Cell], only: list[str] | None) -> list[Cell]:
 
 def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, extra: list[str] | None = None,
                    say: Callable[[str], None] = print, cluster: str | None = None,
-                   only: list[str] | None = None, suite_member: bool = False, run: bool = True) -> Path:
+                   only: list[str] | None = None, suite_member: bool = False, run: bool = True,
+                   index_dir: str | os.PathLike | None = None) -> Path:
     """Run (or resume) an experiment; returns the Markdown table's path.
+
+    Cells that are the same run (the same config but ``output``, the same input files and source:
+    :func:`starsplus.sim.pipeline.run_identity`) run once: the others are copies of it (hard
+    links). ``index_dir`` (default ``out/.runs``; a suite's members share the suite's) maps each
+    finished run's identity to its cell.
 
     ``run = False`` runs nothing: the table and figures are written from the cells already
     finished (a partial table of a long grid); an error if none is.
@@ -248,12 +283,38 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
             raise StarsError(f"no finished cell to tabulate in {out / 'cells'}", source=grid["name"])
         say(f"  not run (tables only): {', '.join(c.key for c in todo) or 'none'}")
         todo = []
-    def finished(c: Cell) -> None:
-        cell = out / "cells" / c.key
-        cell.rmdir()
-        os.replace(out / "cells" / f"{c.key}.done", cell)
-        say(f"  done: {c.key}")
+    index = Path(index_dir) if index_dir is not None else out / ".runs"
+    ids = {c.key: _identity(base, c.overrides + list(extra or [])) for c in todo}
 
+    def finished(c: Cell, shared: Path | None = None) -> None:
+        cell = out / "cells" / c.key
+        if cell.exists():
+            cell.rmdir()
+        os.replace(out / "cells" / f"{c.key}.done", cell)
+        if shared is None:
+            _register(index, ids[c.key], cell)
+        say(f"  done: {c.key}" + (f" (the same run as {shared.parent.parent.name}/{shared.name}: copied)" if shared
+                                  else ""))
+
+    def share(c: Cell) -> bool:
+        """A run of the same identity finished before (this experiment or another of the suite): copy it."""
+        src = index / ids[c.key]
+        if not (src / "metrics.json").is_file():
+            return False
+        _copy_run(src.resolve(), out / "cells" / f"{c.key}.done")
+        finished(c, src.resolve())
+        return True
+
+    leaders: dict[str, Cell] = {}
+    followers: list[Cell] = []
+    for c in todo:
+        if share(c):
+            continue
+        if ids[c.key] in leaders:
+            followers.append(c)  # the same run as a cell about to run: copied once that one is done
+        else:
+            leaders[ids[c.key]] = c
+    todo = list(leaders.values())
     jobs_args = [(base, c.overrides + list(extra or []), str(out / "cells" / c.key)) for c in todo]
     if cluster and todo:
         from distributed import Client
@@ -270,6 +331,9 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
             for fut in as_completed(futures):
                 fut.result()
                 finished(futures[fut])
+    for c in followers:
+        if not share(c):  # not reached: its leader finished (or the experiment stopped with its error)
+            raise StarsError(f"cell {c.key}: the run it shares did not finish", source=grid["name"])
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     write_atomic(path, lambda tmp: tmp.write_text(table))
@@ -325,6 +389,7 @@ def run_suite(suite: dict, folder: Path, out: Path, *, jobs: int = 2, extra: lis
         grid, _ = load_grid(member)
         try:
             path = run_experiment(member, out / grid["name"], jobs=jobs, extra=extra, say=say, cluster=cluster,
+                                  index_dir=out / ".runs",
                                   only=only, suite_member=True, run=run)
         except StarsError:
             if run:

@@ -47,22 +47,32 @@ def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
     return p
 
 
+def input_files(cfg: ScenarioConfig, base: Path) -> dict[str, Path]:
+    """The files a scenario reads, by config key (``network.path``, ``network.clip``, ``demand.path``,
+    ``demand.nodes``), each resolved and checked to exist; none for synthetic inputs."""
+    nc, dc = cfg.network, cfg.demand
+    keys = {"network.path": nc.path if nc.format != "synthetic" else None, "network.clip": nc.clip,
+            "demand.path": dc.path if dc.format != "synthetic" else None,
+            "demand.nodes": dc.nodes if dc.format == "nodes" else None}
+    return {k: _path(v, base, cfg, k) for k, v in keys.items() if v}
+
+
 def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = None) -> Network:
     """The scenario's network: loaded (or generated), clipped when asked; appends the files read."""
     files = [] if files is None else files
+    paths = input_files(cfg, base)
     nc = cfg.network
     if nc.format == "synthetic":
         net = manhattan_grid(n_avenues=nc.n_avenues, n_streets=nc.n_streets, seed=cfg.seed, speed_mph=nc.speed_mph)
     else:
-        p = _path(nc.path, base, cfg, "network.path")
-        files.append(p)
-        net = load_network(p, nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day, hour=nc.hour)
+        files.append(paths["network.path"])
+        net = load_network(paths["network.path"], nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day,
+                           hour=nc.hour)
     if nc.clip:
         from starsplus.inputs.clip import clip_network, read_polygons
 
-        poly = _path(nc.clip, base, cfg, "network.clip")
-        files.append(poly)
-        net = clip_network(net, read_polygons(poly, nc.clip_names), name=f"{net.name}-clipped",
+        files.append(paths["network.clip"])
+        net = clip_network(net, read_polygons(paths["network.clip"], nc.clip_names), name=f"{net.name}-clipped",
                            buffer_m=nc.clip_buffer_m)
     return net
 
@@ -102,7 +112,8 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
         req = gravity_demand(net, n_requests=dc.n_requests, duration_s=dc.duration_s, seed=cfg.seed,
                              passengers=dc.passengers, n_zones=min(24, net.n_nodes))
         return net, req, files
-    p = _path(dc.path, base, cfg, "demand.path")
+    paths = input_files(cfg, base)
+    p = paths["demand.path"]
     files.append(p)
     window = {"start": dc.start, "end": dc.end}
     snap = {"max_snap_m": dc.max_snap_m}
@@ -111,7 +122,7 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
         opts = dict(window, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
                     max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
     elif dc.format == "nodes":
-        nodes = _path(dc.nodes, base, cfg, "demand.nodes")
+        nodes = paths["demand.nodes"]
         files.append(nodes)
         opts = dict(window, **snap, nodes_path=nodes, time_unit=dc.time_unit, time_jitter_s=dc.time_jitter_s,
                     seed=cfg.seed)
@@ -168,6 +179,13 @@ def machine() -> dict[str, Any]:
         pass
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {"cpu": cpu, "cores": cores}
+
+
+def run_identity(cfg: ScenarioConfig, base: Path) -> str:
+    """What decides a run's output files, as one key: its config (but ``output``), the sha256 of every
+    input file and the package's source (:func:`starsplus.sim.checkpoint.run_key`). Two runs of
+    one key write the same files (``run.json``'s timings and paths aside)."""
+    return run_key(cfg.model_dump(mode="json"), _hashes(list(input_files(cfg, base).values())))
 
 
 def _hashes(files: list[Path]) -> dict[str, str]:
