@@ -68,15 +68,29 @@ def reading_label(row: dict[str, Any], reading: str | list[str]) -> str:
     return "/".join(str(row[k]).lower() if isinstance(row[k], bool) else str(row[k]) for k in keys)
 
 
-def by_reading(rows: list[dict[str, Any]], reading: str | list[str], columns: list[str]) -> list[dict[str, Any]]:
+def by_reading(rows: list[dict[str, Any]], reading: str | list[str], columns: list[str],
+               cells: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """:func:`distance` of each reading (a value of the axis ``reading``, or a combination of the values
     of several) over the rows run with it, in the order they first appear, ``best`` on the closest one;
-    ``rows`` counts them."""
+    ``rows`` counts them.
+
+    ``cells``: the unfolded rows, one per cell with its ``seed`` (:func:`starsplus.analysis.tables.table_rows`);
+    each reading then also has ``per_seed``, its distance on each seed's cells alone, and ``spread``,
+    their largest minus least: two readings whose distances differ by less than their spreads are
+    not told apart by the data."""
     values = list(dict.fromkeys(reading_label(r, reading) for r in rows))
     out = []
     for v in values:
         part = [r for r in rows if reading_label(r, reading) == v]
-        out.append({"reading": v, "rows": len(part), **distance(part, columns)})
+        entry = {"reading": v, "rows": len(part), **distance(part, columns)}
+        if cells:
+            mine = [c for c in cells if reading_label(c, reading) == v]
+            seeds = sorted({c.get("seed") for c in mine}, key=str)
+            per = {str(s): distance([c for c in mine if c.get("seed") == s], columns)["distance"] for s in seeds}
+            known = [d for d in per.values() if d is not None]
+            entry["per_seed"] = per
+            entry["spread"] = (max(known) - min(known)) if len(known) > 1 else None
+        out.append(entry)
     known = [o for o in out if o["distance"] is not None]
     if known:
         best = min(known, key=lambda o: o["distance"])

@@ -116,16 +116,17 @@ def readings_section(m: Member, defaults: dict[str, Any]) -> tuple[list[B.Block]
     """A readings grid: the distance of each reading from the paper's table, the closest marked."""
     key = m.grid["reading"]
     columns = m.grid.get("columns", [])
-    table = by_reading(m.folded, key, columns)
+    table = by_reading(m.folded, key, columns, m.rows)
     default = reading_label(defaults, key)
-    head = ["reading", "cells", "distance", "service MAE (points)", "delay MAE (s)", "farthest value", ""]
+    head = ["reading", "cells", "distance", "per seed", "service MAE (points)", "delay MAE (s)", "farthest value", ""]
     body = []
     for t in table:
         worst = t["worst"]
         far = "-" if worst is None else f"{worst['column']} of {', '.join(f'{v}' for v in worst['cell'].values())}"
         mark = " ".join(x for x in ("**closest**" if t.get("best") else "",
                                      "(default)" if t["reading"] == default else "") if x)
-        body.append([f"`{t['reading']}`", str(t["rows"]), fmt(t["distance"], 3), fmt(t["service_mae_pts"], 2),
+        per = ", ".join(fmt(d, 3) for d in (t.get("per_seed") or {}).values())
+        body.append([f"`{t['reading']}`", str(t["rows"]), fmt(t["distance"], 3), per, fmt(t["service_mae_pts"], 2),
                      fmt(t["delay_mae_s"], 1), far, mark])
     text = str(m.grid.get("description") or "").strip()
     names = key if isinstance(key, str) else " / ".join(key)
