@@ -246,7 +246,7 @@ def pages(synthetic, tmp_path_factory) -> dict[bool, Path]:
 
 
 @pytest.mark.parametrize("basemap", [True, False], ids=["basemap", "no-basemap"])
-def test_page_loads_plays_and_seeks_without_errors(pages, basemap):
+def test_page_loads_plays_and_seeks_without_errors(pages, synthetic, basemap):
     needs_browser()
     # offline: the sandbox has no network anyway; blocking it makes the tile fallback certain
     with browser.open_page(pages[basemap], offline=True) as (page, errors):
@@ -262,7 +262,11 @@ def test_page_loads_plays_and_seeks_without_errors(pages, basemap):
         counts = page.evaluate(f"{api}.state()")
         assert set(counts) == {"For-hire", "For-share", "Transition-hold", "offline"}
         assert sum(counts.values()) == page.evaluate(f"{api}.vehicles") == 25
-        assert counts["offline"] == 5  # 1500 s: the shift
+        # 1500 s: the shift's vehicles (900-2400 s) that have finished their stops and gone offline by then
+        stops = pd.read_parquet(synthetic / "stops.parquet")
+        off = stops[(stops["kind"] == "deactivate") & (stops["arrival_time"] <= 1500)
+                    & (stops["departure_time"] > 1500)]
+        assert counts["offline"] == off["vehicle_id"].nunique() and 1 <= counts["offline"] <= 5
         page.mouse.move(640, 400)
         page.mouse.wheel(0, -400)  # zoom in, then pan
         page.mouse.down()

@@ -168,6 +168,10 @@ def test_only_selects_a_slice_of_the_grid():
     assert len(rp) == len(cells) // 2 and all(c.values["constraints.max_walk_m"] == 0 for c in rp)
     assert [c.key for c in select_cells(cells, ["constraints.max_walk_m=400", "variant=defaults", "seed=43"])] == \
         ["max_walk_m=400__variant=defaults__seed=43"]
+    without = select_cells(cells, ["variant!=defaults", "max_walk_m!=400"])
+    assert without and all(c.values["variant"] != "defaults" and c.values["constraints.max_walk_m"] == 0
+                           for c in without)
+    assert len(without) == len(cells) // 2 - len(select_cells(rp, ["variant=defaults"]))
     with pytest.raises(StarsError, match="no axis"):
         select_cells(cells, ["fleet.size=10"])
     with pytest.raises(StarsError, match="no cell matches"):

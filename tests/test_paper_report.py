@@ -34,7 +34,7 @@ description = "The strategies."\n[axes]\n"dispatch.strategy" = ["stars+", "wstar
 columns = ["service_rate_pct", "vmt_mi"]\n[axes]\n"rebalance.strategy" = ["none", "stars+"]\n""",
     "read.toml": """name = "read"\nbase = "tiny.toml"\nsection = "readings"\npaper = "strategies"
 reading = "dispatch.insertion"\ncolumns = ["service_rate_pct", "t_wait_s"]\ndescription = "A quoted sentence."
-[set]\n"dispatch.strategy" = "stars+"\n[axes]\n"dispatch.insertion" = ["two-stage", "exhaustive"]\n""",
+[set]\n"dispatch.strategy" = "stars+"\n[axes]\n"dispatch.insertion" = ["two-stage", "joint"]\n""",
     "strand.toml": """name = "strand"\nbase = "tiny.toml"\nsection = "stranding"\ncolumns = ["service_rate_pct"]
 [axes]\nvariant = [{ value = "none", set = { "rebalance.strategy" = "none" } }, { value = "stars+" }]\n""",
     "suite.toml": """name = "mini"\nreport = "paper"\nsuite = ["strat.toml", "reb.toml", "read.toml", "strand.toml"]
@@ -73,7 +73,9 @@ def test_the_report_has_every_section_in_three_forms(report):
                 for c in r["cells"]]
         assert r["service_rate_pct"] == pytest.approx(sum(vals) / len(vals))
         assert r["service_rate_pct min"] == min(vals) and r["service_rate_pct max"] == max(vals)
-    assert twin["members"]["read"]["readings"]["default"] == "two-stage"
+    from starsplus.config import DispatchConfig
+
+    assert twin["members"]["read"]["readings"]["default"] == DispatchConfig.model_fields["insertion"].default
     assert len(twin["members"]["strand"]["stranding"]) == 2
     ids = [it["id"] for it in twin["items"]]
     assert ids == [it["id"] for it in items()["item"]] and "table:STARS vs PNAS" in ids

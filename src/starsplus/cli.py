@@ -204,7 +204,8 @@ def experiment(
     cluster: Annotated[str | None, typer.Option(help="Dask scheduler address (e.g. tcp://host:8786): run the "
                                                      "cells there instead of on local processes")] = None,
     only: Annotated[list[str] | None, typer.Option("--only", help="run only the cells with this axis value, "
-                                                                  "e.g. --only max_walk_m=0 (repeatable)")] = None,
+                                                                  "e.g. --only max_walk_m=0, or without it: "
+                                                                  "--only 'strategy!=ilp' (repeatable)")] = None,
     run: Annotated[bool, typer.Option("--run/--tables-only",
                                       help="--tables-only: run nothing; write the tables of the cells already "
                                            "finished")] = True,

@@ -171,11 +171,12 @@ class DispatchConfig(_Section):
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
     insertion: Literal["two-stage", "joint", "exhaustive"] = Field(
-        "two-stage", description="insertion search in a stop list, each a reading of the paper's STaRS heuristic: "
+        "joint", description="insertion search in a stop list, each a reading of the paper's STaRS heuristic: "
                                  "two-stage (dropoff at the end, the best pickup index from the first one capacity "
                                  "allows, then the best dropoff index for it; O(n)), joint (every (pickup, dropoff) "
                                  "index pair from that first pickup index on), or exhaustive (every pair, the "
-                                 "optimum; O(n^2)); 'paper' is read as two-stage (its name before there were two)")
+                                 "optimum; O(n^2)); joint reproduces the paper's tables best (docs/benchmarks.md); "
+                                 "'paper' is read as two-stage (its name before there were two)")
 
     @field_validator("insertion", mode="before")
     @classmethod

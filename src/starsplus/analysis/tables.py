@@ -11,19 +11,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from starsplus.analysis.grid import SEED_AXIS, Cell
 from starsplus.datadir import data_dir
 
-if TYPE_CHECKING:
-    from starsplus.analysis.experiments import Cell
-
 DEFAULT_COLUMNS = ["service_rate_pct", "t_wait_s", "t_total_s", "vmt_mi"]
-#: the replicate axis: the scenario's ``seed`` (demand jitter, scaling, fleet start, rebalancing draws)
-SEED_AXIS = "seed"
 
 
 def paper_tables() -> dict:

@@ -36,7 +36,8 @@ global simulation constraints."
   instead lets stage 1 pick an ``i*`` for which no ``j`` is feasible while another ``i`` had one:
   on the real Sunday (RP, 1000 vehicles) that variant served 95.17 % against 96.45 % with the
   check (and 95.11 % for ``exhaustive``).
-* ``joint``: "the best pair of indices", searched jointly ("Next, it searches for the optimal
+* ``joint`` (the default: the reading closest to the paper's tables, ``starsplus experiment paper``):
+  "the best pair of indices", searched jointly ("Next, it searches for the optimal
   pickup and dropoff index") over the pickup indices the capacity prune leaves: every ``(i, j)``
   with ``i >= i_cap`` (``i_cap`` as above), the cheapest feasible one (the earliest on ties).
   The prune assumes the new rider to the end of the list, so it can leave out a pickup before a

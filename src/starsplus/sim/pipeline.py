@@ -149,16 +149,21 @@ def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
 
 
 def source_revision() -> dict[str, Any] | None:
-    """The git commit of the package's source and whether it had local changes (``dirty``), when it
-    runs from a git checkout (an editable install); None otherwise (an installed wheel)."""
+    """The git commit of the package's source, when it runs from a git checkout (an editable install):
+    the last commit that changed ``src/`` (so a commit of docs alone leaves it as it is), and whether
+    the source had local changes (``dirty``); None otherwise (an installed wheel)."""
     import subprocess
 
     here = Path(__file__).resolve().parent
+    src = str(here.parents[1])  # the folder holding the package: src/ in a checkout
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(here), *args], capture_output=True, text=True, timeout=10,
+                              check=True).stdout
+
     try:
-        commit = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        status = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no", "--",
-                                 str(here.parent)], capture_output=True, text=True, timeout=10, check=True).stdout
+        commit = git("log", "-1", "--format=%H", "--", src).strip()
+        status = git("status", "--porcelain", "--untracked-files=no", "--", src)
     except (OSError, subprocess.SubprocessError):
         return None
     return {"commit": commit, "dirty": bool(status.strip())} if commit else None

@@ -26,22 +26,27 @@ class Block:
 
 
 def h(text: str, level: int = 2) -> Block:
+    """A heading of ``level`` (1 the title)."""
     return Block("h", text, level=level)
 
 
 def p(text: str) -> Block:
+    """A paragraph."""
     return Block("p", text)
 
 
 def table(head: list[str], rows: list[list[str]]) -> Block:
+    """A table: its header and rows of cells (text)."""
     return Block("table", head=head, rows=rows)
 
 
 def bullets(items: list[str]) -> Block:
+    """A bulleted list."""
     return Block("list", items=items)
 
 
 def img(path: Path, caption: str) -> Block:
+    """A figure: a PNG file and its caption."""
     return Block("img", caption, path=path)
 
 

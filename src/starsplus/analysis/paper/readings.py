@@ -69,7 +69,7 @@ def reading_label(row: dict[str, Any], reading: str | list[str]) -> str:
 
 
 def by_reading(rows: list[dict[str, Any]], reading: str | list[str], columns: list[str],
-               cells: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+               cells: list[dict[str, Any]] | None = None, others: tuple[str, ...] = ()) -> list[dict[str, Any]]:
     """:func:`distance` of each reading (a value of the axis ``reading``, or a combination of the values
     of several) over the rows run with it, in the order they first appear, ``best`` on the closest one;
     ``rows`` counts them.
@@ -77,7 +77,8 @@ def by_reading(rows: list[dict[str, Any]], reading: str | list[str], columns: li
     ``cells``: the unfolded rows, one per cell with its ``seed`` (:func:`starsplus.analysis.tables.table_rows`);
     each reading then also has ``per_seed``, its distance on each seed's cells alone, and ``spread``,
     their largest minus least: two readings whose distances differ by less than their spreads are
-    not told apart by the data."""
+    not told apart by the data. ``others``: values of the axis that are options of ours, not
+    readings of the paper's text (measured beside them, never ``best``)."""
     values = list(dict.fromkeys(reading_label(r, reading) for r in rows))
     out = []
     for v in values:
@@ -91,7 +92,10 @@ def by_reading(rows: list[dict[str, Any]], reading: str | list[str], columns: li
             entry["per_seed"] = per
             entry["spread"] = (max(known) - min(known)) if len(known) > 1 else None
         out.append(entry)
-    known = [o for o in out if o["distance"] is not None]
+    known = [o for o in out if o["distance"] is not None and o["reading"] not in others]
+    for o in out:
+        o["best"] = False
+        o["reading_of_the_paper"] = o["reading"] not in others
     if known:
         best = min(known, key=lambda o: o["distance"])
         for o in out:

@@ -73,7 +73,7 @@ def _flat(d: dict, prefix: str = "") -> dict[str, Any]:
 
 def load_members(suite: dict, folder: Path, out: Path, only: list[str] | None) -> list[Member]:
     """The suite's members with their finished cells."""
-    from starsplus.analysis.experiments import _suite_member, grid_cells, load_grid
+    from starsplus.analysis.grid import _suite_member, grid_cells, load_grid
     from starsplus.config import scenario_file
 
     members = []

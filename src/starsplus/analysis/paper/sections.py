@@ -9,16 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from starsplus.analysis.grid import Cell
 from starsplus.analysis.paper import blocks as B
 from starsplus.analysis.paper.readings import by_reading, reading_label
-
-if TYPE_CHECKING:
-    from starsplus.analysis.experiments import Cell
 
 #: the paper's name of each of our strategies and rebalancers (rows of its tables)
 STRATEGY_NAMES = {"stars+": "STaRS+", "ustars+": "USTaRS+", "wstars+": "WSTaRS+", "ilp": "ILP"}
@@ -116,7 +114,7 @@ def readings_section(m: Member, defaults: dict[str, Any]) -> tuple[list[B.Block]
     """A readings grid: the distance of each reading from the paper's table, the closest marked."""
     key = m.grid["reading"]
     columns = m.grid.get("columns", [])
-    table = by_reading(m.folded, key, columns, m.rows)
+    table = by_reading(m.folded, key, columns, m.rows, tuple(str(v) for v in m.grid.get("not_readings", [])))
     default = reading_label(defaults, key)
     head = ["reading", "cells", "distance", "per seed", "service MAE (points)", "delay MAE (s)", "farthest value", ""]
     body = []
@@ -124,6 +122,7 @@ def readings_section(m: Member, defaults: dict[str, Any]) -> tuple[list[B.Block]
         worst = t["worst"]
         far = "-" if worst is None else f"{worst['column']} of {', '.join(f'{v}' for v in worst['cell'].values())}"
         mark = " ".join(x for x in ("**closest**" if t.get("best") else "",
+                                     "" if t["reading_of_the_paper"] else "(ours, not a reading of the paper)",
                                      "(default)" if t["reading"] == default else "") if x)
         per = ", ".join(fmt(d, 3) for d in (t.get("per_seed") or {}).values())
         body.append([f"`{t['reading']}`", str(t["rows"]), fmt(t["distance"], 3), per, fmt(t["service_mae_pts"], 2),
