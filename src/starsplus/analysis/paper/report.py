@@ -21,12 +21,8 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
 from starsplus.analysis.paper import blocks as B
+from starsplus.analysis.paper.figures import beside
 from starsplus.analysis.paper.sections import (
     COLUMNS,
     REBALANCER_NAMES,
@@ -109,34 +105,6 @@ def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[
     return out
 
 
-def _figure_service(members: dict[str, Member], folder: Path) -> Path | None:
-    """Service rate, ours (seeds' mean, range) beside the paper's, per strategy and mode."""
-    m = members.get("strategies")
-    if m is None or not m.folded:
-        return None
-    rows = m.folded
-    fig, ax = plt.subplots(figsize=(8.0, 3.8), dpi=110)
-    labels = [f"{STRATEGY_NAMES.get(str(r['dispatch.strategy']), r['dispatch.strategy'])}\n{mode_of(r).split(' ')[0]}"
-              for r in rows]
-    x = range(len(rows))
-    mean = [r["service_rate_pct"] or 0 for r in rows]
-    err = [[mv - (r["service_rate_pct min"] or mv) for mv, r in zip(mean, rows)],
-           [(r["service_rate_pct max"] or mv) - mv for mv, r in zip(mean, rows)]]
-    ax.bar([i - 0.2 for i in x], mean, 0.4, yerr=err, capsize=3, label="ours (mean, range over seeds)", color="#4C72B0")
-    ax.bar([i + 0.2 for i in x], [r.get("service_rate_pct (paper)") or 0 for r in rows], 0.4, label="paper",
-           color="#DD8452")
-    ax.set_xticks(list(x), labels, fontsize=8)
-    ax.set_ylabel("service rate (%)")
-    ax.set_ylim(0, 100)
-    ax.legend(fontsize=8, loc="lower right")
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path = folder / "service.png"
-    write_atomic(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": None}))
-    plt.close(fig)
-    return path
-
-
 def _section(m: Member) -> str:
     return str(m.grid.get("section", ""))
 
@@ -190,15 +158,20 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             doc += [B.h("The strategy table (the paper's Table 'Comparing STaRS+ and ILP-method')"), *_para(text)]
             doc += paper_table(m.folded, "dispatch.strategy", STRATEGY_NAMES,
                                [c for c in COLUMNS if c[0] != "vmt_rebalance_mi"])
-            path = _figure_service(by_section, figs)
-            if path:
-                doc.append(B.img(path, "Service rate per strategy, ours beside the paper's"))
+            for col, label in (("service_rate_pct", "service rate (%)"), ("t_total_s", "total delay t_total (s)")):
+                path = beside(m.folded, "dispatch.strategy", STRATEGY_NAMES, col, label, figs / f"strategies_{col}.png")
+                if path:
+                    doc.append(B.img(path, f"The strategy table's {label}, ours beside the paper's"))
             gaps += _gaps(m, "strategies", "dispatch.strategy", STRATEGY_NAMES, meta["gap"])
         elif sec == "rebalancing":
             doc += [B.h("The rebalancing table (the paper's Table 'rebalancing')"), *_para(text)]
             doc += paper_table(m.folded, "rebalance.strategy", REBALANCER_NAMES,
                                [c for c in COLUMNS if c[0] in ("service_rate_pct", "vmt_mi", "vmt_rebalance_mi",
                                                               "t_wait_s", "t_total_s", "bph", "occ")])
+            for col, label in (("service_rate_pct", "service rate (%)"), ("vmt_mi", "VMT per vehicle (mi)")):
+                path = beside(m.folded, "rebalance.strategy", REBALANCER_NAMES, col, label, figs / f"rebalancing_{col}.png")
+                if path:
+                    doc.append(B.img(path, f"The rebalancing table's {label}, ours beside the paper's"))
             gaps += _gaps(m, "rebalancing", "rebalance.strategy", REBALANCER_NAMES, meta["gap"])
         elif sec == "readings":
             blocks, data = readings_section(m, _flat(load_config(m.base)[0].model_dump(mode="json")))
