@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import sys
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -38,12 +37,8 @@ from starsplus.analysis.paper.sections import (
     stranding,
 )
 from starsplus.analysis.tables import aggregate, table_rows
+from starsplus.config import read_toml
 from starsplus.diskcache import write_atomic
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: a difference from the paper above these is a gap the report lists: points of service, seconds of delay
 GAP_SERVICE_PTS = 2.0
@@ -52,8 +47,7 @@ GAP_DELAY_S = 15.0
 
 def items() -> dict[str, list[dict[str, Any]]]:
     """``items.toml``: the paper's tables and figures (``item``) and the measured causes of gaps (``gap``)."""
-    text = files("starsplus.analysis.paper").joinpath("items.toml").read_text()
-    data = tomllib.loads(text)
+    data = read_toml(Path(str(files("starsplus.analysis.paper").joinpath("items.toml"))))
     return {"item": data.get("item", []), "gap": data.get("gap", [])}
 
 
@@ -105,6 +99,19 @@ def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[
     return out
 
 
+#: section -> (table name, the axis naming its rows, their names, heading, columns shown, columns drawn)
+PAPER_TABLES: dict[str, tuple[str, str, dict[str, str], str, set[str], tuple[tuple[str, str], ...]]] = {
+    "strategies": ("strategies", "dispatch.strategy", STRATEGY_NAMES,
+                   "The strategy table (the paper's Table 'Comparing STaRS+ and ILP-method')",
+                   {c[0] for c in COLUMNS} - {"vmt_rebalance_mi"},
+                   (("service_rate_pct", "service rate (%)"), ("t_total_s", "total delay t_total (s)"))),
+    "rebalancing": ("rebalancing", "rebalance.strategy", REBALANCER_NAMES,
+                    "The rebalancing table (the paper's Table 'rebalancing')",
+                    {"service_rate_pct", "vmt_mi", "vmt_rebalance_mi", "t_wait_s", "t_total_s", "bph", "occ"},
+                    (("service_rate_pct", "service rate (%)"), ("vmt_mi", "VMT per vehicle (mi)"))),
+}
+
+
 def _section(m: Member) -> str:
     return str(m.grid.get("section", ""))
 
@@ -154,25 +161,15 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             continue
         sec = _section(m)
         text = str(m.grid.get("description") or "").strip()
-        if sec == "strategies":
-            doc += [B.h("The strategy table (the paper's Table 'Comparing STaRS+ and ILP-method')"), *_para(text)]
-            doc += paper_table(m.folded, "dispatch.strategy", STRATEGY_NAMES,
-                               [c for c in COLUMNS if c[0] != "vmt_rebalance_mi"])
-            for col, label in (("service_rate_pct", "service rate (%)"), ("t_total_s", "total delay t_total (s)")):
-                path = beside(m.folded, "dispatch.strategy", STRATEGY_NAMES, col, label, figs / f"strategies_{col}.png")
+        if sec in PAPER_TABLES:
+            table, label_key, names, title, shown, drawn = PAPER_TABLES[sec]
+            doc += [B.h(title), *_para(text), *paper_table(m.folded, label_key, names,
+                                                           [c for c in COLUMNS if c[0] in shown])]
+            for col, label in drawn:
+                path = beside(m.folded, label_key, names, col, label, figs / f"{table}_{col}.png")
                 if path:
-                    doc.append(B.img(path, f"The strategy table's {label}, ours beside the paper's"))
-            gaps += _gaps(m, "strategies", "dispatch.strategy", STRATEGY_NAMES, meta["gap"])
-        elif sec == "rebalancing":
-            doc += [B.h("The rebalancing table (the paper's Table 'rebalancing')"), *_para(text)]
-            doc += paper_table(m.folded, "rebalance.strategy", REBALANCER_NAMES,
-                               [c for c in COLUMNS if c[0] in ("service_rate_pct", "vmt_mi", "vmt_rebalance_mi",
-                                                              "t_wait_s", "t_total_s", "bph", "occ")])
-            for col, label in (("service_rate_pct", "service rate (%)"), ("vmt_mi", "VMT per vehicle (mi)")):
-                path = beside(m.folded, "rebalance.strategy", REBALANCER_NAMES, col, label, figs / f"rebalancing_{col}.png")
-                if path:
-                    doc.append(B.img(path, f"The rebalancing table's {label}, ours beside the paper's"))
-            gaps += _gaps(m, "rebalancing", "rebalance.strategy", REBALANCER_NAMES, meta["gap"])
+                    doc.append(B.img(path, f"The {table} table's {label}, ours beside the paper's"))
+            gaps += _gaps(m, table, label_key, names, meta["gap"])
         elif sec == "readings":
             blocks, data = readings_section(m, _flat(load_config(m.base)[0].model_dump(mode="json")))
             if not any(_section(x) == "readings" for x in members[: members.index(m)]):
