@@ -105,3 +105,13 @@ def test_every_paper_item_has_a_status_and_a_reason():
         assert it["why"] and it["where"] and it["kind"] in ("table", "figure")
     for g in items()["gap"]:
         assert g["table"] in ("strategies", "rebalancing") and g["mode"] in ("RP", "RPMP") and g["cause"]
+
+
+def test_every_member_of_the_paper_suite_names_a_section_of_the_report():
+    from starsplus.analysis.grid import _suite_member, load_grid
+    from starsplus.analysis.paper.report import SECTIONS
+
+    suite, folder = load_grid("paper")
+    for ref in suite["suite"]:
+        grid, _ = load_grid(_suite_member(ref, folder))
+        assert grid.get("section") in SECTIONS, grid["name"]

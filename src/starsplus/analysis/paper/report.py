@@ -39,6 +39,7 @@ from starsplus.analysis.paper.sections import (
 from starsplus.analysis.tables import aggregate, table_rows
 from starsplus.config import read_toml
 from starsplus.diskcache import write_atomic
+from starsplus.errors import StarsError
 
 #: a difference from the paper above these is a gap the report lists: points of service, seconds of delay
 GAP_SERVICE_PTS = 2.0
@@ -112,8 +113,16 @@ PAPER_TABLES: dict[str, tuple[str, str, dict[str, str], str, set[str], tuple[tup
 }
 
 
+#: every section a suite member may name (its grid's ``section``): the report's parts
+SECTIONS = frozenset({*PAPER_TABLES, "readings", "stranding", "ilp", "ablation"})
+
+
 def _section(m: Member) -> str:
-    return str(m.grid.get("section", ""))
+    sec = str(m.grid.get("section", ""))
+    if sec not in SECTIONS:
+        raise StarsError(f"grid {m.name}: section = {sec!r}; a paper report's member names one of "
+                         f"{', '.join(sorted(SECTIONS))}", source=m.name)
+    return sec
 
 
 def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | None = None) -> Path:
