@@ -105,6 +105,7 @@ def test_every_paper_item_has_a_status_and_a_reason():
         assert it["why"] and it["where"] and it["kind"] in ("table", "figure")
     for g in items()["gap"]:
         assert g["table"] in ("strategies", "rebalancing") and g["mode"] in ("RP", "RPMP") and g["cause"]
+        assert g.get("explained", "yes") in ("yes", "partly")
 
 
 def test_every_member_of_the_paper_suite_names_a_section_of_the_report():

@@ -96,6 +96,7 @@ def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[
                          and n.get("row") == row and col in n.get("columns", [n.get("column")])), None)
             out.append({"table": table, "mode": mode, "row": row, "column": col, "ours": o, "paper": pv,
                         "difference": o - pv, "cause": note["cause"] if note else None,
+                        "explained": note.get("explained", "yes") if note else "no",
                         "evidence": note.get("evidence") if note else None})
     return out
 
@@ -115,6 +116,22 @@ PAPER_TABLES: dict[str, tuple[str, str, dict[str, str], str, set[str], tuple[tup
 
 #: every section a suite member may name (its grid's ``section``): the report's parts
 SECTIONS = frozenset({*PAPER_TABLES, "readings", "stranding", "ilp", "ablation"})
+
+
+def _missing_rows(m: Member, table: str, label: str, names: dict[str, str]) -> dict[str, list[str]]:
+    """The paper's rows of ``table`` (per mode) that no finished cell of ``m`` gives."""
+    from starsplus.analysis.tables import paper_tables
+
+    paper = paper_tables().get(f"{table}_manhattan", {})
+    ours: dict[str, set[str]] = {}
+    for r in m.folded:
+        ours.setdefault("RP" if mode_of(r) == "RP" else "RPMP", set()).add(names.get(str(r[label]), str(r[label])))
+    out = {}
+    for mode in ("RP", "RPMP"):
+        rows = [name for name in paper.get(mode, {}) if name not in ours.get(mode, set())]
+        if rows:
+            out[mode] = rows
+    return out
 
 
 def _section(m: Member) -> str:
@@ -163,6 +180,7 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
                               + f"; seeds {', '.join(map(str, prov['seeds']))}. Ours: the seeds' mean (least-largest).")]
     twin: dict[str, Any] = {"suite": suite["name"], "made": made, "members": {}}
     gaps: list[dict[str, Any]] = []
+    missing: dict[str, dict[str, list[str]]] = {}
     for m in members:
         twin["members"][m.name] = {"grid": m.grid, "rows": m.folded}
         if not m.folded:
@@ -179,6 +197,10 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
                 if path:
                     doc.append(B.img(path, f"The {table} table's {label}, ours beside the paper's"))
             gaps += _gaps(m, table, label_key, names, meta["gap"])
+            missing[table] = _missing_rows(m, table, label_key, names)
+            if missing[table]:
+                doc.append(B.p("Rows of the paper's table with no finished cell here: " + "; ".join(
+                    f"{mode} {', '.join(rows)}" for mode, rows in missing[table].items()) + "."))
         elif sec == "readings":
             blocks, data = readings_section(m, _flat(load_config(m.base)[0].model_dump(mode="json")))
             if not any(_section(x) == "readings" for x in members[: members.index(m)]):
@@ -216,7 +238,8 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
     if gaps:
         doc.append(B.table(["table", "mode", "row", "column", "ours", "paper", "difference", "cause (measured)"],
                            [[g["table"], g["mode"], g["row"], g["column"], fmt(g["ours"], 2), fmt(g["paper"], 2),
-                             fmt(g["difference"], 2), g["cause"] or "**unexplained**"] for g in gaps]))
+                             fmt(g["difference"], 2), ("**partly explained**: " if g["explained"] == "partly" else "")
+                             + (g["cause"] or "**unexplained**")] for g in gaps]))
     else:
         doc.append(B.p("None: every cell is within the bars."))
     twin["gaps"] = gaps
@@ -226,8 +249,11 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
         if st == "computed":
             own = [g for g in gaps if g["table"] == it.get("computed")]
             done = bool(by_section.get(it.get("computed", "")) and by_section[it["computed"]].folded)
-            st = "not run" if not done else "reproduced" if not own else \
-                f"partly ({len(own)} differences over the bars, {sum(1 for g in own if g['cause'])} attributed)"
+            absent = [f"{mode} {r}" for mode, rows in missing.get(it.get("computed", ""), {}).items() for r in rows]
+            st = "not run" if not done else "reproduced" if not own and not absent else "partly (" + ", ".join(
+                ([f"{len(own)} differences over the bars: {sum(1 for g in own if g['explained'] == 'yes')} "
+                  f"explained, {sum(1 for g in own if g['explained'] == 'partly')} partly"] if own
+                 else []) + ([f"not run: {', '.join(absent)}"] if absent else [])) + ")"
         status.append({**it, "status": st})
     doc += [B.h("Every table and figure of the paper"),
             B.table(["item", "kind", "status", "where", "why"],
