@@ -36,7 +36,7 @@ from starsplus.analysis.paper.sections import (
     readings_section,
     stranding,
 )
-from starsplus.analysis.tables import aggregate, table_rows
+from starsplus.analysis.tables import aggregate, paper_tables, table_rows
 from starsplus.config import read_toml
 from starsplus.diskcache import write_atomic
 from starsplus.errors import StarsError
@@ -79,6 +79,11 @@ def load_members(suite: dict, folder: Path, out: Path, only: list[str] | None) -
     return members
 
 
+def _mode(r: dict[str, Any]) -> str:
+    """A row's mode as the paper's tables name it: RP or RPMP."""
+    return "RP" if mode_of(r) == "RP" else "RPMP"
+
+
 def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[dict]) -> list[dict[str, Any]]:
     """The differences of a paper table's member over the bars, each with its note from ``items.toml``."""
     out = []
@@ -91,7 +96,7 @@ def _gaps(m: Member, table: str, label: str, names: dict[str, str], notes: list[
             bar = GAP_SERVICE_PTS if col == "service_rate_pct" else GAP_DELAY_S
             if abs(o - pv) <= bar:
                 continue
-            mode = "RP" if mode_of(r) == "RP" else "RPMP"
+            mode = _mode(r)
             note = next((n for n in notes if n.get("table") == table and n.get("mode") == mode
                          and n.get("row") == row and col in n.get("columns", [n.get("column")])), None)
             out.append({"table": table, "mode": mode, "row": row, "column": col, "ours": o, "paper": pv,
@@ -120,12 +125,10 @@ SECTIONS = frozenset({*PAPER_TABLES, "readings", "stranding", "ilp", "ablation"}
 
 def _missing_rows(m: Member, table: str, label: str, names: dict[str, str]) -> dict[str, list[str]]:
     """The paper's rows of ``table`` (per mode) that no finished cell of ``m`` gives."""
-    from starsplus.analysis.tables import paper_tables
-
     paper = paper_tables().get(f"{table}_manhattan", {})
     ours: dict[str, set[str]] = {}
     for r in m.folded:
-        ours.setdefault("RP" if mode_of(r) == "RP" else "RPMP", set()).add(names.get(str(r[label]), str(r[label])))
+        ours.setdefault(_mode(r), set()).add(names.get(str(r[label]), str(r[label])))
     out = {}
     for mode in ("RP", "RPMP"):
         rows = [name for name in paper.get(mode, {}) if name not in ours.get(mode, set())]
@@ -250,10 +253,14 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             own = [g for g in gaps if g["table"] == it.get("computed")]
             done = bool(by_section.get(it.get("computed", "")) and by_section[it["computed"]].folded)
             absent = [f"{mode} {r}" for mode, rows in missing.get(it.get("computed", ""), {}).items() for r in rows]
-            st = "not run" if not done else "reproduced" if not own and not absent else "partly (" + ", ".join(
-                ([f"{len(own)} differences over the bars: {sum(1 for g in own if g['explained'] == 'yes')} "
-                  f"explained, {sum(1 for g in own if g['explained'] == 'partly')} partly"] if own
-                 else []) + ([f"not run: {', '.join(absent)}"] if absent else [])) + ")"
+            why = []
+            if own:
+                why.append(f"{len(own)} differences over the bars: "
+                           f"{sum(1 for g in own if g['explained'] == 'yes')} explained, "
+                           f"{sum(1 for g in own if g['explained'] == 'partly')} partly")
+            if absent:
+                why.append(f"not run: {', '.join(absent)}")
+            st = "not run" if not done else f"partly ({', '.join(why)})" if why else "reproduced"
         status.append({**it, "status": st})
     doc += [B.h("Every table and figure of the paper"),
             B.table(["item", "kind", "status", "where", "why"],
