@@ -70,11 +70,28 @@ class NetworkConfig(_Section):
         return self
 
 
+class ComposeConfig(_Section):
+    """``[demand.compose]``: a composite day (``demand.format = "composite"``; see
+    :mod:`starsplus.inputs.compose`): the base day (``demand.path``) resampled to its region's
+    count, the other regions drawn from real records by taxi zone."""
+
+    base_format: Literal["tlc", "nodes", "table"] = Field("nodes", description="the base day's format (demand.path)")
+    base_region: str = Field("Manhattan", description="the base day's region (a zone's borough)")
+    records: str = Field(description="real trip records (TLC schema) whose zones the other regions' requests take")
+    zones: str = Field("{data}/zones/taxi_zones.zip", description="zipped zone shapefile with a borough field")
+    counts: dict[str, int] = Field(
+        default_factory=lambda: {"Manhattan": 246029, "Queens": 27457, "Brooklyn": 22112, "Bronx": 2054,
+                                 "Staten Island": 3},
+        description="requests by region of origin (default: the paper's borough table, 2015-09-07)")
+    outbound: bool = Field(True, description="also trips out of the base region, with the records' share")
+
+
 class DemandConfig(_Section):
     """``[demand]``: where requests come from and how they are cleaned and selected."""
 
     path: str | None = None
-    format: Literal["tlc", "nodes", "table", "synthetic"] = "tlc"
+    format: Literal["tlc", "nodes", "table", "synthetic", "composite"] = "tlc"
+    compose: ComposeConfig | None = Field(None, description="format='composite': the composition")
     nodes: str | None = Field(None, description="format='nodes': the node table (name, lon, lat)")
     time_unit: Literal["s", "min"] = Field("min", description="format='nodes': unit of start_time")
     start: str | float | None = Field(None, description="window start: ISO datetime, 'HH:MM[:SS]' or seconds")
@@ -97,8 +114,17 @@ class DemandConfig(_Section):
     def _need_path(self) -> DemandConfig:
         if self.format != "synthetic" and not self.path:
             raise ValueError("demand.path is required unless demand.format = 'synthetic'")
-        if self.format == "nodes" and not self.nodes:
+        base = self.compose.base_format if self.format == "composite" and self.compose else self.format
+        if base == "nodes" and not self.nodes:
             raise ValueError("demand.nodes (the node table) is required when demand.format = 'nodes'")
+        if self.format == "composite":
+            if self.compose is None:
+                raise ValueError("demand.format = 'composite' needs a [demand.compose] table")
+            if self.scale != 1 or self.start is not None or self.end is not None:
+                raise ValueError("a composite day is sized by demand.compose.counts and spans the day: "
+                                 "leave demand.scale, demand.start and demand.end unset")
+        elif self.compose is not None:
+            raise ValueError("[demand.compose] applies only to demand.format = 'composite'")
         return self
 
 

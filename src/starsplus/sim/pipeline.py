@@ -49,11 +49,15 @@ def _path(value: str | None, base: Path, cfg: ScenarioConfig, key: str) -> Path:
 
 def input_files(cfg: ScenarioConfig, base: Path) -> dict[str, Path]:
     """The files a scenario reads, by config key (``network.path``, ``network.clip``, ``demand.path``,
-    ``demand.nodes``), each resolved and checked to exist; none for synthetic inputs."""
+    ``demand.nodes``, ``demand.compose.records`` and ``.zones``), each resolved and checked to exist;
+    none for synthetic inputs."""
     nc, dc = cfg.network, cfg.demand
+    base_format = dc.compose.base_format if dc.compose else dc.format
     keys = {"network.path": nc.path if nc.format != "synthetic" else None, "network.clip": nc.clip,
             "demand.path": dc.path if dc.format != "synthetic" else None,
-            "demand.nodes": dc.nodes if dc.format == "nodes" else None}
+            "demand.nodes": dc.nodes if base_format == "nodes" else None,
+            "demand.compose.records": dc.compose.records if dc.compose else None,
+            "demand.compose.zones": dc.compose.zones if dc.compose else None}
     return {k: _path(v, base, cfg, k) for k, v in keys.items() if v}
 
 
@@ -99,6 +103,50 @@ def oracle_of(cfg: ScenarioConfig, base: Path, net: Network,
                        cluster=cluster)
 
 
+def _load_file_demand(cfg: ScenarioConfig, fmt: str, p: Path, net: Network, paths: dict[str, Path],
+                      files: list[Path], window: bool = True) -> Requests:
+    """Requests of a demand file in ``fmt`` with the ``[demand]`` keys (window, snapping, cleaning)."""
+    dc = cfg.demand
+    bounds = {"start": dc.start, "end": dc.end} if window else {}
+    snap = {"max_snap_m": dc.max_snap_m}
+    opts: dict[str, Any]  # the loader's options (see load_demand)
+    if fmt == "tlc":
+        opts = dict(bounds, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
+                    max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
+    elif fmt == "nodes":
+        nodes = paths["demand.nodes"]
+        files.append(nodes)
+        opts = dict(bounds, **snap, nodes_path=nodes, time_unit=dc.time_unit, time_jitter_s=dc.time_jitter_s,
+                    seed=cfg.seed)
+    else:
+        opts = dict(bounds, passengers=dc.passengers)
+    req = load_demand(p, fmt, net, **opts)
+    if fmt == "nodes" and dc.passengers == "file":
+        raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
+    return req
+
+
+def _composite_day(cfg: ScenarioConfig, net: Network, paths: dict[str, Path], files: list[Path]) -> Requests:
+    """The composite day of ``[demand.compose]`` (:func:`starsplus.inputs.compose.compose_day`)."""
+    from starsplus.inputs.compose import compose_day, node_zones
+
+    cc = cfg.demand.compose
+    assert cc is not None  # the config requires it for format = "composite"
+    base_day = _load_file_demand(cfg, cc.base_format, paths["demand.path"], net, paths, files)
+    rec_path, zones_path = paths["demand.compose.records"], paths["demand.compose.zones"]
+    files += [rec_path, zones_path]
+    # the records give zones and group sizes only: all of them, whatever their hour
+    records = _load_file_demand(cfg, "tlc", rec_path, net, paths, files, window=False)
+    sources = {"base day": paths["demand.path"], "records": rec_path, "zones": zones_path}
+    if cc.base_format == "nodes":
+        sources["base day nodes"] = paths["demand.nodes"]
+    req = compose_day(net, base_day, records, node_zones(net, zones_path), counts=cc.counts,
+                      base_region=cc.base_region, outbound=cc.outbound, seed=cfg.seed, sources=sources)
+    req.cleaning["composite"]["base_day_cleaning"] = base_day.cleaning
+    req.cleaning["composite"]["records_cleaning"] = records.cleaning
+    return req
+
+
 def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
     """The network and the requests of a scenario, with the input files used."""
     files: list[Path] = []
@@ -115,22 +163,10 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
     paths = input_files(cfg, base)
     p = paths["demand.path"]
     files.append(p)
-    window = {"start": dc.start, "end": dc.end}
-    snap = {"max_snap_m": dc.max_snap_m}
-    opts: dict[str, Any]  # the loader's options (see load_demand)
-    if dc.format == "tlc":
-        opts = dict(window, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
-                    max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
-    elif dc.format == "nodes":
-        nodes = paths["demand.nodes"]
-        files.append(nodes)
-        opts = dict(window, **snap, nodes_path=nodes, time_unit=dc.time_unit, time_jitter_s=dc.time_jitter_s,
-                    seed=cfg.seed)
+    if dc.format == "composite":
+        req = _composite_day(cfg, net, paths, files)
     else:
-        opts = dict(window, passengers=dc.passengers)
-    req = load_demand(p, dc.format, net, **opts)
-    if dc.format == "nodes" and dc.passengers == "file":
-        raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
+        req = _load_file_demand(cfg, dc.format, p, net, paths, files)
     req = scale_demand(req, dc.scale, seed=cfg.seed, jitter_s=dc.scale_jitter_s, method=dc.scale_method,
                        radius_m=dc.scale_radius_m, net=net)
     req.cleaning["same_od_within_300s_pct"] = same_od_share(req, 300.0)
