@@ -136,3 +136,19 @@ def test_nyc_day_is_a_composite_day_of_the_paper_size_and_shares(shared_data):
     assert set(c["sources"]) == {"base day", "base day nodes", "records", "zones"}
     assert all(len(s["sha256"]) == 64 for s in c["sources"].values())
     assert len(files) == len(set(files)) == 6  # network, clip, base day, its nodes, records, zones
+
+
+def test_the_written_day_reads_back_as_a_request_table(tmp_path):
+    from starsplus.inputs.compose import write_composed
+    from starsplus.inputs.demand import load_request_table
+
+    net, base, records, zones = _setup()
+    req = compose_day(net, base, records, zones, counts={"A": 500, "B": 80, "C": 20}, base_region="A", seed=3)
+    meta = write_composed(req, net, zones, tmp_path / "day.csv.gz")
+    back = load_request_table(tmp_path / "day.csv.gz", net)
+    np.testing.assert_array_equal(back.request_id, req.request_id)
+    np.testing.assert_array_equal(back.origin, req.origin)
+    np.testing.assert_array_equal(back.destination, req.destination)
+    np.testing.assert_allclose(back.request_time_s, req.request_time_s, atol=1e-6)
+    prov = json.loads(meta.read_text())
+    assert prov["label"] == LABEL and prov["requests"] == len(req)

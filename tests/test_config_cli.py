@@ -277,3 +277,9 @@ def test_the_insertion_search_formerly_named_paper_is_two_stage():
     assert cfg.dispatch.insertion == "two-stage"
     with pytest.raises(StarsError, match="dispatch.insertion"):
         load_config(None, ['dispatch.insertion="both"'])
+
+
+def test_demand_compose_refuses_a_scenario_that_is_not_composite(tmp_path):
+    r = cli("demand", "compose", "default", "--out", str(tmp_path / "day.csv"), cwd=tmp_path)
+    assert r.returncode == 2 and "not 'composite': nothing to compose" in r.stderr
+    assert not (tmp_path / "day.csv").exists()

@@ -59,14 +59,14 @@ from starsplus.rundir.read import RunDir
 from starsplus.rundir.schema import read_table
 from starsplus.rundir.write import RunTables, run_tables, write_tables
 from starsplus.sim.pipeline import load_network_of, oracle_of, simulate_scenario
-from starsplus.types import Network
+from starsplus.types import Network, Requests
 
 if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use
     from starsplus.oracle.cover.store import CoverOracle
     from starsplus.oracle.matrix import MatrixOracle
 
 __all__ = ["Result", "RunDir", "Scenario", "StarsError", "animate", "audit", "build_oracle", "builtin_grids",
-           "builtin_scenarios", "compare", "experiment", "load", "load_network", "report", "simulate"]
+           "builtin_scenarios", "compare", "experiment", "load", "load_demand", "load_network", "report", "simulate"]
 
 #: ``{"section.key": value}`` (Python values) or ``["section.key=value", ...]`` (parsed as ``--set`` is)
 Overrides = Mapping[str, Any] | Iterable[str] | None
@@ -392,6 +392,15 @@ def load_network(scenario: Scenario | str | os.PathLike | None = None) -> Networ
     """The scenario's network, loaded (or generated) and clipped as its ``[network]`` section says."""
     sc = _as_scenario(scenario)
     return load_network_of(sc.config, sc.base)
+
+
+def load_demand(scenario: Scenario | str | os.PathLike | None = None) -> tuple[Network, Requests]:
+    """The scenario's network and requests, cleaned, windowed, scaled or composed as its ``[demand]`` says."""
+    from starsplus.sim.pipeline import load_inputs
+
+    sc = _as_scenario(scenario)
+    net, req, _files = load_inputs(sc.config, sc.base)
+    return net, req
 
 
 def build_oracle(scenario: Scenario | str | os.PathLike | None = None, network: Network | None = None, *,

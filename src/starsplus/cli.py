@@ -1,4 +1,5 @@
-"""Command line: ``starsplus run``, ``audit``, ``report``, ``compare``, ``animate``, ``experiment``, ``oracle``.
+"""Command line: ``starsplus run``, ``audit``, ``report``, ``compare``, ``animate``, ``experiment``, ``oracle``,
+``demand compose``.
 
 Thin: parse, call one function of the Python API (:mod:`starsplus.api`), print. Each command
 imports the API itself: the simulator's imports take seconds that ``--help`` need not wait for.
@@ -126,6 +127,35 @@ def oracle(
     info = None if isinstance(orc, MatrixOracle) else orc.info
     if info:
         out_console.print_json(json.dumps(info))
+
+
+demand_app = typer.Typer(no_args_is_help=True, help="Demand: compose a day (and more to come).")
+app.add_typer(demand_app, name="demand")
+
+
+@demand_app.command("compose")
+def demand_compose(
+    config: Annotated[str, typer.Argument(help="scenario TOML file or built-in scenario name with "
+                                               "demand.format = \"composite\" (e.g. nyc_day)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="the table to write (.csv, .csv.gz or .parquet)")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
+) -> None:
+    """Write a scenario's composite day as our request table, with OUT.provenance.json beside it."""
+    from starsplus import api
+    from starsplus.inputs.compose import node_zones, write_composed
+    from starsplus.sim.pipeline import input_files
+
+    scenario = api.Scenario.load(config, list(set_ or []))
+    if scenario.config.demand.format != "composite":
+        raise StarsError(f"demand.format is {scenario.config.demand.format!r}, not 'composite': nothing to compose",
+                         source=config)
+    net, req = api.load_demand(scenario)
+    zones = node_zones(net, input_files(scenario.config, scenario.base)["demand.compose.zones"])
+    meta = write_composed(req, net, zones, out)
+    by = req.cleaning["composite"]["composed_by_origin"]
+    out_console.print(f"{out}: {len(req):,} requests (a composite day), by region of origin: "
+                      + ", ".join(f"{k} {v:,}" for k, v in sorted(by.items(), key=lambda kv: -kv[1])))
+    out_console.print(f"provenance: {meta}")
 
 
 @app.command()

@@ -223,3 +223,47 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
                     destination_snap_m=snap_d[order], cleaning=cleaning,
                     source_files=tuple(str(v) for v in (sources or {}).values()), start_datetime=base.start_datetime,
                     period_s=_DAY_S)
+
+
+def write_composed(req: Requests, net: Network, zones: NodeZones, path: str | Path) -> Path:
+    """Write composed requests as our canonical request table, with their provenance beside it.
+
+    Parameters
+    ----------
+    req : Requests
+        As :func:`compose_day` returns them.
+    net : Network
+        Their network (the table names its original node ids, as ``demand.format = "table"`` reads them).
+    zones : NodeZones
+        For the ``origin_region`` and ``destination_region`` columns.
+    path : str or Path
+        A ``.csv``, ``.csv.gz`` or ``.parquet`` file; ``PATH.provenance.json`` is written beside it.
+
+    Returns
+    -------
+    Path
+        The provenance file.
+    """
+    import json
+
+    import pandas as pd
+
+    p = Path(path)
+    drawn = req.request_id >= DRAWN_ID_OFFSET
+    frame = pd.DataFrame({
+        "request_id": req.request_id, "request_time_s": np.round(req.request_time_s, 6),
+        "origin_node": net.node_ids[req.origin], "destination_node": net.node_ids[req.destination],
+        "passengers": req.passengers,
+        "origin_lon": net.lon[req.origin], "origin_lat": net.lat[req.origin],
+        "destination_lon": net.lon[req.destination], "destination_lat": net.lat[req.destination],
+        "origin_region": zones.region_of(req.origin), "destination_region": zones.region_of(req.destination),
+        "part": np.where(drawn, "drawn", "base day"),
+    })
+    if p.suffix == ".parquet":
+        frame.to_parquet(p, index=False)
+    else:
+        frame.to_csv(p, index=False)
+    meta = p.with_name(p.name + ".provenance.json")
+    meta.write_text(json.dumps({"network": net.name, "requests": len(req), **req.cleaning.get("composite", {})},
+                               indent=1, default=str) + "\n")
+    return meta
