@@ -70,6 +70,11 @@ class NetworkConfig(_Section):
         return self
 
 
+#: The paper's Table "Distribution of requests in boroughs of NYC" (TLC yellow and green taxis of
+#: 2015-09-07), requests by borough of origin: the default counts of a composite day.
+PAPER_BOROUGH_COUNTS = {"Manhattan": 246029, "Queens": 27457, "Brooklyn": 22112, "Bronx": 2054, "Staten Island": 3}
+
+
 class ComposeConfig(_Section):
     """``[demand.compose]``: a composite day (``demand.format = "composite"``; see
     :mod:`starsplus.inputs.compose`): the base day (``demand.path``) resampled to its region's
@@ -80,8 +85,7 @@ class ComposeConfig(_Section):
     records: str = Field(description="real trip records (TLC schema) whose zones the other regions' requests take")
     zones: str = Field("{data}/zones/taxi_zones.zip", description="zipped zone shapefile with a borough field")
     counts: dict[str, int] = Field(
-        default_factory=lambda: {"Manhattan": 246029, "Queens": 27457, "Brooklyn": 22112, "Bronx": 2054,
-                                 "Staten Island": 3},
+        default_factory=lambda: dict(PAPER_BOROUGH_COUNTS),
         description="requests by region of origin (default: the paper's borough table, 2015-09-07)")
     outbound: bool = Field(True, description="also trips out of the base region, with the records' share")
 

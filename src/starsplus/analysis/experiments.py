@@ -15,6 +15,8 @@ value may be a table ``{value = ..., set = {...}}`` that brings its own settings
 (a GeoJSON of named polygons) adds ``OUT/<name>_by_region.md``, every cell by region of origin,
 with ``region_groups = {"Other boroughs" = ["Bronx", ...]}`` adding rows for regions combined;
 ``note`` is a sentence printed under the tables (e.g. what the paper's values are of).
+``fleet_use``, ``borough_table`` and ``split_figures`` add the city-scale case study's outputs
+(:mod:`starsplus.analysis.cityscale`).
 
 Every cell (the Cartesian product of the axes) is one ``starsplus run`` whose run directory is
 kept under ``OUT/cells/<cell>``, so it can be audited; a cell whose ``metrics.json`` exists is
@@ -226,11 +228,16 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     table = tabulate(grid, cells, out)
     path = out / f"{grid['name']}.md"
     write_atomic(path, lambda tmp: tmp.write_text(table))
-    if grid.get("regions"):
+    regions_file = resolve_path(grid["regions"], base=folder) if grid.get("regions") else None
+    if regions_file is not None:
         by_region = out / f"{grid['name']}_by_region.md"
-        text = tabulate_regions(grid, cells, out, resolve_path(grid["regions"], base=folder))
+        text = tabulate_regions(grid, cells, out, regions_file)
         write_atomic(by_region, lambda tmp: tmp.write_text(text))
         say(f"  by region: {by_region}")
+    from starsplus.analysis.cityscale import write_cityscale
+
+    for path in write_cityscale(grid, cells, out, regions_file):
+        say(f"  city scale: {path}")
     columns = grid.get("columns", DEFAULT_COLUMNS)
     folded = aggregate(table_rows(grid, cells, out), list(grid["axes"]), columns)  # one point per seeds' mean
     rows = [({k: r[k] for k in grid["axes"]}, r) for r in folded]

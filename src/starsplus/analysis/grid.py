@@ -63,6 +63,16 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
 LABEL_AXIS = "variant"
 
 
+def toml_value(v: Any) -> str:
+    """``v`` as a TOML value for a ``--set`` override: JSON's scalars, lists and strings are TOML's
+    too; a table is written inline (``{"Manhattan" = 246029}``)."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return json.dumps(v)
+
+
 def cells_of(grid: dict) -> list[Cell]:
     """The Cartesian product of the axes; ``[set]`` applies to every cell.
 
@@ -80,7 +90,7 @@ def cells_of(grid: dict) -> list[Cell]:
     a cell that takes hours): the first value's wins when several do.
     """
     keys = list(grid["axes"])
-    fixed = [f"{k}={json.dumps(v)}" for k, v in grid.get("set", {}).items()]
+    fixed = [f"{k}={toml_value(v)}" for k, v in grid.get("set", {}).items()]
     seeds = grid.get(SEED_AXIS + "s")
     out = []
     for combo in itertools.product(*(grid["axes"][k] for k in keys)):
@@ -97,8 +107,8 @@ def cells_of(grid: dict) -> list[Cell]:
             continue
         name = "__".join(f"{k.split('.')[-1]}={v}" for k, v in values.items())
         own = {k: v for k, v in values.items() if k != LABEL_AXIS}
-        overrides = fixed + [f"{k}={json.dumps(v)}" for k, v in own.items()] + \
-            [f"{k}={json.dumps(v)}" for k, v in extra.items()]
+        overrides = fixed + [f"{k}={toml_value(v)}" for k, v in own.items()] + \
+            [f"{k}={toml_value(v)}" for k, v in extra.items()]
         settings = {**grid.get("set", {}), **own, **extra}
         if seeds is None:
             out.append(Cell(name.replace("/", "_"), overrides, values, settings))

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from starsplus.config import PAPER_BOROUGH_COUNTS
 from starsplus.diskcache import file_sha256
 from starsplus.errors import StarsError
 from starsplus.inputs.cleaning import REASONS
@@ -55,8 +56,6 @@ LABEL = "composite day: composed from real pieces (see demand.cleaning.composite
 #: Ids of drawn requests start here (the base day's resampled ids stay below: ``id * 16 + copy``).
 DRAWN_ID_OFFSET = 1_000_000_000
 
-#: The paper's Table "Distribution of requests in boroughs of NYC" (2015-09-07), by borough of origin.
-PAPER_BOROUGH_COUNTS = {"Manhattan": 246029, "Queens": 27457, "Brooklyn": 22112, "Bronx": 2054, "Staten Island": 3}
 
 _DAY_S = 86_400.0
 

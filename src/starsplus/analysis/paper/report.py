@@ -120,7 +120,7 @@ PAPER_TABLES: dict[str, tuple[str, str, dict[str, str], str, set[str], tuple[tup
 
 
 #: every section a suite member may name (its grid's ``section``): the report's parts
-SECTIONS = frozenset({*PAPER_TABLES, "readings", "stranding", "ilp", "ablation"})
+SECTIONS = frozenset({*PAPER_TABLES, "readings", "stranding", "ilp", "ablation", "cityscale"})
 
 
 def _missing_rows(m: Member, table: str, label: str, names: dict[str, str]) -> dict[str, list[str]]:
@@ -165,8 +165,9 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
 
     members = load_members(suite, folder, out, only)
     by_section: dict[str, Member] = {}
-    for m in members:  # the first member of each section (the ILP's window comes after the day)
+    for m in members:  # the first member of each section (the ILP's window comes after the day), and by name
         by_section.setdefault(_section(m), m)
+        by_section.setdefault(m.name, m)
     meta = items()
     src = source_revision() or {}
     prov = provenance(members)
@@ -174,7 +175,7 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), **prov}
     figs = out / f"{suite['name']}_files"
     figs.mkdir(parents=True, exist_ok=True)
-    doc: list[B.Block] = [B.h(f"{suite['name']}: the paper's Manhattan tables, ours beside the paper's", 1),
+    doc: list[B.Block] = [B.h(f"{suite['name']}: the paper's tables, ours beside the paper's", 1),
                           B.p(str(suite.get("description", "")).strip()),
                           B.p(f"Made by `starsplus experiment {suite['name']}` at commit `{(made['commit'] or '?')[:10]}`"
                               f"{' with local changes' if made['dirty'] else ''} on {made['date']}. Cells by commit: "
@@ -234,6 +235,10 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             title = "The ILP's gain and its rebalancer" + ("" if base_member else f" ({m.name})")
             doc += [B.h(title), *_para(text), *blocks]
             twin["members"][m.name]["gain"] = data
+        elif sec == "cityscale":
+            doc += [B.h(str(m.grid.get("title", m.name))), *_para(text), *_generic(m), *_cityscale(m, figs)]
+            if m.grid.get("paper"):
+                gaps += _gaps(m, m.name, "fleet.size", {}, meta["gap"])
         else:
             titles = {"ablation": "Ablation: our own choices, one at a time"}
             doc += [B.h(titles.get(sec, m.name)), *_para(text)] + _generic(m)
@@ -250,7 +255,7 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
     for it in meta["item"]:
         st = it["status"]
         if st == "computed":
-            own = [g for g in gaps if g["table"] == it.get("computed")]
+            own = [g for g in gaps if g["table"] == it.get("computed") and g["mode"] == it.get("mode", g["mode"])]
             done = bool(by_section.get(it.get("computed", "")) and by_section[it["computed"]].folded)
             absent = [f"{mode} {r}" for mode, rows in missing.get(it.get("computed", ""), {}).items() for r in rows]
             why = []
@@ -277,6 +282,24 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
 def _para(text: str) -> list[B.Block]:
     """A paragraph, or nothing for no text."""
     return [B.p(text)] if text else []
+
+
+def _cityscale(m: Member, figs: Path) -> list[B.Block]:
+    """A city-scale member's extra tables and figures (:mod:`starsplus.analysis.cityscale`)."""
+    import shutil
+
+    from starsplus.analysis.cityscale import cityscale_parts
+    from starsplus.datadir import resolve_path
+
+    regions = resolve_path(m.grid["regions"], base=m.base.parent) if m.grid.get("regions") else None
+    out: list[B.Block] = []
+    for part in cityscale_parts(m.grid, m.cells, m.out, regions):
+        if part.figure is not None:
+            shutil.copyfile(part.figure, figs / part.figure.name)
+            out.append(B.img(figs / part.figure.name, part.title))
+        else:
+            out += [B.h(part.title, 3), B.table(part.head, part.rows), *_para(part.note)]
+    return out
 
 
 def _generic(m: Member) -> list[B.Block]:
