@@ -207,11 +207,12 @@ def plot_split(grid: dict, rows: list[dict[str, Any]], out: Path, metric: str) -
                 else frame[frame["region"] == region]
             if part.empty:
                 continue
-            for combo, sub in (part.groupby(var_keys, sort=True) if var_keys else [((), part)]):
+            for i, (combo, sub) in enumerate(part.groupby(var_keys, sort=True) if var_keys else [((), part)]):
                 combo = combo if isinstance(combo, tuple) else (combo,)
                 mean = sub.groupby(x_key)[metric].mean()
                 label = name + "".join(f", {k.split('.')[-1]}={v}" for k, v in zip(var_keys, combo))
-                ax.plot(mean.index, mean.to_numpy(dtype=float), marker="o",
+                # a colour per value of the variation, Manhattan solid and the other line dashed
+                ax.plot(mean.index, mean.to_numpy(dtype=float), marker="o", color=f"C{i}",
                         linestyle="-" if name == "Manhattan" else "--", label=label)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(x_key)
