@@ -100,7 +100,21 @@ def test_a_region_without_records_is_said_and_bad_counts_are_errors():
         compose_day(net, base, records, zones, counts={"A": 10, "B": -1}, base_region="A")
 
 
-def test_config_needs_the_compose_table_and_no_scale_or_window(tmp_path):
+def test_a_window_of_the_composed_day_accounts_for_the_rest():
+    from starsplus.inputs.compose import window
+
+    net, base, records, zones = _setup()
+    req = compose_day(net, base, records, zones, counts={"A": 500, "B": 100}, base_region="A", seed=4)
+    part = window(req, "08:00", 10 * 3600.0)
+    inside = (req.request_time_s >= 8 * 3600) & (req.request_time_s < 10 * 3600)
+    assert len(part) == inside.sum() and part.period_s == 7200.0
+    assert part.cleaning["outside_time_window"] == len(req) - len(part)
+    assert part.cleaning["input_rows"] == len(req) and part.cleaning["composite"] == req.cleaning["composite"]
+    np.testing.assert_allclose(np.sort(part.request_time_s), np.sort(req.request_time_s[inside]) - 8 * 3600)
+    assert window(req, None, None) is req
+
+
+def test_config_needs_the_compose_table_and_no_scale(tmp_path):
     def cfg(demand: str) -> None:
         p = tmp_path / "s.toml"
         p.write_text(f'[network]\nformat = "synthetic"\n[demand]\npath = "x.csv"\n{demand}\n')
@@ -108,7 +122,7 @@ def test_config_needs_the_compose_table_and_no_scale_or_window(tmp_path):
 
     with pytest.raises(StarsError, match="needs a \\[demand.compose\\] table"):
         cfg('format = "composite"\nnodes = "n.csv"')
-    with pytest.raises(StarsError, match="leave demand.scale"):
+    with pytest.raises(StarsError, match="leave demand.scale unset"):
         cfg('format = "composite"\nnodes = "n.csv"\nscale = 2\n[demand.compose]\nrecords = "r.csv"')
     with pytest.raises(StarsError, match="only to demand.format = 'composite'"):
         cfg('format = "tlc"\n[demand.compose]\nrecords = "r.csv"')
@@ -152,3 +166,23 @@ def test_the_written_day_reads_back_as_a_request_table(tmp_path):
     np.testing.assert_allclose(back.request_time_s, req.request_time_s, atol=1e-6)
     prov = json.loads(meta.read_text())
     assert prov["label"] == LABEL and prov["requests"] == len(req)
+
+
+@pytest.mark.realdata
+def test_a_window_of_nyc_day_runs_on_the_city_graph_and_passes_the_audit(shared_data, tmp_path, module_cache):
+    """End to end on the real pieces: the city graph's cover cache (built here, in a private cache
+    folder), twenty minutes of the composite day, RPMP, the audit; run.json says it is composed."""
+    from starsplus.audit.runner import audit_run
+    from starsplus.rundir.write import run_scenario
+
+    require(shared_data, "network/dimacs_ny/USA-road-d.NY.gr.gz")
+    cfg, base = load_config("nyc_day", ["demand.start=08:00", "demand.end=08:20", "fleet.size=800",
+                                        "constraints.max_walk_m=400", f"data_dir={json.dumps(str(shared_data))}"])
+    metrics, out = run_scenario(cfg, base, tmp_path / "run")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    run = json.loads((out / "run.json").read_text())
+    c = run["demand"]["cleaning"]
+    assert c["composite"]["label"].startswith("composite day") and c["kept"] == metrics["n_requests"]
+    assert c["input_rows"] == c["kept"] + c["outside_time_window"]
+    assert 1_000 < metrics["n_requests"] < 3_000 and metrics["n_served"] > 0 and metrics["w_pick_m"] > 0

@@ -124,9 +124,8 @@ class DemandConfig(_Section):
         if self.format == "composite":
             if self.compose is None:
                 raise ValueError("demand.format = 'composite' needs a [demand.compose] table")
-            if self.scale != 1 or self.start is not None or self.end is not None:
-                raise ValueError("a composite day is sized by demand.compose.counts and spans the day: "
-                                 "leave demand.scale, demand.start and demand.end unset")
+            if self.scale != 1:
+                raise ValueError("a composite day is sized by demand.compose.counts: leave demand.scale unset")
         elif self.compose is not None:
             raise ValueError("[demand.compose] applies only to demand.format = 'composite'")
         return self

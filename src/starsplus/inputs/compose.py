@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from starsplus.config import PAPER_BOROUGH_COUNTS
 from starsplus.diskcache import file_sha256
@@ -47,6 +48,7 @@ from starsplus.errors import StarsError
 from starsplus.inputs.cleaning import REASONS
 from starsplus.inputs.polygons import first_region
 from starsplus.inputs.scaling import scale_demand
+from starsplus.inputs.timewindow import TimeBound
 from starsplus.inputs.zones import read_taxi_zones
 from starsplus.types import Network, Requests
 
@@ -224,6 +226,26 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
                     period_s=_DAY_S)
 
 
+def window(req: Requests, start: TimeBound, end: TimeBound) -> Requests:
+    """The composed requests of the window ``[start, end)`` (seconds or clock times of the day), time 0
+    at ``start``; the others are counted as ``outside_time_window``, the provenance kept."""
+    from starsplus.inputs.cleaning import _Cleaning
+    from starsplus.inputs.timewindow import _finish
+
+    if start is None and end is None:
+        return req
+    midnight = pd.Timestamp(req.start_datetime).normalize() if req.start_datetime else None
+    n = len(req)
+    out = _finish(source="demand (composite day)", source_files=req.source_files, cleaning=_Cleaning(n),
+                  ids=req.request_id, t_rel=req.request_time_s, origin=req.origin, destination=req.destination,
+                  passengers=req.passengers,
+                  origin_snap_m=req.origin_snap_m if req.origin_snap_m is not None else np.zeros(n),
+                  destination_snap_m=req.destination_snap_m if req.destination_snap_m is not None else np.zeros(n),
+                  midnight=midnight, start=start, end=end)
+    out.cleaning["composite"] = req.cleaning["composite"]
+    return out
+
+
 def write_composed(req: Requests, net: Network, zones: NodeZones, path: str | Path) -> Path:
     """Write composed requests as our canonical request table, with their provenance beside it.
 
@@ -244,8 +266,6 @@ def write_composed(req: Requests, net: Network, zones: NodeZones, path: str | Pa
         The provenance file.
     """
     import json
-
-    import pandas as pd
 
     p = Path(path)
     drawn = req.request_id >= DRAWN_ID_OFFSET

@@ -128,11 +128,12 @@ def _load_file_demand(cfg: ScenarioConfig, fmt: str, p: Path, net: Network, path
 
 def _composite_day(cfg: ScenarioConfig, net: Network, paths: dict[str, Path], files: list[Path]) -> Requests:
     """The composite day of ``[demand.compose]`` (:func:`starsplus.inputs.compose.compose_day`)."""
-    from starsplus.inputs.compose import compose_day, node_zones
+    from starsplus.inputs.compose import compose_day, node_zones, window
 
     cc = cfg.demand.compose
     assert cc is not None  # the config requires it for format = "composite"
-    base_day = _load_file_demand(cfg, cc.base_format, paths["demand.path"], net, paths, files)
+    # the window (demand.start / end) is the composed day's, not the base day's
+    base_day = _load_file_demand(cfg, cc.base_format, paths["demand.path"], net, paths, files, window=False)
     rec_path, zones_path = paths["demand.compose.records"], paths["demand.compose.zones"]
     files += [rec_path, zones_path]
     # the records give zones and group sizes only: all of them, whatever their hour
@@ -144,7 +145,7 @@ def _composite_day(cfg: ScenarioConfig, net: Network, paths: dict[str, Path], fi
                       base_region=cc.base_region, outbound=cc.outbound, seed=cfg.seed, sources=sources)
     req.cleaning["composite"]["base_day_cleaning"] = base_day.cleaning
     req.cleaning["composite"]["records_cleaning"] = records.cleaning
-    return req
+    return window(req, cfg.demand.start, cfg.demand.end)
 
 
 def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
