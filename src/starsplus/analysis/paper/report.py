@@ -26,6 +26,7 @@ from starsplus.analysis.paper.sections import (
     COLUMNS,
     REBALANCER_NAMES,
     STRATEGY_NAMES,
+    WALK_COLUMNS,
     Member,
     fmt,
     ilp_section,
@@ -137,6 +138,18 @@ def _missing_rows(m: Member, table: str, label: str, names: dict[str, str]) -> d
     return out
 
 
+def _missing_fleets(m: Member) -> dict[str, list[str]]:
+    """The fleet sizes of the paper's NYC tables (per mode) that no finished cell of ``m`` gives."""
+    paper = paper_tables().get("nyc_metro", {})
+    out = {}
+    for mode in ("RP", "RPMP"):
+        ours = {int(r["fleet.size"]) for r in m.folded if _mode(r) == mode}
+        rows = [f"{int(row[0]):,} vehicles" for row in paper.get(mode, {}).get("rows", []) if int(row[0]) not in ours]
+        if rows:
+            out[mode] = rows
+    return out
+
+
 def _section(m: Member) -> str:
     sec = str(m.grid.get("section", ""))
     if sec not in SECTIONS:
@@ -237,8 +250,9 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             twin["members"][m.name]["gain"] = data
         elif sec == "cityscale":
             doc += [B.h(str(m.grid.get("title", m.name))), *_para(text), *_generic(m), *_cityscale(m, figs)]
-            if m.grid.get("paper"):
+            if m.grid.get("paper") == "nyc":
                 gaps += _gaps(m, m.name, "fleet.size", {}, meta["gap"])
+                missing[m.name] = _missing_fleets(m)
         else:
             titles = {"ablation": "Ablation: our own choices, one at a time"}
             doc += [B.h(titles.get(sec, m.name)), *_para(text)] + _generic(m)
@@ -256,8 +270,10 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
         st = it["status"]
         if st == "computed":
             own = [g for g in gaps if g["table"] == it.get("computed") and g["mode"] == it.get("mode", g["mode"])]
-            done = bool(by_section.get(it.get("computed", "")) and by_section[it["computed"]].folded)
-            absent = [f"{mode} {r}" for mode, rows in missing.get(it.get("computed", ""), {}).items() for r in rows]
+            member = by_section.get(it.get("computed", ""))
+            done = bool(member and any(_mode(r) == it.get("mode", _mode(r)) for r in member.folded))
+            absent = [f"{mode} {r}" for mode, rows in missing.get(it.get("computed", ""), {}).items() for r in rows
+                      if mode == it.get("mode", mode)]
             why = []
             if own:
                 why.append(f"{len(own)} differences over the bars: "
@@ -306,7 +322,10 @@ def _generic(m: Member) -> list[B.Block]:
     """A member's folded rows: its axes and columns, ours (mean and range) / the paper's where it has one."""
     keys = list(m.grid["axes"])
     cols = [c for c in COLUMNS if c[0] in m.grid.get("columns", [])]
-    body = [[*(str(r[k]) for k in keys),
-             *(ours(r, c, d) + (f" / {fmt(r[f'{c} (paper)'], d)}" if r.get(f"{c} (paper)") is not None else "")
-               for c, _, d in cols)] for r in m.folded]
+    def cell(r: dict[str, Any], c: str, d: int) -> str:
+        if c in WALK_COLUMNS and "constraints.max_walk_m" in r and mode_of(r) == "RP":
+            return "-"  # no walking in RP
+        return ours(r, c, d) + (f" / {fmt(r[f'{c} (paper)'], d)}" if r.get(f"{c} (paper)") is not None else "")
+
+    body = [[*(str(r[k]) for k in keys), *(cell(r, c, d) for c, _, d in cols)] for r in m.folded]
     return [B.table([k.split(".")[-1] for k in keys] + [h for _, h, _ in cols], body)]
