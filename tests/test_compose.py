@@ -96,6 +96,8 @@ def test_a_region_without_records_is_said_and_bad_counts_are_errors():
     assert not np.any(req.request_id >= DRAWN_ID_OFFSET)
     with pytest.raises(StarsError, match="base region"):
         compose_day(net, base, records, zones, counts={"B": 10}, base_region="A")
+    with pytest.raises(StarsError, match="factor of 0"):
+        compose_day(net, base, records, zones, counts={"A": 0, "B": 5}, base_region="A", outbound=False)
     with pytest.raises(StarsError, match=">= 0"):
         compose_day(net, base, records, zones, counts={"A": 10, "B": -1}, base_region="A")
 

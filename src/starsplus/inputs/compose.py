@@ -47,7 +47,7 @@ from starsplus.diskcache import file_sha256
 from starsplus.errors import StarsError
 from starsplus.inputs.cleaning import REASONS
 from starsplus.inputs.polygons import first_region
-from starsplus.inputs.scaling import scale_demand
+from starsplus.inputs.scaling import MAX_FACTOR, scale_demand
 from starsplus.inputs.timewindow import TimeBound
 from starsplus.inputs.zones import read_taxi_zones
 from starsplus.types import Network, Requests
@@ -137,7 +137,8 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
     Raises
     ------
     StarsError
-        For counts without the base region, a negative count, or an empty base day.
+        For counts without the base region, a negative count, an empty base day, or a base region's
+        count that is not a factor in (0, 16] of the base day.
     """
     counts = dict(PAPER_BOROUGH_COUNTS if counts is None else counts)
     if base_region not in counts:
@@ -149,13 +150,11 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
         raise StarsError("the base day has no requests", source="demand.path")
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC0DE]))
     rec_o, rec_d = zones.zone[records.origin], zones.zone[records.destination]
-    names = np.asarray([*zones.zone_region, ""], dtype=object)
-    reg_o = names[np.where(rec_o >= 0, rec_o, len(zones.zone_region))]
-    reg_d = names[np.where(rec_d >= 0, rec_d, len(zones.zone_region))]
+    reg_o, reg_d = zones.region_of(records.origin), zones.region_of(records.destination)
     usable = (rec_o >= 0) & (rec_d >= 0)
 
     # what to draw: (part, template rows); every region in sorted order so the draws are reproducible
-    plan: list[tuple[str, str, np.ndarray, int]] = []
+    plan: list[tuple[str, np.ndarray, int]] = []
     n_base = int(counts[base_region])
     out_share = 0.0
     if outbound:
@@ -163,16 +162,16 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
         leaving = from_base & (reg_d != base_region)
         out_share = float(leaving.sum() / from_base.sum()) if from_base.any() else 0.0
         n_out = round(out_share * n_base)
-        plan.append((base_region, f"{base_region} outbound (drawn)", np.flatnonzero(leaving), n_out))
+        plan.append((f"{base_region} outbound (drawn)", np.flatnonzero(leaving), n_out))
         n_base -= n_out
     for region in sorted(r for r in counts if r != base_region):
-        plan.append((region, f"{region} (drawn)", np.flatnonzero(usable & (reg_o == region)), int(counts[region])))
+        plan.append((f"{region} (drawn)", np.flatnonzero(usable & (reg_o == region)), int(counts[region])))
 
     hours = np.bincount(np.clip((base.request_time_s // 3600).astype(np.int64), 0, 23), minlength=24)
     profile = hours / hours.sum()
     parts = []
     missing = {}
-    for region, part, rows, k in plan:
+    for part, rows, k in plan:
         if rows.size == 0 or k == 0:
             if k:
                 missing[part] = k
@@ -185,6 +184,9 @@ def compose_day(net: Network, base: Requests, records: Requests, zones: NodeZone
         parts.append((part, t, origin, destination, records.passengers[t_rows].astype(np.int32)))
 
     factor = n_base / len(base)
+    if not 0 < factor <= MAX_FACTOR:
+        raise StarsError(f"{base_region}: {n_base:,} requests from a base day of {len(base):,} is a factor of "
+                         f"{factor:.3g}; it must be in (0, {MAX_FACTOR}]", source="demand.compose.counts")
     scaled = scale_demand(base, factor, seed=seed, method="displace", net=net, window_s=_DAY_S) \
         if factor != 1 else base
     n_drawn = sum(p[1].size for p in parts)
