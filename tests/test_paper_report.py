@@ -37,7 +37,10 @@ reading = "dispatch.insertion"\ncolumns = ["service_rate_pct", "t_wait_s"]\ndesc
 [set]\n"dispatch.strategy" = "stars+"\n[axes]\n"dispatch.insertion" = ["two-stage", "joint"]\n""",
     "strand.toml": """name = "strand"\nbase = "tiny.toml"\nsection = "stranding"\ncolumns = ["service_rate_pct"]
 [axes]\nvariant = [{ value = "none", set = { "rebalance.strategy" = "none" } }, { value = "stars+" }]\n""",
-    "suite.toml": """name = "mini"\nreport = "paper"\nsuite = ["strat.toml", "reb.toml", "read.toml", "strand.toml"]
+    "city.toml": """name = "nyc"\nbase = "tiny.toml"\nsection = "cityscale"\npaper = "nyc"\ntitle = "The city"
+fleet_use = true\ncolumns = ["service_rate_pct", "t_wait_s", "w_pick_m"]\n[axes]\n"constraints.max_walk_m" = [0]
+"fleet.size" = [1000, 2000]\n""",
+    "suite.toml": """name = "mini"\nreport = "paper"\nsuite = ["strat.toml", "reb.toml", "read.toml", "strand.toml", "city.toml"]
 description = "A tiny suite."\n""",
 }
 
@@ -58,6 +61,7 @@ def test_the_report_has_every_section_in_three_forms(report):
     text = md.read_text()
     for heading in ("## The strategy table", "## The rebalancing table", "## Readings of the paper",
                     "### read: `dispatch.insertion`", "## No rebalancing: what strands the fleet",
+                    "## The city", "### nyc: fleet use and service by hour of the day",
                     "## Differences over the bars", "## Every table and figure of the paper"):
         assert heading in text, heading
     assert "A quoted sentence." in text and "ours (2 seeds)" in text
@@ -65,7 +69,12 @@ def test_the_report_has_every_section_in_three_forms(report):
     assert page.startswith("<!doctype html>") and "data:image/png;base64," in page  # the figure, embedded
     twin = json.loads((out / "mini.json").read_text())
     assert twin["made"]["machine"]["cores"] >= 1 and twin["made"]["seeds"] == [1, 2, 3]
-    assert set(twin["members"]) == {"strat", "reb", "read", "strand"}
+    assert set(twin["members"]) == {"strat", "reb", "read", "strand", "nyc"}
+    # the city-scale member: the paper's NYC rows beside ours, its fleet sizes not run named by mode
+    assert "/ 21.74" in text and "nyc_served_by_hour.png" in text
+    status = {it["id"]: it["status"] for it in twin["items"]}
+    assert "not run: RP 3,000 vehicles" in status["table:fiveboroughs-RP"]
+    assert status["table:fiveboroughs-RPMP"] == "not run"  # no RPMP cell at all
     rows = twin["members"]["strat"]["rows"]
     assert [r["n_seeds"] for r in rows] == [2, 2]
     for r in rows:  # each row is the mean of its own cells' metrics.json

@@ -236,8 +236,8 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
         say(f"  by region: {by_region}")
     from starsplus.analysis.cityscale import write_cityscale
 
-    for path in write_cityscale(grid, cells, out, regions_file):
-        say(f"  city scale: {path}")
+    for written in write_cityscale(grid, cells, out, regions_file):
+        say(f"  city scale: {written}")
     columns = grid.get("columns", DEFAULT_COLUMNS)
     folded = aggregate(table_rows(grid, cells, out), list(grid["axes"]), columns)  # one point per seeds' mean
     rows = [({k: r[k] for k in grid["axes"]}, r) for r in folded]
