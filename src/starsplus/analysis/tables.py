@@ -161,6 +161,10 @@ def tabulate(grid: dict, cells: list[Cell], out: Path) -> str:
     scale = cleaning.get("scale_factor", 1.0)
     source = run0["config"]["demand"].get("path") or "synthetic demand"
     demand = f"{run0['demand']['requests']:,} requests from {Path(source).name}"
+    composite = cleaning.get("composite")
+    if composite:  # never mistaken for a real day
+        parts = ", ".join(f"{k} {v:,}" for k, v in composite.get("parts", {}).items())
+        demand = f"{run0['demand']['requests']:,} requests, a {composite['label']}; its parts: {parts}"
     if scale != 1.0:
         demand += f", scaled x{scale} from {cleaning.get('scaled_from', 0):,} by resampling"
     if seeded:
