@@ -113,8 +113,8 @@ def test_every_paper_item_has_a_status_and_a_reason():
         assert it["status"] in ("reproduced", "partly", "not", "method", "computed"), it["id"]
         assert it["why"] and it["where"] and it["kind"] in ("table", "figure")
     for g in items()["gap"]:
-        assert g["table"] in ("strategies", "rebalancing") and g["mode"] in ("RP", "RPMP") and g["cause"]
-        assert g.get("explained", "yes") in ("yes", "partly")
+        assert g["table"] in ("strategies", "rebalancing", "nyc") and g["mode"] in ("RP", "RPMP") and g["cause"]
+        assert g.get("explained", "yes") in ("yes", "partly", "no")
 
 
 def test_every_member_of_the_paper_suite_names_a_section_of_the_report():

@@ -260,8 +260,7 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
     if gaps:
         doc.append(B.table(["table", "mode", "row", "column", "ours", "paper", "difference", "cause (measured)"],
                            [[g["table"], g["mode"], g["row"], g["column"], fmt(g["ours"], 2), fmt(g["paper"], 2),
-                             fmt(g["difference"], 2), ("**partly explained**: " if g["explained"] == "partly" else "")
-                             + (g["cause"] or "**unexplained**")] for g in gaps]))
+                             fmt(g["difference"], 2), _cause(g)] for g in gaps]))
     else:
         doc.append(B.p("None: every cell is within the bars."))
     twin["gaps"] = gaps
@@ -293,6 +292,14 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
     write_atomic(out / f"{suite['name']}.json",
                  lambda tmp: tmp.write_text(json.dumps(twin, indent=1, sort_keys=True, default=str) + "\n"))
     return md
+
+
+def _cause(g: dict[str, Any]) -> str:
+    """A gap's cause as the report writes it: explained, partly, or unexplained with what was ruled out."""
+    if not g["cause"]:
+        return "**unexplained**"
+    lead = {"partly": "**partly explained**: ", "no": "**unexplained**; measured: "}.get(g["explained"], "")
+    return lead + g["cause"]
 
 
 def _para(text: str) -> list[B.Block]:
