@@ -38,7 +38,7 @@ reading = "dispatch.insertion"\ncolumns = ["service_rate_pct", "t_wait_s"]\ndesc
     "strand.toml": """name = "strand"\nbase = "tiny.toml"\nsection = "stranding"\ncolumns = ["service_rate_pct"]
 [axes]\nvariant = [{ value = "none", set = { "rebalance.strategy" = "none" } }, { value = "stars+" }]\n""",
     "city.toml": """name = "nyc"\nbase = "tiny.toml"\nsection = "cityscale"\npaper = "nyc"\ntitle = "The city"
-fleet_use = true\ncolumns = ["service_rate_pct", "t_wait_s", "w_pick_m"]\n[axes]\n"constraints.max_walk_m" = [0]
+fleet_use = true\nreport_figures = ["service_rate_pct"]\ncolumns = ["service_rate_pct", "t_wait_s", "w_pick_m"]\n[axes]\n"constraints.max_walk_m" = [0]
 "fleet.size" = [1000, 2000]\n""",
     "suite.toml": """name = "mini"\nreport = "paper"\nsuite = ["strat.toml", "reb.toml", "read.toml", "strand.toml", "city.toml"]
 description = "A tiny suite."\n""",
@@ -71,7 +71,7 @@ def test_the_report_has_every_section_in_three_forms(report):
     assert twin["made"]["machine"]["cores"] >= 1 and twin["made"]["seeds"] == [1, 2, 3]
     assert set(twin["members"]) == {"strat", "reb", "read", "strand", "nyc"}
     # the city-scale member: the paper's NYC rows beside ours, its fleet sizes not run named by mode
-    assert "/ 21.74" in text and "nyc_served_by_hour.png" in text
+    assert "/ 21.74" in text and "nyc_served_by_hour.png" in text and "nyc_service_rate_pct.png" in text
     status = {it["id"]: it["status"] for it in twin["items"]}
     assert "not run: RP 3,000 vehicles" in status["table:fiveboroughs-RP"]
     assert status["table:fiveboroughs-RPMP"] == "not run"  # no RPMP cell at all

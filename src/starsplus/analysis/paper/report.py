@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from starsplus.analysis.paper import blocks as B
-from starsplus.analysis.paper.figures import beside
+from starsplus.analysis.paper.figures import against, beside
 from starsplus.analysis.paper.sections import (
     COLUMNS,
     REBALANCER_NAMES,
@@ -249,7 +249,16 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
             doc += [B.h(title), *_para(text), *blocks]
             twin["members"][m.name]["gain"] = data
         elif sec == "cityscale":
-            doc += [B.h(str(m.grid.get("title", m.name))), *_para(text), *_generic(m), *_cityscale(m, figs)]
+            doc += [B.h(str(m.grid.get("title", m.name))), *_para(text), *_generic(m)]
+            if m.grid.get("paper") == "nyc":  # ours beside the paper's against the fleet size
+                for col, label in (("service_rate_pct", "service rate (%)"), ("t_exe_s", "t_exe (s)"),
+                                   ("vmt_mi", "VMT per vehicle (mi)")):
+                    path = against(m.folded, "fleet.size", col, label, figs / f"{m.name}_{col}_beside_paper.png",
+                                   "ours (composite day)")
+                    if path:
+                        doc.append(B.img(path, f"{m.name}: {label} against the fleet size, ours (a composite day) "
+                                               "and the paper's (its day)"))
+            doc += _cityscale(m, figs)
             if m.grid.get("paper") == "nyc":
                 gaps += _gaps(m, m.name, "fleet.size", {}, meta["gap"])
                 missing[m.name] = _missing_fleets(m)
@@ -316,6 +325,11 @@ def _cityscale(m: Member, figs: Path) -> list[B.Block]:
 
     regions = resolve_path(m.grid["regions"], base=m.base.parent) if m.grid.get("regions") else None
     out: list[B.Block] = []
+    for col in m.grid.get("report_figures", []):  # the member's own figures (a metric against its last axis)
+        png = m.out / f"{m.name}_{col}.png"
+        if png.exists():
+            shutil.copyfile(png, figs / png.name)
+            out.append(B.img(figs / png.name, f"{m.name}: {col} against {list(m.grid['axes'])[-1]}"))
     for part in cityscale_parts(m.grid, m.cells, m.out, regions):
         if part.figure is not None:
             shutil.copyfile(part.figure, figs / part.figure.name)
