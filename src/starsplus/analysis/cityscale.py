@@ -170,18 +170,11 @@ def boroughs_part(grid: dict, cells: list[Cell], out: Path, regions: dict[str, l
 
 def split_rows(grid: dict, cells: list[Cell], out: Path, regions: dict[str, list]) -> list[dict[str, Any]]:
     """Per cell and region (each region, each group of ``region_groups``, and all), its metrics by
-    region of origin (:func:`~starsplus.analysis.tables.region_table`) with the cell's axis values."""
-    from starsplus.analysis.tables import region_table
-    from starsplus.rundir.read import RunDir
+    region of origin (:func:`~starsplus.analysis.tables.region_tables`) with the cell's axis values."""
+    from starsplus.analysis.tables import region_tables
 
-    groups = {r: g for g, members in grid.get("region_groups", {}).items() for r in members}
-    rows = []
-    for c in cells:
-        cell = out / "cells" / c.key
-        table = region_table(RunDir(cell).requests, _origins(cell, regions), groups)
-        for r in table.to_dict("records"):
-            rows.append({**c.values, **r})
-    return rows
+    tables = region_tables(grid, cells, out, regions)
+    return [{**c.values, **r} for c in cells for r in tables[c.key].to_dict("records")]
 
 
 def plot_split(grid: dict, rows: list[dict[str, Any]], out: Path, metric: str) -> Path:

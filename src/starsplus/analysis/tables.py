@@ -84,25 +84,34 @@ def region_table(requests: pd.DataFrame, where: np.ndarray, groups: dict[str, st
     return pd.concat([table.iloc[:-1], extra, table.iloc[-1:]], ignore_index=True)
 
 
-def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
-    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
-    from starsplus.inputs.clip import read_named_polygons
+def region_tables(grid: dict, cells: list[Cell], out: Path, regions: dict[str, list]) -> dict[str, pd.DataFrame]:
+    """Each cell's :func:`region_table` by region of its requests' origins (``regions``: named
+    polygons), with the grid's ``region_groups`` (e.g. ``{"Other boroughs" = ["Bronx", ...]}``, the
+    paper's split) as extra rows; keyed by the cell's folder name."""
     from starsplus.rundir.metrics import region_of
     from starsplus.rundir.read import RunDir
 
-    regions = read_named_polygons(regions_file)
-    # region_groups = {"Other boroughs" = ["Bronx", ...]}: extra rows for regions combined (the paper's split)
     groups = {r: g for g, members in grid.get("region_groups", {}).items() for r in members}
+    tables = {}
+    for cell in cells:
+        run = RunDir(out / "cells" / cell.key)
+        lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
+        tables[cell.key] = region_table(run.requests, region_of(lon, lat, regions), groups)
+    return tables
+
+
+def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
+    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
+    from starsplus.inputs.clip import read_named_polygons
+
+    tables = region_tables(grid, cells, out, read_named_polygons(regions_file))
     keys = list(grid["axes"])
     cols = ["n_requests", "service_rate_pct", "t_wait_s", "t_total_s", "w_pick_m", "w_drop_m"]
     head = [k.split(".")[-1] for k in keys] + ["region"] + cols
     lines = [f"# {grid['name']}: by region of origin ({regions_file.name})", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for cell in cells:
-        run = RunDir(out / "cells" / cell.key)
-        lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
-        table = region_table(run.requests, region_of(lon, lat, regions), groups)
-        for row in table.to_dict("records"):
+        for row in tables[cell.key].to_dict("records"):
             vals = ["-" if row[c] is None or pd.isna(row[c]) else f"{row[c]:,.2f}" if isinstance(row[c], float)
                     else f"{row[c]:,}" for c in cols]
             region = str(row["region"]).replace("|", "/")  # a bar would end the Markdown cell
