@@ -85,18 +85,39 @@ def test_build_network_keeps_largest_scc_in_order():
     check_csr(net)
 
 
-def test_build_network_network_weights_clamp_and_pick_fastest():
+def test_build_network_network_weights_replace_and_pick_fastest():
     net = build_network("t", [1, 2], LAT[:2], LON[:2], [0, 1, 0], [1, 0, 1], [100.0, 100.0, 50.0],
-                        [0.0, 12.0, 30.0], weights="network", min_edge_time_s=1.0)
-    assert net.travel_time_s[edge_index(net, 0, 1)] == 1.0  # clamped zero beats the 30 s copy
+                        [0.0, 12.0, 30.0], weights="network", speed_mph=17.5)
+    speed_time = 100.0 / (17.5 * 0.44704)
+    assert abs(net.travel_time_s[edge_index(net, 0, 1)] - speed_time) < 1e-3  # zero replaced, beats the 30 s copy
     assert net.length_m[edge_index(net, 0, 1)] == 100.0
     assert net.travel_time_s[edge_index(net, 1, 0)] == 12.0
-    assert net.info["edge_times_clamped"] == 1 and net.info["weights"] == "network"
+    assert net.info["edge_times_replaced"] == 1 and net.info["weights"] == "network"
+
+
+def test_edge_times_as_in_the_file():
+    """Sub-second times are kept; only missing, zero or negative ones are replaced (or refused)."""
+    times = [0.4, np.nan, -3.0, 0.0]
+    args = ("t", [1, 2, 3], LAT[:3], LON[:3], [0, 1, 1, 2], [1, 0, 2, 1], [5.0, 100.0, 100.0, 100.0], times)
+    net = build_network(*args)  # weights = "auto": the file's times, as there are some
+    assert net.info["weights"] == "network" and net.info["edge_times_replaced"] == 3
+    assert abs(net.travel_time_s[edge_index(net, 0, 1)] - 0.4) < 1e-3
+    with pytest.raises(StarsError, match="missing, zero or negative travel time"):
+        build_network(*args, missing_times="error")
+    fast = build_network(*args, min_edge_time_s=1.0)
+    assert net.info["edge_times_raised"] == 0 and fast.info["edge_times_raised"] == 1
+    assert build_network(*args, weights="speed").info["weights"] == "speed"
+    assert build_network(*args[:-1]).info["weights"] == "speed"  # no times: length / speed
+
+
+def test_projected_coordinates_are_named(tmp_path):
+    with pytest.raises(StarsError, match=r"look like projected coordinates.*network\.crs"):
+        build_network("t", [1, 2], [5331284.5, 5331300.0], [696681.3, 696700.0], [0, 1], [1, 0], [20.0, 20.0])
 
 
 def test_build_network_speed_weights():
     net = build_network("t", [1, 2], LAT[:2], LON[:2], [0, 1], [1, 0], [100.0, 200.0], [5.0, 5.0],
-                        speed_mph=10.0)
+                        speed_mph=10.0, weights="speed")
     np.testing.assert_array_equal(net.travel_time_s, quantize_times([100.0 / mph_to_mps(10.0), 200.0 / mph_to_mps(10.0)]))
 
 
@@ -104,7 +125,7 @@ def test_build_network_speed_weights():
     ({"length_m": [10.0, np.nan]}, r"my/file\.csv: 1 edges .*length"),
     ({"length_m": [10.0, -1.0]}, r"my/file\.csv: .*negative length.*edge 2 -> 1"),
     ({"weights": "network"}, r"my/file\.csv: .*needs edge travel times"),
-    ({"weights": "network", "edge_time_s": [1.0, np.nan]}, r"my/file\.csv: .*travel time"),
+    ({"weights": "network", "missing_times": "error", "edge_time_s": [1.0, np.nan]}, r"my/file\.csv: .*travel time"),
     ({"lat": [40.0, 95.0]}, r"my/file\.csv: .*invalid coordinates"),
     ({"node_ids": [1, 1]}, r"my/file\.csv: .*not unique"),
     ({"src": [0, 0], "dst": [0, 0]}, r"my/file\.csv: .*no edges"),
@@ -216,7 +237,7 @@ def test_graphml_with_keys(tmp_path, gz):
     p = write(tmp_path / ("g.graphml.gz" if gz else "g.graphml"),
               graphml(True, {"lat": LAT, "lon": LON, "x": [5e5] * 4, "y": [4.5e6] * 4},
                       RING_ATTRS + [(1, 2, {"length": 50.0, "travel_time": 30.0}), (3, 3, {"length": 1.0, "travel_time": 1.0})]))
-    net = load_network(p)
+    net = load_network(p, weights="speed")
     check_csr(net)
     assert detect_format(p) == "graphml" and net.name == "g"
     assert net.n_nodes == 4 and net.n_edges == 8
@@ -290,8 +311,12 @@ def test_wallar(tmp_path):
     np.testing.assert_allclose(net.length_m[e], haversine_m(LAT[0], LON[0], LAT[1], LON[1]))
     timed = load_wallar(d, weights="network", day="sat", hour=3)
     assert timed.travel_time_s[e] == 13.0 and timed.info["hour"] == 3
-    zero = load_wallar(d, weights="network", day="sun", hour=0, min_edge_time_s=2.0)
-    assert zero.travel_time_s[e] == 2.0 and zero.info["edge_times_clamped"] == 2  # times 0 and 1 clamped
+    zero = load_wallar(d, weights="network", day="sun", hour=0)
+    speed = load_wallar(d, weights="speed")
+    assert zero.travel_time_s[e] == pytest.approx(speed.travel_time_s[e], abs=1e-3)  # a zero time: length / speed
+    assert zero.info["edge_times_replaced"] >= 1
+    raised = load_wallar(d, weights="network", day="sun", hour=0, min_edge_time_s=2.0)
+    assert raised.info["edge_times_raised"] >= 1 and raised.travel_time_s.min() >= 2.0
 
 
 def test_wallar_bad_input(tmp_path):
@@ -380,7 +405,8 @@ def test_real_wallar(shared_data):
     assert strongly_connected(net)
     assert np.median(net.length_m) == pytest.approx(84.2, abs=0.5)
     timed = load_network(d, weights="network", day="week", hour=8)
-    assert timed.travel_time_s.min() >= 1.0 and 10 < np.median(timed.travel_time_s) < 40
+    assert timed.travel_time_s.min() > 0 and 10 < np.median(timed.travel_time_s) < 40
+    assert timed.info["edge_times_replaced"] == 21  # the week's zero times at 8 h: length / speed
     check_csr(net)
 
 

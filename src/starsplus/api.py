@@ -33,7 +33,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -57,7 +57,7 @@ from starsplus.datadir import resolve_path
 from starsplus.errors import StarsError
 from starsplus.rundir.read import RunDir
 from starsplus.rundir.schema import read_table
-from starsplus.rundir.write import RunTables, run_tables, write_tables
+from starsplus.rundir.write import WALK_TABLES, RunTables, run_tables, write_tables
 from starsplus.sim.pipeline import load_network_of, oracle_of, simulate_scenario
 from starsplus.types import Network, Requests
 
@@ -312,7 +312,7 @@ class Result(RunTables):
     Two results are equal (``==``) when their tables, metrics and config are (timings aside).
     """
 
-    config: ScenarioConfig
+    config: ScenarioConfig = field(kw_only=True)
 
     def save(self, run_dir: str | os.PathLike | None = None) -> Path:
         """Write the run directory (what ``starsplus run`` writes); returns its path.
@@ -331,7 +331,9 @@ class Result(RunTables):
         tables = ("requests", "stops", "vehicles", "nodes", "edges")
         same_batches = (self.batches is None) == (other.batches is None) and (
             self.batches is None or self.batches.equals(other.batches))
-        return (all(getattr(self, t).equals(getattr(other, t)) for t in tables) and same_batches
+        same_walk = sorted(self.walk) == sorted(other.walk) and all(self.walk[k].equals(other.walk[k])
+                                                                    for k in self.walk)
+        return (all(getattr(self, t).equals(getattr(other, t)) for t in tables) and same_batches and same_walk
                 and json.dumps(self.metrics, sort_keys=True) == json.dumps(other.metrics, sort_keys=True)
                 and self.config == other.config)
 
@@ -381,8 +383,10 @@ def load(run_dir: str | os.PathLike) -> Result:
     batches = read_table(run.path, "batches.parquet", ()) if (run.path / "batches.parquet").is_file() else None
     # "files" describes the folder (the manifest checked on reading), not the run: save() writes it anew
     info = {k: v for k, v in run.run.items() if k != "files"}
-    return Result(run.requests, run.stops, run.vehicles, run.nodes, run.edges, batches, run.metrics, info,
-                  parse_config(run.config, str(run.path / "run.json")))
+    walk = {name: read_table(run.path, f"{name}.parquet", ()) for name in WALK_TABLES
+            if (run.path / f"{name}.parquet").is_file()}
+    return Result(run.requests, run.stops, run.vehicles, run.nodes, run.edges, batches, run.metrics, info, walk,
+                  config=parse_config(run.config, str(run.path / "run.json")))
 
 
 # ------------------------------------------------------------------------------ oracle, experiments

@@ -1,5 +1,5 @@
-"""Command line: ``starsplus run``, ``audit``, ``report``, ``compare``, ``animate``, ``experiment``, ``oracle``,
-``demand compose``.
+"""Command line: ``starsplus run``, ``check``, ``list``, ``audit``, ``report``, ``compare``, ``animate``,
+``experiment``, ``oracle``, ``demand compose``; ``starsplus --version``.
 
 Thin: parse, call one function of the Python API (:mod:`starsplus.api`), print. Each command
 imports the API itself: the simulator's imports take seconds that ``--help`` need not wait for.
@@ -43,6 +43,31 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="STaRS+ ride-
 console = Console(stderr=True)
 out_console = Console()
 
+DataDir = Annotated[Path | None, typer.Option(help="real data folder, used for {data} in paths "
+                                                   "(default: $STARSPLUS_DATA or ../shared/data)")]
+
+
+def _version(value: bool) -> None:
+    if value:
+        from starsplus import __version__
+
+        out_console.print(f"starsplus {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                   help="print the version and exit")] = False) -> None:
+    """STaRS+ ride-pooling fleet simulator."""
+
+
+def _use_data_dir(data_dir: Path | None) -> None:
+    """``--data-dir`` for what reads its scenarios itself (grids, worker processes): the variable wins."""
+    if data_dir is not None:
+        if not data_dir.is_dir():
+            raise StarsError("data directory does not exist", source=str(data_dir))
+        os.environ["STARSPLUS_DATA"] = str(data_dir.resolve())
+
 
 def _metrics_table(metrics: dict, t_exe: float | None, title: str) -> Table:
     table = Table(title=title)
@@ -66,8 +91,7 @@ def run(
                                                 "(default: [output] dir of the config)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key, e.g. "
                                                       "--set fleet.size=2000 (repeatable)")] = None,
-    data_dir: Annotated[Path | None, typer.Option(help="real data folder, used for {data} in paths "
-                                                     "(default: $STARSPLUS_DATA or ../shared/data)")] = None,
+    data_dir: DataDir = None,
     seed: Annotated[int | None, typer.Option(help="scenario seed (initial positions, jitter, rebalancing)")] = None,
     progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
     json_out: Annotated[bool, typer.Option("--json", help="print the metrics as JSON instead of a table")] = False,
@@ -80,10 +104,14 @@ def run(
         overrides.append(f"seed={seed}")
     scenario = api.Scenario.load(config, overrides, data_dir=data_dir)
     from starsplus._jitcache import compile_notice
+    from starsplus.datadir import resolve_path
+    from starsplus.rundir.atomic import refuse_foreign
 
+    target = out if out is not None else resolve_path(scenario.config.output.dir, base=Path.cwd())
+    refuse_foreign(target)  # before the simulation, not after it
     with compile_notice(_say):
         result = api.simulate(scenario, progress=progress, log=_say)
-    out_dir = result.save(out)
+    out_dir = result.save(target)
     cfg, metrics = result.config, result.metrics
     timings = result.run_info["timings_s"]
     t_exe = timings["simulate_s"]
@@ -98,6 +126,64 @@ def run(
             table.add_row("t_iteration (s, mean per batch)", f"{extra['t_iteration_s']:.3f}")
         out_console.print(table)
         out_console.print(f"run directory: {out_dir}")
+        out_console.print(f"next: starsplus report {out_dir} · starsplus audit {out_dir} · starsplus animate "
+                          f"{out_dir}", markup=False, highlight=False)
+
+
+@app.command()
+def check(
+    config: Annotated[str | None, typer.Argument(help="scenario TOML file or built-in scenario name; omitted: "
+                                                         "the default scenario")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="the run directory a run would write "
+                                                "(default: [output] dir of the config)")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
+    data_dir: DataDir = None,
+) -> None:
+    """Load the network and the demand and say what they hold, without simulating; exit 2 on a problem."""
+    from starsplus import api
+    from starsplus.datadir import resolve_path
+    from starsplus.rundir.check import check_inputs
+
+    scenario = api.Scenario.load(config, list(set_ or []), data_dir=data_dir)
+    target = out if out is not None else resolve_path(scenario.config.output.dir, base=Path.cwd())
+    t0 = time.perf_counter()
+    found = check_inputs(scenario.config, scenario.base, target)
+    for line in found.lines:
+        out_console.print(line, markup=False, highlight=False)
+    for problem in found.problems:
+        console.print(f"problem: {problem}", markup=False, highlight=False, soft_wrap=True)
+    verdict = "ok" if found.ok else f"{len(found.problems)} problem(s)"
+    out_console.print(f"check: {verdict} ({time.perf_counter() - t0:.1f} s)", markup=False, highlight=False)
+    if not found.ok:
+        raise typer.Exit(2)
+
+
+@app.command("list")
+def list_(
+    what: Annotated[str | None, typer.Argument(help="scenarios, grids, dispatchers, rebalancers or formats "
+                                                     "(default: all)")] = None,
+) -> None:
+    """List the built-in scenarios and grids, the dispatchers, the rebalancers and the input formats."""
+    from typing import Any, get_args
+
+    from starsplus.analysis.grid import builtin_grids
+    from starsplus.config import DemandConfig, DispatchConfig, NetworkConfig, RebalanceConfig, builtin_scenarios
+    from starsplus.errors import did_you_mean
+
+    def choices(model: Any, key: str) -> list[str]:
+        return [str(a) for a in get_args(model.model_fields[key].annotation)]
+
+    groups = {"scenarios": sorted(builtin_scenarios()), "grids": sorted(builtin_grids()),
+              "dispatchers": choices(DispatchConfig, "strategy"), "rebalancers": choices(RebalanceConfig, "strategy"),
+              "formats": [f"network: {', '.join(choices(NetworkConfig, 'format'))}",
+                          f"demand: {', '.join(choices(DemandConfig, 'format'))}"]}
+    if what is not None and what not in groups:
+        raise StarsError(f"nothing to list by that name{did_you_mean(what, groups)}; one of {', '.join(groups)}",
+                         source=what)
+    for name, items in groups.items():
+        if what in (None, name):
+            out_console.print(f"{name}: " + (", ".join(items) if name != "formats" else "; ".join(items)),
+                              markup=False, highlight=False)
 
 
 @app.command()
@@ -108,12 +194,13 @@ def oracle(
     progress: Annotated[bool, typer.Option(help="show the progress bar")] = True,
     cluster: Annotated[str | None, typer.Option(help="Dask scheduler address (e.g. tcp://host:8786): build the "
                                                       "cover cache's partitions as tasks there")] = None,
+    data_dir: DataDir = None,
 ) -> None:
     """Build (or finish building, after an interruption) the scenario's distance oracle, and describe it."""
     from starsplus import api
     from starsplus.oracle.matrix import MatrixOracle
 
-    scenario = api.Scenario.load(config, list(set_ or []))
+    scenario = api.Scenario.load(config, list(set_ or []), data_dir=data_dir)
     net = api.load_network(scenario)
     t0 = time.perf_counter()
     orc = api.build_oracle(scenario, net, progress=progress, cluster=cluster)
@@ -139,13 +226,14 @@ def demand_compose(
                                                "demand.format = \"composite\" (e.g. nyc_day)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="the table to write (.csv, .csv.gz or .parquet)")],
     set_: Annotated[list[str] | None, typer.Option("--set", help="override a config key (repeatable)")] = None,
+    data_dir: DataDir = None,
 ) -> None:
     """Write a scenario's composite day as our request table, with OUT.provenance.json beside it."""
     from starsplus import api
     from starsplus.inputs.compose import node_zones, write_composed
     from starsplus.sim.pipeline import input_files
 
-    scenario = api.Scenario.load(config, list(set_ or []))
+    scenario = api.Scenario.load(config, list(set_ or []), data_dir=data_dir)
     if scenario.config.demand.format != "composite":
         raise StarsError(f"demand.format is {scenario.config.demand.format!r}, not 'composite': nothing to compose",
                          source=config)
@@ -225,8 +313,9 @@ def animate(
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="a built-in experiment (paper: every table of the paper; rebalancing, strategies, fleet, walk, ..., "
-                                             "see the README) or a grid TOML file")],
+    name: Annotated[str, typer.Argument(help="a built-in experiment (paper: every table of the paper; synthetic: "
+                                             "no data needed; rebalancing, strategies, fleet, walk, ...: "
+                                             "`starsplus list grids`) or a grid TOML file")],
     out: Annotated[Path, typer.Option("--out", "-o", help="experiment folder (cells and the table)")] = Path(
         "runs/experiments"),
     jobs: Annotated[int, typer.Option(help="cells run in parallel on this machine")] = 2,
@@ -239,10 +328,12 @@ def experiment(
     run: Annotated[bool, typer.Option("--run/--tables-only",
                                       help="--tables-only: run nothing; write the tables of the cells already "
                                            "finished")] = True,
+    data_dir: DataDir = None,
 ) -> None:
     """Run (or resume) a grid of runs; write its Markdown table beside the paper's values, and figures."""
     from starsplus import api
 
+    _use_data_dir(data_dir)
     table = api.experiment(name, out / name if not name.endswith(".toml") else out, jobs=jobs,
                            overrides=set_ or [], cluster=cluster, log=_say, only=only or None, run=run)
     path = Path(table.attrs["markdown"])

@@ -22,7 +22,7 @@ from pydantic import (
 from pydantic_core import ErrorDetails
 
 from starsplus.datadir import resolve_path
-from starsplus.errors import StarsError
+from starsplus.errors import StarsError, did_you_mean
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -38,9 +38,27 @@ class NetworkConfig(_Section):
     """``[network]``: the driving network and the distance oracle."""
 
     path: str | None = Field(None, description="file or folder of the network; may start with {data}")
-    format: Literal["auto", "graphml", "wallar", "dimacs", "csv", "synthetic"] = "auto"
-    speed_mph: float = Field(17.5, gt=0, description="vehicle speed; edge time = length / speed")
-    weights: Literal["speed", "network"] = Field("speed", description="'network': use the file's own edge times")
+    format: Literal["auto", "graphml", "wallar", "dimacs", "csv", "fleetpy", "osm", "synthetic"] = Field(
+        "auto", description="the file layout (docs/input-formats.md); auto: from the path")
+    speed_mph: float = Field(17.5, gt=0, description="vehicle speed (mph) of weights = 'speed' and of replaced edge "
+                                                     "times: edge time = length / speed")
+    weights: Literal["auto", "speed", "network"] = Field(
+        "auto", description="edge times: the file's own when it has them (auto), always length / speed_mph "
+                            "(speed), or the file's, required (network)")
+    missing_times: Literal["speed", "error"] = Field(
+        "speed", description="a file's missing, zero or negative edge time: replaced by length / speed_mph, or an "
+                             "error (real sub-second times are kept)")
+    min_edge_time_s: float = Field(0.0, ge=0, description="raise a file's edge times below this many seconds to it "
+                                                          "(0: never)")
+    columns: dict[str, str] = Field(
+        default_factory=dict, description="csv / fleetpy layouts: the loader's field name -> your file's column "
+                                          "name, e.g. {node_id = \"id\", lat = \"y\"}")
+    crs: str | None = Field(None, description="coordinate system of the node coordinates (anything pyproj reads, "
+                                              "e.g. \"EPSG:32632\"); default: a .prj or crs.info beside the file, "
+                                              "else WGS84 lon/lat")
+    stop_only: Literal["drop", "route"] = Field(
+        "drop", description="fleetpy: stop-only nodes kept out of routing, requests there moved to the nearest "
+                            "routable node (drop), or routed through like any node (route)")
     day: Literal["week", "sat", "sun"] = Field("sun", description="Wallar graph: which hourly time table")
     hour: int = Field(8, ge=0, le=23, description="Wallar graph: hour of the time table")
     clip: str | None = Field(None, description="GeoJSON (.gz) of polygons to clip the network to; may use {data}")
@@ -94,9 +112,16 @@ class DemandConfig(_Section):
     """``[demand]``: where requests come from and how they are cleaned and selected."""
 
     path: str | None = None
-    format: Literal["tlc", "nodes", "table", "synthetic", "composite"] = "tlc"
+    format: Literal["tlc", "nodes", "table", "fleetpy", "synthetic", "composite"] = Field(
+        "tlc", description="the file layout (docs/input-formats.md)")
     compose: ComposeConfig | None = Field(None, description="format='composite': the composition")
-    nodes: str | None = Field(None, description="format='nodes': the node table (name, lon, lat)")
+    nodes: str | None = Field(None, description="format='nodes': the node table (name, lon, lat); format='fleetpy': "
+                                                "its nodes.csv (default: the fleetpy network's)")
+    columns: dict[str, str] = Field(
+        default_factory=dict, description="the loader's field name -> your file's column name, e.g. "
+                                          "{pickup_datetime = \"ptime\", pickup_lon = \"olng\"}")
+    crs: str | None = Field(None, description="tlc layout: coordinate system of the pickup / dropoff coordinates "
+                                              "(anything pyproj reads); default WGS84 lon/lat")
     time_unit: Literal["s", "min"] = Field("min", description="format='nodes': unit of start_time")
     start: str | float | None = Field(None, description="window start: ISO datetime, 'HH:MM[:SS]' or seconds")
     end: str | float | None = Field(None, description="window end (exclusive)")
@@ -129,6 +154,22 @@ class DemandConfig(_Section):
         elif self.compose is not None:
             raise ValueError("[demand.compose] applies only to demand.format = 'composite'")
         return self
+
+
+class WalkConfig(_Section):
+    """``[walk]``: RPMP's own walking network (default, without this section: the driving network
+    made undirected). Read in any network format, including the same OpenStreetMap file read for
+    walking (footways, pedestrian streets, steps, both directions); meeting points stay
+    driving-network nodes, each reached from the walking node nearest to it."""
+
+    path: str = Field(description="file or folder of the walking network; may start with {data}")
+    format: Literal["auto", "graphml", "wallar", "dimacs", "csv", "fleetpy", "osm"] = Field(
+        "auto", description="its layout, as network.format")
+    columns: dict[str, str] = Field(default_factory=dict, description="as network.columns")
+    crs: str | None = Field(None, description="as network.crs")
+    max_link_m: float = Field(
+        100.0, ge=0, description="a driving node farther than this (m) from every walking node has no walk (its "
+                                 "meeting points are itself)")
 
 
 class ShiftConfig(_Section):
@@ -304,6 +345,8 @@ class ScenarioConfig(_Section):
     dispatch: DispatchConfig = Field(default_factory=DispatchConfig)
     rebalance: RebalanceConfig = Field(default_factory=RebalanceConfig)
     ilp: IlpConfig = Field(default_factory=IlpConfig)
+    walk: WalkConfig | None = Field(None, description="RPMP's own walking network (default: the driving one, "
+                                                      "undirected)")
     output: OutputConfig = Field(default_factory=OutputConfig)
 
     @model_validator(mode="after")
@@ -318,11 +361,30 @@ class ScenarioConfig(_Section):
         return self.seed if self.fleet.seed is None else self.fleet.seed
 
 
+def _keys_at(loc: tuple) -> list[str]:
+    """The keys the section at ``loc`` (a pydantic error location, the key last) accepts."""
+    model: Any = ScenarioConfig
+    for part in loc[:-1]:
+        fields = getattr(model, "model_fields", None)
+        if not fields or part not in fields:
+            return []
+        ann = fields[part].annotation
+        # X | None and list[X]: the model inside
+        inner = [a for a in getattr(ann, "__args__", (ann,)) if hasattr(a, "model_fields")]
+        if not inner and isinstance(part, int):
+            continue
+        model = inner[0] if inner else ann
+    return list(getattr(model, "model_fields", {}))
+
+
 def _format_error(err: ErrorDetails) -> str:
     loc = ".".join(str(p) for p in err.get("loc", ()) if p != "__root__") or "(top level)"
     msg = err.get("msg", "invalid").removeprefix("Value error, ")
     if err.get("type") == "extra_forbidden":
-        msg = "unknown key (check the spelling; see `starsplus run --help` and the README)"
+        key = tuple(err.get("loc", ()))
+        guess = did_you_mean(str(key[-1]), _keys_at(key)) if key else ""
+        msg = (f"unknown key{guess} (see docs/configuration.md, or `starsplus run --help` for the keys of each "
+               "section)")
     elif err.get("type") == "missing":
         msg = "required key is missing"
     elif "input" in err and not isinstance(err["input"], dict):
@@ -437,7 +499,8 @@ def read_scenario(path: str | Path | None) -> tuple[dict[str, Any], Path, str]:
     p = scenario_file(path)
     if not p.is_file() and p.suffix != ".toml" and len(p.parts) == 1:
         names = ", ".join(builtin_scenarios())
-        raise StarsError(f"config file not found (nor a built-in scenario: {names})", source=str(p))
+        raise StarsError(f"config file not found{did_you_mean(str(path), builtin_scenarios())} (nor a built-in "
+                         f"scenario: {names})", source=str(p))
     return read_toml(p), p.resolve().parent, str(path)
 
 

@@ -171,7 +171,8 @@ class _Audit(_RunArrays):
                     rows = np.flatnonzero(s & (a >= 0) & (b >= 0) & np.isfinite(w))
                     reach = np.maximum(w[rows], max_walk)  # walks are short: search a little beyond D_w
                     lim_w = reach + TIME_ABS + TIME_REL * reach + 1.0
-                    dist, _ = _pair_query(self.net.walk, self.net.n, a[rows], b[rows], lim_w, directed=False)
+                    dist, _ = _pair_query(self.net.walk, self.net.walk_n or self.net.n, a[rows], b[rows], lim_w,
+                                          directed=False)
                     full = np.full(self.n_req, np.nan)
                     full[rows] = dist
                     bad = np.zeros(self.n_req, bool)

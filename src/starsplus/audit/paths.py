@@ -29,6 +29,48 @@ class _Graph:
     keys: np.ndarray  # sorted u * n + v of csr's edges
     length: np.ndarray  # length_m of those edges
     walk: csr_matrix  # length_m, shortest of parallel edges (used undirected)
+    walk_n: int = 0  # nodes of ``walk`` when the run has its own walking network (driving nodes first), else 0
+
+
+def _great_circle_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
+    """Metres along the sphere of radius 6,371,008.8 m (the audit's own: it imports no simulator code)."""
+    p1, p2, dl = np.radians(lat1), np.radians(lat2), np.radians(lon2 - lon1)
+    h = np.sin((p2 - p1) / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    return 2 * 6_371_008.8 * np.arcsin(np.sqrt(np.minimum(h, 1.0)))
+
+
+def _walk_graph(run_dir: Path, index: pd.Index, nodes: pd.DataFrame) -> tuple[csr_matrix, int, list[str]] | None:
+    """The run's own walking network (``walk_nodes``, ``walk_edges``, ``walk_links`` .parquet), as
+    one undirected graph: the driving nodes first (rows of ``index``), then the walking nodes; the
+    links checked against the straight line between their ends. None when the run has none."""
+    files = [run_dir / f"{t}.parquet" for t in ("walk_nodes", "walk_edges", "walk_links")]
+    if not any(f.is_file() for f in files):
+        return None
+    wn, we, wl = (pd.read_parquet(f) if f.is_file() else None for f in files)
+    if wn is None or we is None or wl is None:
+        raise StarsError("a walking network needs walk_nodes, walk_edges and walk_links .parquet",
+                         source=str(run_dir))
+    n = len(index)
+    w_index = pd.Index(_ints(wn["node_id"])[0])
+    u, v = w_index.get_indexer(_ints(we["source"])[0]), w_index.get_indexer(_ints(we["target"])[0])
+    d, w = index.get_indexer(_ints(wl["node_id"])[0]), w_index.get_indexer(_ints(wl["walk_node_id"])[0])
+    if (u < 0).any() or (v < 0).any() or (d < 0).any() or (w < 0).any():
+        raise StarsError("walk_edges / walk_links name a node that walk_nodes / nodes.parquet do not have",
+                         source=str(run_dir))
+    ln, lk = _floats(we["length_m"]), _floats(wl["length_m"])
+    straight = _great_circle_m(_floats(nodes["lat"])[d], _floats(nodes["lon"])[d], _floats(wn["lat"])[w],
+                               _floats(wn["lon"])[w])
+    problems = [f"walk_links row {int(i)}: driving node {int(wl['node_id'].iloc[i])} linked to walking node "
+                f"{int(wl['walk_node_id'].iloc[i])} with {lk[i]:.2f} m, but they are {straight[i]:.2f} m apart"
+                for i in np.flatnonzero(~(np.abs(lk - straight) <= 0.5 + 0.005 * straight))[:20]]
+    src = np.concatenate([u + n, d]).astype(np.int64)
+    dst = np.concatenate([v + n, w + n]).astype(np.int64)
+    length = np.concatenate([ln, lk])
+    total = n + len(w_index)
+    shortest = pd.DataFrame({"k": np.minimum(src, dst) * total + np.maximum(src, dst), "l": length})
+    shortest = shortest.groupby("k", sort=True)["l"].min()
+    a, b = shortest.index.to_numpy() // total, shortest.index.to_numpy() % total
+    return csr_matrix((shortest.to_numpy(), (a, b)), shape=(total, total)), total, problems
 
 
 def _build_graph(nodes: pd.DataFrame, edges: pd.DataFrame, run_dir: Path) -> tuple[pd.Index, _Graph]:

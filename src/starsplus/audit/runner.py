@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from starsplus.audit.checks import _Audit
-from starsplus.audit.paths import _build_graph
+from starsplus.audit.paths import _build_graph, _walk_graph
 from starsplus.audit.read import (
     EDGE_COLUMNS,
     NODE_COLUMNS,
@@ -18,7 +18,7 @@ from starsplus.audit.read import (
     read_json,
     read_table,
 )
-from starsplus.audit.report import FILES, AuditReport
+from starsplus.audit.report import FILES, WALKING, AuditReport
 from starsplus.errors import StarsError
 
 
@@ -48,10 +48,15 @@ def audit_run(run_dir: str | Path) -> AuditReport:
     n_demand = _number(run_info, "demand.requests", run_path)
 
     index, net = _build_graph(nodes_df, edges_df, run_dir)
+    own_walk = _walk_graph(run_dir, index, nodes_df)  # the walking network of [walk], when the run had one
+    if own_walk is not None:
+        net.walk, net.walk_n, link_problems = own_walk
     period = (run_info.get("demand") or {}).get("period_s")
     period_s = None if period is None else _number(run_info, "demand.period_s", run_path)
     a = _Audit(req_df, stops_df, veh_df, index, net, limits, max_extra, n_demand, metrics, met_path, period_s)
     a.checks[FILES].violations.extend(file_violations(run_dir, run_info))  # one run, each file as written
+    if own_walk is not None:
+        a.checks[WALKING].violations.extend(link_problems)
     checks = a.run()
     summary = (f"{len(req_df):,} requests, {len(veh_df):,} vehicles, {len(stops_df):,} stops checked "
                f"({a.n_legs:,} legs, network of {net.n:,} nodes)")

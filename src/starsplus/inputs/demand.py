@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import inspect
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -77,6 +77,8 @@ def load_tlc(
     max_duration_s: float = 4 * 3600,
     max_speed_mps: float = 50.0,
     seed: int = 0,
+    columns: Mapping[str, str] | None = None,
+    crs: str | None = None,
 ) -> Requests:
     """Load raw NYC TLC trip records (yellow 2009-2016, 2013 FOIL, green) as requests.
 
@@ -101,6 +103,11 @@ def load_tlc(
         Metres per second; trips whose great-circle distance / duration exceeds it are dropped.
     seed : int
         Unused (TLC times are to the second; nothing is randomised). Kept for a uniform signature.
+    columns : mapping, optional
+        Field (``pickup_datetime``, ``dropoff_datetime``, ``passenger_count``, ``pickup_lon``,
+        ``pickup_lat``, ``dropoff_lon``, ``dropoff_lat``) -> the file's own column name.
+    crs : str, optional
+        Coordinate system of the coordinates (anything pyproj reads); default WGS84 lon / lat.
 
     Returns
     -------
@@ -118,13 +125,13 @@ def load_tlc(
     max_snap_m = tlc.positive(max_snap_m, "max_snap_m", src)
     max_duration_s = tlc.positive(max_duration_s, "max_duration_s", src)
     max_speed_mps = tlc.positive(max_speed_mps, "max_speed_mps", src)
-    frame, _schema = tlc.read_tlc(p)
+    frame, _schema = tlc.read_tlc(p, columns)
     if passengers == "file" and "passenger_count" not in frame:
         raise StarsError("passengers='file' but the file has no passenger_count column", source=src)
     n = len(frame)
     if n == 0:
         raise StarsError("the file has a header but no data rows", source=src)
-    rows = tlc.tlc_rows(frame, max_duration_s=max_duration_s, max_speed_mps=max_speed_mps)
+    rows = tlc.tlc_rows(frame, max_duration_s=max_duration_s, max_speed_mps=max_speed_mps, crs=crs, source=src)
     clean = _Cleaning(n)
     for reason, bad in rows.checks:
         clean.drop(reason, bad)
@@ -171,6 +178,7 @@ def load_node_trips(
     seed: int = 0,
     max_snap_m: float = 250.0,
     date: str | None = None,
+    columns: Mapping[str, str] | None = None,
 ) -> Requests:
     """Load a trip table whose places are node names of a separate nodes file.
 
@@ -198,6 +206,9 @@ def load_node_trips(
         Metres; trips with an end whose node lies farther from ``net`` are dropped (``outside_network``).
     date : str, optional
         Day of the trips (``"2013-09-01"``); default: the first ``YYYY-MM-DD`` in the file name.
+    columns : mapping, optional
+        Field -> the files' own column name: ``origin``, ``destination``, ``time``, ``id`` of the
+        trips, ``name``, ``lon``, ``lat`` of the nodes.
 
     Returns
     -------
@@ -230,25 +241,21 @@ def load_node_trips(
         except (ValueError, TypeError):
             raise StarsError(f"date={day!r} is not a date (expected YYYY-MM-DD)", source=src) from None
 
-    cols = tlc.find_columns(
-        p,
-        tlc.read_header(p),
-        {
-            "origin": ("start_node", "origin_node", "pickup_node", "origin"),
-            "destination": ("end_node", "destination_node", "dropoff_node", "destination"),
-            "time": ("start_time", "request_time", "pickup_time", "time"),
-            "id": ("id", "request_id", "trip_id"),
-        },
-        optional=("id",),
-    )
+    trip_fields = {
+        "origin": ("start_node", "origin_node", "pickup_node", "origin"),
+        "destination": ("end_node", "destination_node", "dropoff_node", "destination"),
+        "time": ("start_time", "request_time", "pickup_time", "time"),
+        "id": ("id", "request_id", "trip_id"),
+    }
+    node_fields = {"name": ("name", "node", "node_id", "id"), "lon": ("lon", "lng", "longitude"),
+                   "lat": ("lat", "latitude")}
+    every = tuple(trip_fields) + tuple(node_fields)
+    header = tlc.read_header(p)
+    cols = tlc.find_columns(p, header, tlc.mapped(trip_fields, columns, header, p, fields=every), optional=("id",))
     trips = tlc.read_columns(p, list(dict.fromkeys(cols.values())))
     nheader = tlc.read_header(q)
-    ncols = tlc.find_columns(
-        q,
-        nheader,
-        {"name": ("name", "node", "node_id", "id"), "lon": ("lon", "lng", "longitude"), "lat": ("lat", "latitude")},
-        optional=("name",),
-    )
+    ncols = tlc.find_columns(q, nheader, tlc.mapped(node_fields, columns, nheader, q, fields=every),
+                             optional=("name",))
     ncols.setdefault("name", nheader[0])
     nodes = tlc.read_columns(q, list(dict.fromkeys(ncols.values())))
     n = len(trips)
@@ -307,6 +314,7 @@ def load_request_table(
     start: TimeBound = None,
     end: TimeBound = None,
     passengers: str = "file",
+    columns: Mapping[str, str] | None = None,
 ) -> Requests:
     """Load our canonical request table (CSV or Parquet).
 
@@ -320,6 +328,9 @@ def load_request_table(
         Window in the table's own seconds (numbers or clock times; the table has no dates).
     passengers : {"file", "one"}
         Use the ``passengers`` column (1 when absent), or make every group a single rider.
+    columns : mapping, optional
+        Column name -> the file's own: ``request_time_s``, ``origin_node``, ``destination_node``,
+        ``passengers``, ``request_id``.
 
     Returns
     -------
@@ -335,18 +346,13 @@ def load_request_table(
     p = Path(path)
     src = str(p)
     _check_passengers(passengers, src)
-    cols = tlc.find_columns(
-        p,
-        tlc.read_header(p),
-        {
-            "time": ("request_time_s",),
-            "origin": ("origin_node",),
-            "destination": ("destination_node",),
-            "passengers": ("passengers",),
-            "id": ("request_id",),
-        },
-        optional=("passengers", "id"),
-    )
+    header = tlc.read_header(p)
+    names = {"time": "request_time_s", "origin": "origin_node", "destination": "destination_node",
+             "passengers": "passengers", "id": "request_id"}
+    by_name = {names[k]: v for k, v in (columns or {}).items() if k in names}  # tolerate the internal names
+    by_name.update({k: v for k, v in (columns or {}).items() if k not in names})
+    wanted = tlc.mapped({v: (v,) for v in names.values()}, by_name, header, p)
+    cols = tlc.find_columns(p, header, {k: wanted[v] for k, v in names.items()}, optional=("passengers", "id"))
     frame = tlc.read_columns(p, list(cols.values()))
     n = len(frame)
     if n == 0:
@@ -388,7 +394,15 @@ def load_request_table(
     )
 
 
-_LOADERS: dict[str, Callable[..., Requests]] = {"tlc": load_tlc, "nodes": load_node_trips, "table": load_request_table}
+def _fleetpy(path: PathType, net: Network, **kw: Any) -> Requests:
+    from starsplus.inputs.fleetpy import load_fleetpy_requests
+
+    return load_fleetpy_requests(path, net, **kw)
+
+
+_LOADERS: dict[str, Callable[..., Requests]] = {"tlc": load_tlc, "nodes": load_node_trips, "table": load_request_table,
+                                                "fleetpy": _fleetpy}
+_FLEETPY_OPTIONS = ("nodes_path", "crs", "columns", "start", "end", "passengers", "max_snap_m")
 
 
 def load_demand(path: PathType, format: str, net: Network, **opts: Any) -> Requests:
@@ -397,8 +411,9 @@ def load_demand(path: PathType, format: str, net: Network, **opts: Any) -> Reque
     Parameters
     ----------
     path : str or path
-    format : {"tlc", "nodes", "table"}
-        :func:`load_tlc`, :func:`load_node_trips` (needs ``nodes_path=``) or :func:`load_request_table`.
+    format : {"tlc", "nodes", "table", "fleetpy"}
+        :func:`load_tlc`, :func:`load_node_trips` (needs ``nodes_path=``), :func:`load_request_table`
+        or :func:`starsplus.inputs.fleetpy.load_fleetpy_requests`.
     net : Network
     **opts
         Keyword options of that loader.
@@ -413,7 +428,8 @@ def load_demand(path: PathType, format: str, net: Network, **opts: Any) -> Reque
         raise StarsError(f"unknown demand format {format!r}; expected one of {', '.join(_LOADERS)}", source=str(path))
     loader = _LOADERS[fmt]
     params = inspect.signature(loader).parameters
-    allowed = [k for k, v in params.items() if v.kind is inspect.Parameter.KEYWORD_ONLY]
+    allowed = ([k for k, v in params.items() if v.kind is inspect.Parameter.KEYWORD_ONLY] if fmt != "fleetpy"
+               else list(_FLEETPY_OPTIONS))
     if fmt == "nodes":
         allowed.insert(0, "nodes_path")
     unknown = sorted(set(opts) - set(allowed))

@@ -101,7 +101,7 @@ def load_dimacs(gr_path: PathLike, co_path: PathLike | None = None, *, name: str
     times, scale = None, None
     if is_time:
         length = haversine_m(lat[src], lon[src], lat[dst], lon[dst])
-        if kw.get("weights", "speed") == "network":
+        if kw.get("weights", "auto") != "speed":
             scale = float(length.sum() / (mph_to_mps(kw.get("speed_mph", 17.5)) * max(w.sum(), 1.0)))
             times = w * scale
     else:

@@ -73,11 +73,12 @@ def load_graphml(path: PathLike, *, name: str | None = None, **kw) -> Network:
     node_attrs = sorted({keys.get(k, k) for _, d in nodes for k in d})
     edge_attrs = sorted({keys.get(k, k) for _, _, d in edges for k in d})
 
-    def values(items: list[dict[str, str]], attr: str, label: Callable[[int], str]) -> np.ndarray:
+    def values(items: list[dict[str, str]], attr: str, label: Callable[[int], str],
+               missing_ok: bool = False) -> np.ndarray:
         ids = [k for k, v in keys.items() if v == attr] + [attr]
         texts = [next((d[k] for k in ids if k in d), None) for d in items]
         arr = pd.to_numeric(pd.Series(texts, dtype=object), errors="coerce").to_numpy(dtype=np.float64)
-        if np.isnan(arr).any():
+        if np.isnan(arr).any() and not missing_ok:  # missing edge times: build_network replaces them
             raise StarsError(f"{label(int(np.flatnonzero(np.isnan(arr))[0]))} has no numeric {attr!r} attribute",
                              source=where)
         return arr
@@ -114,8 +115,8 @@ def load_graphml(path: PathLike, *, name: str | None = None, **kw) -> Network:
     edge_label = lambda k: f"edge #{k + 1} ({edges[k][0]} -> {edges[k][1]})"
     length = values(edge_data, "length", edge_label)
     times = None
-    if kw.get("weights", "speed") == "network":
+    if kw.get("weights", "auto") != "speed":
         attr = next((a for a in ("travel_time", "time_mean") if a in edge_attrs), None)
-        times = values(edge_data, attr, edge_label) if attr else None
+        times = values(edge_data, attr, edge_label, missing_ok=True) if attr else None
     return build_network(name or p.name.split(".")[0], node_ids, coords[0], coords[1], src, dst, length,
                          times, source_files=(where,), **kw)

@@ -19,14 +19,24 @@ Formats
     coordinates (haversine) and the weights are taken as *relative* times, scaled so that the
     whole network's mean speed (total length / total time) equals ``speed_mph``.
 ``csv``
-    ``nodes.csv`` (``node_id,lat,lon``) and ``edges.csv`` (``source,target,length_m`` and an
-    optional ``travel_time_s``), with header, plain or gzipped.
+    ``nodes.csv`` (``node_id,lat,lon``, or ``node_id,x,y`` in the coordinate system ``crs``) and
+    ``edges.csv`` (``source,target,length_m`` and an optional ``travel_time_s``), with header,
+    plain or gzipped; ``columns`` maps these field names to a file's own column names.
+``fleetpy``
+    FleetPy's network folder (:mod:`starsplus.inputs.fleetpy`).
+``osm``
+    A raw OpenStreetMap file, ``.osm``, ``.osm.bz2`` or ``.osm.pbf`` (:mod:`starsplus.inputs.osm`;
+    the optional extra ``starsplus[osm]``).
+
+Edge times. A file's own times are used when it has them (``weights="auto"``; ``"network"``
+requires them, ``"speed"`` ignores them for length / ``speed_mph``); missing, zero or negative
+ones are replaced by length / ``speed_mph`` (``missing_times``), real sub-second ones are kept.
 
 Every loader drops self-loops, keeps the fastest of parallel edges and keeps only the largest
 strongly connected component (so every node can reach every other). Bad input raises
 :class:`~starsplus.errors.StarsError` naming the file (and the line or edge at fault).
 Keyword arguments ``**kw`` of the loaders go to :func:`build_network` (``speed_mph``,
-``weights``, ``min_edge_time_s``).
+``weights``, ``missing_times``, ``min_edge_time_s``).
 
 Modules: this one holds the Wallar and CSV loaders, format detection and dispatch
 (:func:`load_network`) and the network queries; the GraphML and DIMACS parsers are in
@@ -37,12 +47,16 @@ is importable from here.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m
+from starsplus.inputs.columns import crs_beside, field_columns, to_lonlat
 from starsplus.inputs.dimacs import load_dimacs
 from starsplus.inputs.graphml import load_graphml
 from starsplus.inputs.netbuild import build_network
@@ -59,7 +73,10 @@ from starsplus.inputs.netfiles import (
 )
 from starsplus.types import Network
 
-FORMATS = ("auto", "graphml", "wallar", "dimacs", "csv")
+FORMATS = ("auto", "graphml", "wallar", "dimacs", "csv", "fleetpy", "osm")
+#: the fields of the csv layout (what ``columns`` maps)
+CSV_NODE_FIELDS = ("node_id", "lat", "lon", "x", "y")
+CSV_EDGE_FIELDS = ("source", "target", "length_m", "travel_time_s")
 WALLAR_DAYS = ("week", "sat", "sun")
 
 __all__ = [
@@ -104,9 +121,11 @@ def load_wallar(path_dir: PathLike, *, day: str = "sun", hour: int = 8, name: st
         raise StarsError(f"day must be one of {WALLAR_DAYS}, not {day!r}", source="day")
     if not (isinstance(hour, (int, np.integer)) and 0 <= hour <= 23):
         raise StarsError(f"hour must be an integer 0..23, not {hour!r}", source="hour")
-    files = {}
-    for stem in ("points", "edges") + ((day,) if kw.get("weights", "speed") == "network" else ()):
+    files: dict[str, Path] = {}
+    for stem in ("points", "edges") + ((day,) if kw.get("weights", "auto") != "speed" else ()):
         found = _find(d, stem)
+        if found is None and stem == day and kw.get("weights", "auto") == "auto":
+            continue  # no time table: length / speed
         if found is None:
             raise StarsError(f"missing {stem}.csv.gz (or {stem}.csv)", source=str(d))
         files[stem] = found
@@ -140,7 +159,8 @@ def load_wallar(path_dir: PathLike, *, day: str = "sun", hour: int = 8, name: st
 # ----------------------------------------------------------------------------- plain CSV
 
 def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, edges: PathLike | None = None,
-                     name: str | None = None, **kw) -> Network:
+                     name: str | None = None, columns: Mapping[str, str] | None = None, crs: str | None = None,
+                     **kw) -> Network:
     """Load a ``nodes.csv`` / ``edges.csv`` pair (with header; plain or gzipped).
 
     Parameters
@@ -152,12 +172,19 @@ def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, ed
         Explicit files; relative paths are taken from the directory.
     name : str, optional
         Network name; defaults to the directory name.
+    columns : mapping, optional
+        Field (``node_id``, ``lat``, ``lon``, ``x``, ``y``, ``source``, ``target``, ``length_m``,
+        ``travel_time_s``) -> the files' own column name.
+    crs : str, optional
+        Coordinate system of the node coordinates (anything pyproj reads); default: a ``.prj``
+        beside the nodes file or a ``crs.info`` in its folder, else WGS84. In a projected system
+        the columns are ``x`` / ``y`` (``lon`` / ``lat`` are taken as x / y when those are absent).
 
     Returns
     -------
     Network
         Nodes from columns ``node_id, lat, lon`` (degrees); edges from ``source, target,
-        length_m`` (m) and the optional ``travel_time_s`` (s, used for ``weights="network"``).
+        length_m`` (m) and the optional ``travel_time_s`` (s, used unless ``weights="speed"``).
     """
     base = _existing(path_or_dir, "network path")
     d = base if base.is_dir() else base.parent
@@ -165,18 +192,29 @@ def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, ed
     nf, ef = (_existing(d / given if given is not None else (_find(d, stem) or d / f"{stem}.csv"))
               for given, stem in ((nodes, "nodes"), (edges, "edges")))
     nd, ed = _read_csv(nf), _read_csv(ef)
-    _need(nd, ("node_id", "lat", "lon"), nf)
+    cols = columns or {}
+    nmap = field_columns({k: v for k, v in cols.items() if k not in CSV_EDGE_FIELDS}, CSV_NODE_FIELDS + CSV_EDGE_FIELDS,
+                         nd.columns, nf, "network.columns")
+    emap = field_columns({k: v for k, v in cols.items() if k in CSV_EDGE_FIELDS}, CSV_EDGE_FIELDS, ed.columns, ef,
+                         "network.columns")
+    nd = nd.rename(columns={v: k for k, v in nmap.items()})
+    ed = ed.rename(columns={v: k for k, v in emap.items()})
+    system = crs or crs_beside(nf)
+    xy = ("x", "y") if system and {"x", "y"} <= set(nd.columns) else ("lon", "lat")
+    _need(nd, ("node_id",) + xy[::-1], nf)
     _need(ed, ("source", "target", "length_m"), ef)
     node_ids = _column(nd, "node_id", nf, 1, integer=True)
     if node_ids.shape[0] == 0:
         raise StarsError("no node rows (a header only)", source=str(nf))
     _check_unique(node_ids, nf, lambda i: i + 2)
-    lat, lon = _column(nd, "lat", nf, 1), _column(nd, "lon", nf, 1)
+    lon, lat = _column(nd, xy[0], nf, 1), _column(nd, xy[1], nf, 1)
+    if system:
+        lon, lat = to_lonlat(lon, lat, system, str(nf))
     src = _map_edges(node_ids, _column(ed, "source", ef, 1, integer=True), ef, lambda i: i + 2, "source")
     dst = _map_edges(node_ids, _column(ed, "target", ef, 1, integer=True), ef, lambda i: i + 2, "target")
     times = None
-    if kw.get("weights", "speed") == "network" and "travel_time_s" in ed.columns:
-        times = _column(ed, "travel_time_s", ef, 1)
+    if kw.get("weights", "auto") != "speed" and "travel_time_s" in ed.columns:
+        times = pd.to_numeric(ed["travel_time_s"], errors="coerce").to_numpy(dtype=np.float64)  # NaN: replaced
     return build_network(name or d.resolve().name, node_ids, lat, lon, src, dst, _column(ed, "length_m", ef, 1),
                          times, source_files=(str(nf), str(ef)), **kw)
 
@@ -187,6 +225,8 @@ def detect_format(path: PathLike) -> str:
     """Guess the format of ``path``: ``"graphml"``, ``"wallar"``, ``"dimacs"`` or ``"csv"``."""
     p = _existing(path, "network path")
     if p.is_dir():
+        if (p / "base" / "nodes.csv").is_file() or ((p / "nodes.csv").is_file() and p.name == "base"):
+            return "fleetpy"
         if _find(p, "edges") and (_find(p, "points") or _find(p, "nodes")):
             return "wallar" if _find(p, "points") else "csv"
         raise StarsError(f"cannot tell the network format of this directory: expected points.csv.gz + "
@@ -194,25 +234,35 @@ def detect_format(path: PathLike) -> str:
                          f"{sorted(f.name for f in p.iterdir())[:10]}", source=str(p))
     low = p.name.lower()
     for suffixes, fmt in (((".graphml", ".graphml.gz"), "graphml"), ((".gr", ".gr.gz"), "dimacs"),
-                          ((".csv", ".csv.gz"), "csv")):
+                          ((".csv", ".csv.gz"), "csv"), ((".osm", ".osm.bz2", ".osm.pbf", ".pbf"), "osm")):
         if low.endswith(suffixes):
             return fmt
     raise StarsError("cannot tell the network format from the file name (expected .graphml[.gz], "
-                     ".gr[.gz], a nodes .csv or a directory)", source=str(p))
+                     ".gr[.gz], a nodes .csv, .osm[.bz2] / .osm.pbf or a directory)", source=str(p))
 
 
-def load_network(path: PathLike, format: str = "auto", *, speed_mph: float = 17.5, weights: str = "speed",
-                 day: str = "sun", hour: int = 8) -> Network:
+def load_network(path: PathLike, format: str = "auto", *, speed_mph: float = 17.5, weights: str = "auto",
+                 day: str = "sun", hour: int = 8, missing_times: str = "speed", min_edge_time_s: float = 0.0,
+                 columns: Mapping[str, str] | None = None, crs: str | None = None, stop_only: str = "drop",
+                 osm_mode: str = "drive") -> Network:
     """Load a road network in any supported format.
 
     Parameters
     ----------
     path : path-like
         File or directory (see the module docstring).
-    format : {"auto", "graphml", "wallar", "dimacs", "csv"}
+    format : {"auto", "graphml", "wallar", "dimacs", "csv", "fleetpy", "osm"}
         ``"auto"`` detects it from the path (:func:`detect_format`).
-    speed_mph, weights, day, hour
-        As for :func:`build_network` and :func:`load_wallar`.
+    speed_mph, weights, missing_times, min_edge_time_s
+        As for :func:`build_network`.
+    day, hour
+        As for :func:`load_wallar`.
+    columns, crs
+        The csv and FleetPy layouts: field -> column mapping and the coordinate system.
+    stop_only
+        FleetPy's stop-only nodes (:func:`~starsplus.inputs.fleetpy.load_fleetpy_network`).
+    osm_mode : {"drive", "walk"}
+        OpenStreetMap: the driving or the walking network (:func:`~starsplus.inputs.osm.load_osm`).
 
     Returns
     -------
@@ -222,11 +272,25 @@ def load_network(path: PathLike, format: str = "auto", *, speed_mph: float = 17.
         raise StarsError(f"network format must be one of {FORMATS}, not {format!r}", source="format")
     _existing(path, "network path")
     fmt = detect_format(path) if format == "auto" else format
+    kw: dict[str, Any] = {"speed_mph": speed_mph, "weights": weights, "missing_times": missing_times,
+                          "min_edge_time_s": min_edge_time_s}
+    if (columns or crs) and fmt not in ("csv", "fleetpy"):
+        raise StarsError(f"network.columns and network.crs apply to the csv and fleetpy layouts, not {fmt!r} "
+                         "(its files name their columns and coordinates)", source=str(path))
     if fmt == "wallar":
-        return load_wallar(path, day=day, hour=hour, speed_mph=speed_mph, weights=weights)
-    loaders: dict[str, Callable[..., Network]] = {"graphml": load_graphml, "dimacs": load_dimacs,
-                                                  "csv": load_csv_network}
-    return loaders[fmt](path, speed_mph=speed_mph, weights=weights)
+        return load_wallar(path, day=day, hour=hour, **kw)
+    if fmt == "csv":
+        return load_csv_network(path, columns=columns, crs=crs, **kw)
+    if fmt == "fleetpy":
+        from starsplus.inputs.fleetpy import load_fleetpy_network
+
+        return load_fleetpy_network(path, stop_only=stop_only, columns=columns, crs=crs, **kw)
+    if fmt == "osm":
+        from starsplus.inputs.osm import load_osm
+
+        return load_osm(path, mode="walk" if osm_mode == "walk" else "drive", **kw)
+    loaders: dict[str, Callable[..., Network]] = {"graphml": load_graphml, "dimacs": load_dimacs}
+    return loaders[fmt](path, **kw)
 
 
 def edge_index(net: Network, u: int, v: int) -> int:

@@ -32,6 +32,7 @@ import pandas as pd
 
 from starsplus.errors import StarsError
 from starsplus.geo import haversine_m
+from starsplus.inputs.columns import field_columns, projected_hint, to_lonlat
 from starsplus.inputs.netfiles import READ_ERRORS
 
 #: Canonical field -> accepted normalised header names, in order of preference.
@@ -151,8 +152,22 @@ def find_columns(
     return {f: c for f, c in found.items() if c is not None}
 
 
-def resolve_columns(path: Path, header: list[str]) -> tuple[dict[str, str], str]:
+def mapped(wanted: Mapping[str, tuple[str, ...]], columns: Mapping[str, str] | None, header: list[str],
+           path: Path, key: str = "demand.columns", fields: tuple[str, ...] | None = None) -> dict[str, tuple[str, ...]]:
+    """``wanted`` (field -> accepted names) with the fields that ``columns`` maps replaced by
+    the mapped column alone; ``fields``: the field names ``columns`` may use (default: ``wanted``'s)."""
+    given = field_columns({k: v for k, v in (columns or {}).items() if k in wanted},
+                          fields or tuple(wanted), header, path, key)
+    if fields is None:
+        field_columns(columns, tuple(wanted), header, path, key)  # unknown fields: an error naming them
+    return {f: (normalise_header(given[f]),) if f in given else names for f, names in wanted.items()}
+
+
+def resolve_columns(path: Path, header: list[str], columns: Mapping[str, str] | None = None) -> tuple[dict[str, str], str]:
     """Map canonical fields to the file's own column names and name the schema.
+
+    ``columns`` (``[demand.columns]``) maps canonical fields to the file's columns; a mapped
+    field is read from that column only, the others by :data:`ALIASES`.
 
     Returns
     -------
@@ -174,7 +189,9 @@ def resolve_columns(path: Path, header: list[str]) -> tuple[dict[str, str], str]
             " zone-based TLC files (2016-07 on) are not supported."
         )
     optional = tuple(f for f in ALIASES if f not in REQUIRED)
-    mapping = find_columns(path, header, ALIASES, optional, what="TLC trip-record schema", hint=hint)
+    wanted = mapped(ALIASES, columns, header, path)
+    hint += " Map your own column names with [demand.columns] (e.g. pickup_datetime = \"ptime\")."
+    mapping = find_columns(path, header, wanted, optional, what="TLC trip-record schema", hint=hint)
     pick = normalise_header(mapping["pickup_datetime"])
     if pick.startswith("tpep_"):
         schema = "yellow_2015"
@@ -189,8 +206,9 @@ def resolve_columns(path: Path, header: list[str]) -> tuple[dict[str, str], str]
     return mapping, schema
 
 
-def read_tlc(path: Path) -> tuple[pd.DataFrame, str]:
-    """Read the needed columns of a TLC trip-record file, renamed to the canonical fields.
+def read_tlc(path: Path, columns: Mapping[str, str] | None = None) -> tuple[pd.DataFrame, str]:
+    """Read the needed columns of a TLC trip-record file, renamed to the canonical fields
+    (``columns``: canonical field -> the file's column, as :func:`resolve_columns`).
 
     Returns
     -------
@@ -199,7 +217,7 @@ def read_tlc(path: Path) -> tuple[pd.DataFrame, str]:
     schema : str
         The schema recognised (see :func:`resolve_columns`).
     """
-    mapping, schema = resolve_columns(path, read_header(path))
+    mapping, schema = resolve_columns(path, read_header(path), columns)
     originals = list(dict.fromkeys(mapping.values()))
     str_cols = tuple(mapping[f] for f in ("pickup_datetime", "dropoff_datetime") if f in mapping)
     num_cols = tuple(mapping[f] for f in ALIASES if f in mapping and not f.endswith("_datetime"))
@@ -323,7 +341,8 @@ def numeric(values: pd.Series) -> np.ndarray:
     return pd.to_numeric(values, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan, copy=True)
 
 
-def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float) -> TlcRows:
+def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float, crs: str | None = None,
+             source: str = "demand") -> TlcRows:
     """Parse a :func:`read_tlc` frame and compute the paper's cleaning checks.
 
     Parameters
@@ -334,6 +353,11 @@ def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float
         Seconds; longer trips, and 0 s trips, are ``absurd_duration`` (needs a dropoff time).
     max_speed_mps : float
         Metres per second; faster great-circle speeds are ``absurd_speed``.
+    crs : str, optional
+        Coordinate system of the coordinates (x = the lon columns, y = the lat columns), turned
+        into WGS84 lon / lat; default: they are lon / lat already.
+    source : str
+        The file (named when the coordinates look projected and no ``crs`` is given).
     """
     pick_ns, pick_ok = parse_datetimes(frame["pickup_datetime"])
     has_drop = "dropoff_datetime" in frame
@@ -342,13 +366,21 @@ def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float
         drop_ns, drop_ok = parse_datetimes(frame["dropoff_datetime"])
         bad_time = bad_time | ~drop_ok
     plon, plat, dlon, dlat = (numeric(frame[f]) for f in ("pickup_lon", "pickup_lat", "dropoff_lon", "dropoff_lat"))
+    zero = (plon == 0) | (plat == 0) | (dlon == 0) | (dlat == 0)  # a zero x or y is a missing one in any system
+    if crs is not None:
+        for lon, lat in ((plon, plat), (dlon, dlat)):
+            ok = np.isfinite(lon) & np.isfinite(lat) & (lon != 0) & (lat != 0)
+            lon[ok], lat[ok] = to_lonlat(lon[ok], lat[ok], crs, source)
+    elif (hint := projected_hint(np.concatenate([plat[~zero], dlat[~zero]]), np.concatenate([plon[~zero], dlon[~zero]]),
+                                 "demand.crs")):
+        raise StarsError(f"pickup / dropoff coordinates are not longitude / latitude{hint}", source=source)
     for lon, lat in ((plon, plat), (dlon, dlat)):  # off the globe (inf, 1e308, lat 91) counts as missing
         off = ~((np.abs(lon) <= 180.0) & (np.abs(lat) <= 90.0))
         lon[off] = lat[off] = np.nan
     checks = [
         ("bad_datetime", bad_time),
         ("missing_coordinates", np.isnan(plon) | np.isnan(plat) | np.isnan(dlon) | np.isnan(dlat)),
-        ("zero_coordinates", (plon == 0) | (plat == 0) | (dlon == 0) | (dlat == 0)),
+        ("zero_coordinates", zero),
     ]
     if has_drop:
         both = pick_ok & drop_ok

@@ -1,7 +1,7 @@
 """The walking network and the meeting-point sets M_v (paper, 'ride-pooling model').
 
 The walking network is the driving network made undirected, edge length in metres (a pedestrian
-may walk a one-way street both ways). For every node ``v`` its meeting-point set ``M_v`` is every
+may walk a one-way street both ways), or the scenario's own (``[walk]``, :mod:`starsplus.oracle.walknet`). For every node ``v`` its meeting-point set ``M_v`` is every
 node within ``D_w`` metres of walking, with that distance; ``v`` itself is always first (0 m),
 so ``D_w = 0`` gives ``M_v = {v}`` and ride-pooling without meeting points (RP) is the same code
 path as RPMP.
@@ -24,6 +24,7 @@ import numpy as np
 from starsplus._jitcache import njit
 from starsplus._sort import lex_order
 from starsplus.diskcache import entry, get_or_build, make_key
+from starsplus.oracle.walknet import WalkNetwork, combined_graph
 from starsplus.types import Network
 
 _FORMAT = "mp-v1"
@@ -167,9 +168,10 @@ _BLOCK = 4096
 
 
 def bounded_dijkstra_all(indptr: np.ndarray, indices: np.ndarray, length: np.ndarray,
-                         max_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For every node, the nodes within ``max_m`` metres (walking) and their distances, as CSR."""
-    n = indptr.shape[0] - 1
+                         max_m: float, n_sources: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every node (the first ``n_sources`` ones, default all), the nodes within ``max_m`` metres
+    (walking) and their distances, as CSR."""
+    n = indptr.shape[0] - 1 if n_sources is None else n_sources
     ptrs, nodes, dists = [np.zeros(1, np.int64)], [], []
     offset = 0
     for lo in range(0, n, _BLOCK):
@@ -186,7 +188,11 @@ def bounded_dijkstra_all(indptr: np.ndarray, indices: np.ndarray, length: np.nda
 _SAMPLE = 256
 
 
-def estimate_entries(net: Network, max_walk_m: float) -> int:
+def _graph(net: Network, walk: WalkNetwork | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return walking_graph(net) if walk is None else combined_graph(net.n_nodes, walk)
+
+
+def estimate_entries(net: Network, max_walk_m: float, walk: WalkNetwork | None = None) -> int:
     """About how many (node, distance) entries the meeting-point sets of ``net`` hold at ``max_walk_m``.
 
     The mean set size of :data:`_SAMPLE` evenly spaced sources times the number of nodes: a few
@@ -195,19 +201,37 @@ def estimate_entries(net: Network, max_walk_m: float) -> int:
     n = net.n_nodes
     if max_walk_m <= 0 or n == 0:
         return n
-    indptr, indices, length = walking_graph(net)
+    indptr, indices, length = _graph(net, walk)
     sample = np.unique(np.linspace(0, n - 1, min(n, _SAMPLE)).astype(np.int64))
     ptr = bounded_dijkstra(indptr, indices, length, float(max_walk_m), sample)[0]
     return int(np.ceil(ptr[-1] / sample.size * n))
 
 
-def _key(net: Network, max_walk_m: float) -> str:
-    return make_key(_FORMAT, net.indptr, net.indices, net.length_m, float(max_walk_m))
+def _key(net: Network, max_walk_m: float, walk: WalkNetwork | None) -> str:
+    if walk is None:
+        return make_key(_FORMAT, net.indptr, net.indices, net.length_m, float(max_walk_m))
+    return make_key(_FORMAT + "-walk", net.indptr, net.indices, net.length_m, float(max_walk_m), walk.net.indptr,
+                    walk.net.indices, walk.net.length_m, walk.link, walk.link_m)
+
+
+def _only_driving(ptr: np.ndarray, nodes: np.ndarray, dist: np.ndarray,
+                  n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows' entries that are driving nodes (``< n``): walking nodes are not meeting points."""
+    keep = nodes < n
+    counts = np.add.reduceat(keep.astype(np.int64), ptr[:-1]) if nodes.size else np.zeros(n, np.int64)
+    counts = np.where(np.diff(ptr) > 0, counts, 0)  # reduceat repeats the next value for empty rows
+    out = np.zeros(ptr.shape[0], dtype=np.int64)
+    np.cumsum(counts, out=out[1:])
+    return out, nodes[keep], dist[keep]
 
 
 def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike | None = None,
-                   use_cache: bool = True) -> MeetingPoints:
-    """The meeting-point sets of ``net`` for walks up to ``max_walk_m`` metres (cached on disk)."""
+                   use_cache: bool = True, walk: WalkNetwork | None = None) -> MeetingPoints:
+    """The meeting-point sets of ``net`` for walks up to ``max_walk_m`` metres (cached on disk).
+
+    ``walk``: walk on this walking network (:mod:`starsplus.oracle.walknet`) instead of the
+    driving network made undirected; the sets still hold driving nodes only.
+    """
     t0 = time.perf_counter()
     n = net.n_nodes
     if max_walk_m <= 0:
@@ -216,8 +240,9 @@ def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike 
     names = ("indptr", "nodes", "dist_m")
 
     def build() -> tuple[np.ndarray, ...]:
-        indptr, indices, length = walking_graph(net)
-        return bounded_dijkstra_all(indptr, indices, length, float(max_walk_m))
+        indptr, indices, length = _graph(net, walk)
+        found = bounded_dijkstra_all(indptr, indices, length, float(max_walk_m), n)
+        return found if walk is None else _only_driving(*found, n)
 
     def save(value: tuple[np.ndarray, ...], folder: Path) -> None:
         for name, arr in zip(names, value):
@@ -229,6 +254,6 @@ def meeting_points(net: Network, max_walk_m: float, *, cache: str | os.PathLike 
             raise ValueError(f"{folder}: indptr of shape {value[0].shape}, expected {(n + 1,)}")
         return value
 
-    (ptr, nodes, dist), hit = get_or_build(entry("meeting_points", _key(net, max_walk_m), cache), build, save, load,
+    (ptr, nodes, dist), hit = get_or_build(entry("meeting_points", _key(net, max_walk_m, walk), cache), build, save, load,
                                            use_cache=use_cache, meta={"nodes": n, "max_walk_m": float(max_walk_m)})
     return MeetingPoints(ptr, nodes, dist, max_walk_m, time.perf_counter() - t0, hit)

@@ -13,7 +13,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ from starsplus.config import ScenarioConfig
 from starsplus.datadir import resolve_path
 from starsplus.model.fleet import K_PICKUP, log_order, vehicle_legs
 from starsplus.model.layouts import C_LOG_ROWS, RequestStatus
+from starsplus.oracle.walknet import walk_tables
 from starsplus.rundir.atomic import manifest, partial_dir, refuse_foreign, replace_dir
 from starsplus.rundir.metrics import compute_metrics
 from starsplus.sim.pipeline import ScenarioRun, simulate_scenario
@@ -129,6 +130,10 @@ def _write(df: pd.DataFrame, path: Path) -> None:
     df.to_parquet(path, index=False, compression="zstd")
 
 
+#: the walking network's tables of a run directory, when the run had its own (``[walk]``)
+WALK_TABLES = ("walk_nodes", "walk_edges", "walk_links")
+
+
 @dataclass
 class RunTables:
     """The contents of a run directory, in memory: its tables, metrics and run information.
@@ -143,6 +148,10 @@ class RunTables:
         What ``metrics.json`` holds (:func:`starsplus.rundir.metrics.compute_metrics`).
     run_info : dict
         What ``run.json`` holds, as JSON values (``timings_s`` in seconds).
+    walk : dict of str to pandas.DataFrame
+        With a walking network of its own (``[walk]``): ``walk_nodes``, ``walk_edges`` and
+        ``walk_links`` (:func:`starsplus.oracle.walknet.walk_tables`), written as ``<name>.parquet``;
+        empty otherwise.
     """
 
     requests: pd.DataFrame
@@ -153,6 +162,7 @@ class RunTables:
     batches: pd.DataFrame | None
     metrics: dict
     run_info: dict
+    walk: dict[str, pd.DataFrame] = field(default_factory=dict)
 
 
 def run_json_text(run_info: dict) -> str:
@@ -181,7 +191,8 @@ def run_tables(run: ScenarioRun) -> RunTables:
     info = json.loads(run_json_text(run_info))
     t_end = time.perf_counter()
     info["timings_s"].update({"output": t_end - t_start, "total": t_end - run.t0})
-    return RunTables(req_df, stops_df, veh_df, nodes, edges, batches, metrics, info)
+    walk = walk_tables(net, run.walk) if run.walk is not None else {}
+    return RunTables(req_df, stops_df, veh_df, nodes, edges, batches, metrics, info, walk)
 
 
 def write_tables(out_dir: str | Path, tables: RunTables) -> Path:
@@ -210,6 +221,8 @@ def write_tables(out_dir: str | Path, tables: RunTables) -> Path:
         _write(tables.vehicles, tmp / "vehicles.parquet")
         _write(tables.nodes, tmp / "nodes.parquet")
         _write(tables.edges, tmp / "edges.parquet")
+        for name, table in sorted(tables.walk.items()):  # the walking network walked on (``[walk]``)
+            _write(table, tmp / f"{name}.parquet")
         (tmp / "metrics.json").write_text(json.dumps(tables.metrics, indent=2, sort_keys=True) + "\n")
         info = dict(tables.run_info)
         info["files"] = manifest(tmp)

@@ -29,7 +29,9 @@ from starsplus.model.layouts import P_VMAX, STAT_NAMES, named
 from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
 from starsplus.oracle.walking import estimate_entries, meeting_points
+from starsplus.oracle.walknet import WalkNetwork, link_walk_network
 from starsplus.sim.checkpoint import Checkpoint, run_key
+from starsplus.sim.inputcheck import demand_lines, dropped_warning, network_lines
 from starsplus.sim.limits import check_run_fits
 from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
 from starsplus.types import Network, Requests
@@ -55,9 +57,10 @@ def input_files(cfg: ScenarioConfig, base: Path) -> dict[str, Path]:
     base_format = dc.compose.base_format if dc.compose else dc.format
     keys = {"network.path": nc.path if nc.format != "synthetic" else None, "network.clip": nc.clip,
             "demand.path": dc.path if dc.format != "synthetic" else None,
-            "demand.nodes": dc.nodes if base_format == "nodes" else None,
+            "demand.nodes": dc.nodes if base_format in ("nodes", "fleetpy") else None,
             "demand.compose.records": dc.compose.records if dc.compose else None,
-            "demand.compose.zones": dc.compose.zones if dc.compose else None}
+            "demand.compose.zones": dc.compose.zones if dc.compose else None,
+            "walk.path": cfg.walk.path if cfg.walk else None}
     return {k: _path(v, base, cfg, k) for k, v in keys.items() if v}
 
 
@@ -71,7 +74,8 @@ def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = 
     else:
         files.append(paths["network.path"])
         net = load_network(paths["network.path"], nc.format, speed_mph=nc.speed_mph, weights=nc.weights, day=nc.day,
-                           hour=nc.hour)
+                           hour=nc.hour, missing_times=nc.missing_times, min_edge_time_s=nc.min_edge_time_s,
+                           columns=nc.columns, crs=nc.crs, stop_only=nc.stop_only)
     if nc.clip:
         from starsplus.inputs.clip import clip_network, read_polygons
 
@@ -79,6 +83,21 @@ def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = 
         net = clip_network(net, read_polygons(paths["network.clip"], nc.clip_names), name=f"{net.name}-clipped",
                            buffer_m=nc.clip_buffer_m)
     return net
+
+
+def walk_network_of(cfg: ScenarioConfig, base: Path, net: Network,
+                    files: list[Path] | None = None) -> WalkNetwork | None:
+    """The scenario's own walking network (``[walk]``), linked to ``net``'s nodes; None without one
+    (RPMP then walks on the driving network made undirected). Appends the file read."""
+    wc = cfg.walk
+    if wc is None:
+        return None
+    path = input_files(cfg, base)["walk.path"]
+    if files is not None:
+        files.append(path)
+    # walking: lengths only; times are not used (speed keeps the file's times from being required)
+    walk = load_network(path, wc.format, weights="speed", columns=wc.columns, crs=wc.crs, osm_mode="walk")
+    return link_walk_network(net, walk, wc.max_link_m)
 
 
 def zones_of(cfg: ScenarioConfig, base: Path) -> Path | None:
@@ -110,16 +129,32 @@ def _load_file_demand(cfg: ScenarioConfig, fmt: str, p: Path, net: Network, path
     bounds = {"start": dc.start, "end": dc.end} if window else {}
     snap = {"max_snap_m": dc.max_snap_m}
     opts: dict[str, Any]  # the loader's options (see load_demand)
+    if dc.crs is not None and fmt not in ("tlc", "fleetpy"):
+        raise StarsError(f"demand.crs applies to the tlc and fleetpy layouts (coordinates), not {fmt!r}",
+                         source="demand.crs")
     if fmt == "tlc":
         opts = dict(bounds, **snap, passengers=dc.passengers, max_duration_s=dc.max_duration_s,
-                    max_speed_mps=dc.max_speed_mps, seed=cfg.seed)
+                    max_speed_mps=dc.max_speed_mps, seed=cfg.seed, columns=dc.columns, crs=dc.crs)
     elif fmt == "nodes":
         nodes = paths["demand.nodes"]
         files.append(nodes)
         opts = dict(bounds, **snap, nodes_path=nodes, time_unit=dc.time_unit, time_jitter_s=dc.time_jitter_s,
-                    seed=cfg.seed)
+                    seed=cfg.seed, columns=dc.columns)
+    elif fmt == "fleetpy":
+        nodes_path = paths.get("demand.nodes")
+        if nodes_path is None and "network.path" in paths and cfg.network.format in ("fleetpy", "auto"):
+            from starsplus.inputs.fleetpy import fleetpy_base
+
+            try:  # the FleetPy network's own node table: requests at its stop-only nodes are placed by it
+                nodes_path = fleetpy_base(paths["network.path"]) / "nodes.csv"
+            except StarsError:
+                nodes_path = None
+        if nodes_path is not None:
+            files.append(nodes_path)
+        opts = dict(bounds, **snap, nodes_path=nodes_path, passengers=dc.passengers, columns=dc.columns,
+                    crs=dc.crs or cfg.network.crs)
     else:
-        opts = dict(bounds, passengers=dc.passengers)
+        opts = dict(bounds, passengers=dc.passengers, columns=dc.columns)
     req = load_demand(p, fmt, net, **opts)
     if fmt == "nodes" and dc.passengers == "file":
         raise StarsError("node trip tables carry no passenger counts; use passengers = 'one'", source="demand.passengers")
@@ -257,6 +292,8 @@ class ScenarioRun:
         What ``run.json`` holds; ``timings_s`` has the load, oracle and simulation times (s).
     t0 : float
         ``time.perf_counter()`` when the run began (for the total time).
+    walk : WalkNetwork or None
+        The walking network of ``[walk]``, when the scenario has one.
     """
 
     config: ScenarioConfig
@@ -265,6 +302,7 @@ class ScenarioRun:
     sim: Simulation
     run_info: dict
     t0: float
+    walk: WalkNetwork | None = None
 
 
 def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, int, float], None] | None = None,
@@ -294,13 +332,22 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     t0 = time.perf_counter()
     net, req, files = load_inputs(cfg, base)
     t_load = time.perf_counter()
-    say(f"network {net.name}: {net.n_nodes:,} nodes, {net.n_edges:,} edges "
-        f"({net.dropped_nodes:,} nodes outside the largest strongly connected component dropped)")
-    say(f"demand: {len(req):,} requests kept of {req.cleaning.get('input_rows', len(req)):,} rows")
+    for line in network_lines(net):
+        say(line)
+    walk = walk_network_of(cfg, base, net, files)
+    if walk is not None:
+        for line in network_lines(walk.net, "walking network", times=False):
+            say(line)
+        say(f"  links: {walk.linked:,} of {net.n_nodes:,} driving nodes within {walk.max_link_m:g} m of a walking node")
+    for line in demand_lines(req):
+        say(line)
+    if (warn := dropped_warning(req)) is not None:
+        say(warn)
     if len(req) == 0:
         raise StarsError("no requests to simulate", source="demand")
     check_fleet_fits(cfg, net)  # before the oracle is built
-    mp_entries = estimate_entries(net, cfg.constraints.max_walk_m) if cfg.constraints.max_walk_m > 0 else 0
+    walking = cfg.constraints.max_walk_m > 0
+    mp_entries = estimate_entries(net, cfg.constraints.max_walk_m, walk) if walking else 0
     check_run_fits(cfg, net.n_nodes, len(req), mp_entries)  # and before anything large is allocated
     nc = cfg.network
     oracle = oracle_of(cfg, base, net)
@@ -308,10 +355,11 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"
     say(f"oracle: {kind}, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
                                                               f"computed in {oracle.build_s:.1f} s"))
-    mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir)
-    if cfg.constraints.max_walk_m > 0:
-        say(f"meeting points: within {cfg.constraints.max_walk_m:g} m, {mp.mean_size:.1f} per node on average "
-            + ("(from cache)" if mp.cache_hit else f"(computed in {mp.build_s:.2f} s)"))
+    mp = meeting_points(net, cfg.constraints.max_walk_m, cache=cfg.network.cache_dir, walk=walk)
+    if walking:
+        on = "its own walking network" if walk is not None else "the driving network, undirected"
+        say(f"meeting points: within {cfg.constraints.max_walk_m:g} m on {on}, {mp.mean_size:.1f} per node on "
+            "average " + ("(from cache)" if mp.cache_hit else f"(computed in {mp.build_s:.2f} s)"))
     hashes = _hashes(files)
     checkpoint = None
     if checkpoint_path is not None and cfg.output.checkpoint_s:
@@ -344,4 +392,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
                            "search": cfg.dispatch.meeting_points},
         "timings_s": {"load": t_load - t0, "oracle": t_oracle - t_load, **sim.timings},
     }
-    return ScenarioRun(cfg, net, req, sim, run_info, t0)
+    if walk is not None:
+        run_info["walk_network"] = {"name": walk.net.name, "nodes": walk.net.n_nodes, "edges": walk.net.n_edges,
+                                    "linked_nodes": walk.linked, "max_link_m": walk.max_link_m, "info": walk.net.info}
+    return ScenarioRun(cfg, net, req, sim, run_info, t0, walk)
