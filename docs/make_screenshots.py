@@ -1,4 +1,4 @@
-"""Regenerate the README's screenshots of ``starsplus report``, ``compare`` and ``animate``.
+"""Regenerate the screenshots (docs/running.md) of ``starsplus report``, ``compare`` and ``animate``.
 
 Usage (two run directories of the real Manhattan Sunday, RP and RPMP)::
 

@@ -108,7 +108,7 @@ class Scenario:
     Parameters
     ----------
     data : mapping
-        The TOML mapping (sections and keys as in the README's "Configuration reference").
+        The TOML mapping (sections and keys as in docs/configuration.md).
     base : Path, optional
         The folder relative paths in ``data`` are taken from (default: the current folder).
     source : str
@@ -298,7 +298,7 @@ class Result(RunTables):
     Attributes
     ----------
     requests, stops, vehicles, nodes, edges : pandas.DataFrame
-        The run directory's tables (columns in the README, "Outputs"; times in seconds since the
+        The run directory's tables (columns in docs/outputs.md; times in seconds since the
         scenario start, distances in metres, node ids the network's own).
     batches : pandas.DataFrame or None
         Per-batch records of the ILP dispatcher, else None.

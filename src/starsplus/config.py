@@ -1,6 +1,7 @@
 """Scenario configuration: a TOML file validated with pydantic.
 
-Every section and key is documented here and in the README ("Configuration reference").
+Every section and key is documented here; docs/configuration.md is generated from this schema
+(:mod:`starsplus.analysis.configdoc`).
 Unknown keys are errors (a typo must never be silently ignored), and every error names the
 file and the dotted key, e.g. ``manhattan.toml: fleet.size: must be > 0 (got -3)``.
 """
@@ -78,8 +79,8 @@ class NetworkConfig(_Section):
     cache_dir: str | None = Field(None, description="oracle cache folder (default $STARSPLUS_CACHE or ~/.cache/starsplus)")
     max_memory_gb: float | None = Field(None, gt=0, description="memory budget of the oracle and the run (default: 80% available)")
     # synthetic grid
-    n_avenues: int = Field(12, ge=2)
-    n_streets: int = Field(40, ge=2)
+    n_avenues: int = Field(12, ge=2, description="synthetic grid: number of avenues (north-south, 250 m apart)")
+    n_streets: int = Field(40, ge=2, description="synthetic grid: number of streets (east-west, 80 m apart)")
 
     @model_validator(mode="after")
     def _need_path(self) -> NetworkConfig:
@@ -111,7 +112,8 @@ class ComposeConfig(_Section):
 class DemandConfig(_Section):
     """``[demand]``: where requests come from and how they are cleaned and selected."""
 
-    path: str | None = None
+    path: str | None = Field(None, description="the demand file (composite: the base day); may start with {data}; "
+                                               "unused by the synthetic demand")
     format: Literal["tlc", "nodes", "table", "fleetpy", "synthetic", "composite"] = Field(
         "tlc", description="the file layout (docs/input-formats.md)")
     compose: ComposeConfig | None = Field(None, description="format='composite': the composition")
@@ -125,18 +127,21 @@ class DemandConfig(_Section):
     time_unit: Literal["s", "min"] = Field("min", description="format='nodes': unit of start_time")
     start: str | float | None = Field(None, description="window start: ISO datetime, 'HH:MM[:SS]' or seconds")
     end: str | float | None = Field(None, description="window end (exclusive)")
-    passengers: Literal["one", "file"] = "one"
+    passengers: Literal["one", "file"] = Field(
+        "one", description="group size: one rider per request (the paper) or the file's passenger count")
     time_jitter_s: float = Field(0.0, ge=0, description="spread whole-minute times uniformly (seeded)")
     max_snap_m: float = Field(250.0, gt=0, description="farther than this from any node: outside_network")
-    max_duration_s: float = Field(4 * 3600.0, gt=0)
-    max_speed_mps: float = Field(50.0, gt=0)
+    max_duration_s: float = Field(4 * 3600.0, gt=0, description="cleaning: trips of 0 s or longer than this many "
+                                                                 "seconds are dropped (absurd_duration)")
+    max_speed_mps: float = Field(50.0, gt=0, description="cleaning: trips faster than this (m/s, great circle / "
+                                                         "duration) are dropped (absurd_speed)")
     scale: float = Field(1.0, gt=0, le=16, description="resample the trips to this many times as many (seeded)")
     scale_jitter_s: float = Field(300.0, ge=0, description="time jitter of the resampled copies, +/- seconds")
     scale_method: Literal["displace", "clone"] = Field(
         "displace", description="copies get their own ends near the original's (displace) or keep them (clone)")
     scale_radius_m: float = Field(400.0, gt=0, description="displace: how far a copy's ends may move, metres")
     # synthetic demand
-    n_requests: int = Field(20000, gt=0)
+    n_requests: int = Field(20000, gt=0, description="synthetic demand: number of requests")
     duration_s: float = Field(4 * 3600.0, ge=1.0, description="synthetic demand: the window its requests fall in, seconds")
 
     @model_validator(mode="after")
@@ -175,9 +180,9 @@ class WalkConfig(_Section):
 class ShiftConfig(_Section):
     """``[[fleet.shifts]]``: take ``vehicles`` vehicles offline during [start_s, end_s)."""
 
-    vehicles: int = Field(gt=0)
-    start_s: float = Field(ge=0)
-    end_s: float = Field(gt=0)
+    vehicles: int = Field(gt=0, description="how many vehicles (seeded random) go offline")
+    start_s: float = Field(ge=0, description="start of the offline window, seconds since the scenario start")
+    end_s: float = Field(gt=0, description="end of the offline window (exclusive), seconds")
 
     @model_validator(mode="after")
     def _order(self) -> ShiftConfig:
@@ -189,14 +194,14 @@ class ShiftConfig(_Section):
 class FleetConfig(_Section):
     """``[fleet]``: vehicles, their capacity and where they start."""
 
-    size: int = Field(1000, gt=0)
-    capacity: int = Field(4, gt=0, le=64)
+    size: int = Field(1000, gt=0, description="number of vehicles")
+    capacity: int = Field(4, gt=0, le=64, description="seats per vehicle")
     seed: int | None = Field(None, description="initial positions (default: the scenario seed)")
     start: Literal["random", "demand"] = Field(
         "random", description="initial positions: random nodes (the paper's random intersections), or "
         "the origins of requests drawn at random from the scenario's demand (a fleet already spread like "
         "the demand: a warm start for a short window)")
-    shifts: list[ShiftConfig] = Field(default_factory=list)
+    shifts: list[ShiftConfig] = Field(default_factory=list, description="vehicles offline for a time window")
 
 
 class ConstraintsConfig(_Section):
@@ -319,13 +324,14 @@ class RebalanceConfig(_Section):
                                 "of a rebalancing trip included (so STaRS roams on), or only after a dropoff")
     consume_points: bool = Field(
         True, description="stars+: a point of P taken by a vehicle is used up (one vehicle per unserved request)")
-    interval_s: float = Field(30.0, gt=0)
+    interval_s: float = Field(30.0, gt=0, description="Delta, seconds: how often the rebalancer runs, also the "
+                                                      "batch length of the batch and ILP dispatchers")
 
 
 class OutputConfig(_Section):
     """``[output]``: where the run directory goes."""
 
-    dir: str = "runs/latest"
+    dir: str = Field("runs/latest", description="run directory, relative to the current folder (--out overrides it)")
     checkpoint_s: float | None = Field(
         None, gt=0, description="save the simulation's state every this many seconds of wall time, beside the run "
                                 "directory (<dir>.checkpoint); a run killed and started again with the same config, "
@@ -335,9 +341,11 @@ class OutputConfig(_Section):
 class ScenarioConfig(_Section):
     """A whole scenario (the TOML file)."""
 
-    name: str = "scenario"
-    seed: int = 0
-    data_dir: str | None = None
+    name: str = Field("scenario", description="run name (in run.json, the report and the experiment tables)")
+    seed: int = Field(0, description="seed of everything random: initial positions, time jitter, resampling, "
+                                     "rebalancing")
+    data_dir: str | None = Field(None, description="the folder {data} in paths stands for (default: $STARSPLUS_DATA, "
+                                                   "--data-dir, or ../shared/data)")
     network: NetworkConfig
     demand: DemandConfig
     fleet: FleetConfig = Field(default_factory=FleetConfig)

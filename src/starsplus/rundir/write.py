@@ -1,6 +1,6 @@
 """The run directory: the seam between the simulator and everything that reads its results.
 
-Files (see the README, 'Outputs'): ``requests.parquet``, ``stops.parquet``, ``vehicles.parquet``,
+Files (see docs/outputs.md): ``requests.parquet``, ``stops.parquet``, ``vehicles.parquet``,
 ``nodes.parquet``, ``edges.parquet``, ``metrics.json``, ``run.json``. Node ids in the tables are
 the network's own ids (``nodes.parquet``), times are seconds since the scenario start. Writing is
 deterministic: the same run gives byte-identical files (timings live only in ``run.json``), and
