@@ -149,7 +149,7 @@ def check(
     t0 = time.perf_counter()
     found = check_inputs(scenario.config, scenario.base, target)
     for line in found.lines:
-        out_console.print(line, markup=False, highlight=False)
+        out_console.print(line, markup=False, highlight=False, soft_wrap=True)
     for problem in found.problems:
         console.print(f"problem: {problem}", markup=False, highlight=False, soft_wrap=True)
     verdict = "ok" if found.ok else f"{len(found.problems)} problem(s)"
@@ -183,7 +183,7 @@ def list_(
     for name, items in groups.items():
         if what in (None, name):
             out_console.print(f"{name}: " + (", ".join(items) if name != "formats" else "; ".join(items)),
-                              markup=False, highlight=False)
+                              markup=False, highlight=False, soft_wrap=True)
 
 
 @app.command()
