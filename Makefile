@@ -15,9 +15,11 @@ install: $(STAMP)
 demo: $(STAMP)  ## the embedded default scenario (synthetic city), run directory in runs/default
 	$(VENV)/bin/starsplus run
 
-browser:  ## Debian's Chromium for the browser tests of the report and animation (they skip without it)
-	@command -v chromium >/dev/null 2>&1 || { \
+BROWSER ?= yes
+browser:  ## Debian's Chromium for the browser tests of the report and animation (they skip without it); BROWSER=no skips this
+	@[ "$(BROWSER)" = no ] || command -v chromium >/dev/null 2>&1 || { \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make: installing Debian's chromium system-wide (apt-get) for the browser tests; make test BROWSER=no skips it"; \
 	    export DEBIAN_FRONTEND=noninteractive; \
 	    apt-get install -y -q chromium >/dev/null 2>&1 || \
 	    { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q chromium >/dev/null 2>&1; } || \
