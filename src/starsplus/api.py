@@ -489,25 +489,31 @@ def audit(run_dir: str | os.PathLike) -> Any:
 
 
 def report(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
-           regions: str | os.PathLike | None = None) -> Path:
+           regions: str | os.PathLike | None = None, region_field: str | None = None) -> Path:
     """Write the HTML report of one run (default ``RUN_DIR/report.html``); returns its path.
 
-    ``regions``: a GeoJSON of named polygons, for metrics by region of origin.
+    ``regions``: a polygon file of named regions (GeoJSON in any coordinate system it names, a
+    ``.shp`` or a zipped shapefile), for metrics by region of origin; ``region_field``: the
+    property naming the regions (default: the first of name, borough, zone, region, ... that
+    every feature has).
     """
     from starsplus.analysis.report.html import write_report
 
-    return write_report(Path(run_dir), None if out is None else Path(out), None if regions is None else Path(regions))
+    return write_report(Path(run_dir), None if out is None else Path(out), None if regions is None else Path(regions),
+                        region_field=region_field)
 
 
 def compare(run_dirs: Iterable[str | os.PathLike], out: str | os.PathLike = "compare.html",
-            labels: list[str] | None = None, regions: str | os.PathLike | None = None) -> Path:
+            labels: list[str] | None = None, regions: str | os.PathLike | None = None,
+            region_field: str | None = None) -> Path:
     """Write one HTML page with two or more runs side by side (the first is the baseline)."""
     from starsplus.analysis.report.html import write_comparison
 
     runs: list[Path | str] = [Path(p) for p in run_dirs]
     if len(runs) < 2:
         raise StarsError("give at least two run directories to compare", source="compare")
-    return write_comparison(runs, Path(out), labels or None, None if regions is None else Path(regions))
+    return write_comparison(runs, Path(out), labels or None, None if regions is None else Path(regions),
+                            region_field=region_field)
 
 
 def animate(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *, start: str | float | None = None,

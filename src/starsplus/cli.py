@@ -47,6 +47,11 @@ DataDir = Annotated[Path | None, typer.Option(help="real data folder, used for {
                                                    "(default: $STARSPLUS_DATA or ../shared/data)")]
 
 
+RegionField = Annotated[str | None, typer.Option(help="the property (.dbf field) naming the regions, e.g. zone "
+                                                   "(default: the first of name, borough, zone, region, ... every "
+                                                   "feature has)")]
+
+
 def _version(value: bool) -> None:
     if value:
         from starsplus import __version__
@@ -270,13 +275,15 @@ def audit(
 def report(
     run_dir: Annotated[Path, typer.Argument(help="a run directory written by `starsplus run`")],
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file (default: RUN_DIR/report.html)")] = None,
-    regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons (e.g. the boroughs): metrics by "
-                                                      "region of origin (default: the network's clip polygons)")] = None,
+    regions: Annotated[Path | None, typer.Option(help="polygon file of named regions (GeoJSON in any coordinate "
+                                                      "system it names, .shp or zipped shapefile): metrics by region "
+                                                      "of origin (default: the network's clip polygons)")] = None,
+    region_field: RegionField = None,
 ) -> None:
     """Write a self-contained HTML report of one run (metrics, distributions, fleet over the day, maps)."""
     from starsplus import api
 
-    path = api.report(run_dir, out, regions)
+    path = api.report(run_dir, out, regions, region_field)
     out_console.print(f"report: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 
@@ -285,12 +292,14 @@ def compare(
     run_dirs: Annotated[list[Path], typer.Argument(help="two or more run directories; the first is the baseline")],
     out: Annotated[Path, typer.Option("--out", "-o", help="HTML file")] = Path("compare.html"),
     label: Annotated[list[str] | None, typer.Option("--label", help="a name per run, in order (repeatable)")] = None,
-    regions: Annotated[Path | None, typer.Option(help="GeoJSON of named polygons: metrics by region of origin")] = None,
+    regions: Annotated[Path | None, typer.Option(help="polygon file of named regions (GeoJSON, .shp or zipped "
+                                                      "shapefile): metrics by region of origin")] = None,
+    region_field: RegionField = None,
 ) -> None:
     """Write one HTML page with several runs side by side, differences from the first highlighted."""
     from starsplus import api
 
-    path = api.compare(run_dirs, out, label or None, regions)
+    path = api.compare(run_dirs, out, label or None, regions, region_field)
     out_console.print(f"comparison: {path} (figures in {path.with_name(path.stem + '_files')})")
 
 

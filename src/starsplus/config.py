@@ -62,8 +62,11 @@ class NetworkConfig(_Section):
                             "routable node (drop), or routed through like any node (route)")
     day: Literal["week", "sat", "sun"] = Field("sun", description="Wallar graph: which hourly time table")
     hour: int = Field(8, ge=0, le=23, description="Wallar graph: hour of the time table")
-    clip: str | None = Field(None, description="GeoJSON (.gz) of polygons to clip the network to; may use {data}")
-    clip_names: list[str] | None = Field(None, description="features to keep by their name/borough (default: all)")
+    clip: str | None = Field(None, description="polygon file to clip the network to (GeoJSON in any coordinate system "
+                                               "it names, .shp or zipped shapefile); may use {data}")
+    clip_names: list[str] | None = Field(None, description="features to keep by their name (default: all)")
+    clip_field: str | None = Field(None, description="the property naming the features (default: the first of name, "
+                                                     "borough, zone, region, ... every feature has)")
     clip_buffer_m: float = Field(0.0, ge=0, description="also keep nodes this close to a node inside (bridges)")
     oracle: Literal["matrix", "cache", "auto"] = Field(
         "matrix", description="full all-pairs matrix, the paper's cover cache, or auto (the matrix when it fits)")

@@ -232,7 +232,7 @@ def cityscale_parts(grid: dict, cells: list[Cell], out: Path, regions_file: Path
         return parts
     from starsplus.inputs.clip import read_named_polygons
 
-    regions = read_named_polygons(regions_file)
+    regions = read_named_polygons(regions_file, grid.get("region_field"))
     if grid.get("borough_table"):
         parts.append(boroughs_part(grid, cells, out, regions))
     if grid.get("split_figures"):

@@ -12,8 +12,12 @@ A grid file names a base scenario and the axes to vary (dotted config keys, list
 
 An optional ``[set]`` table fixes config keys for every cell (e.g. a demand window), and an axis
 value may be a table ``{value = ..., set = {...}}`` that brings its own settings. ``regions``
-(a GeoJSON of named polygons) adds ``OUT/<name>_by_region.md``, every cell by region of origin,
-with ``region_groups = {"Other boroughs" = ["Bronx", ...]}`` adding rows for regions combined;
+(a polygon file of named regions: GeoJSON in any coordinate system it names, a ``.shp`` or a
+zipped shapefile; :func:`starsplus.inputs.clip.read_named_polygons`) adds
+``OUT/<name>_by_region.md``, every cell by region of origin, the regions named by their
+``region_field`` property (default: the first of ``name``, ``borough``, ``zone``, ``region``...
+every feature has), with ``region_groups = {"Other boroughs" = ["Bronx", ...]}`` adding rows
+for regions combined;
 ``note`` is a sentence printed under the tables (e.g. what the paper's values are of).
 ``fleet_use``, ``borough_table`` and ``split_figures`` add the city-scale case study's outputs
 (:mod:`starsplus.analysis.cityscale`).
@@ -25,7 +29,8 @@ skipped, so an interrupted experiment resumes. Cells run in parallel on the loca
 paper's values beside ours where the paper has that cell (``../shared/paper/tables.json``).
 Cells run on a Dask cluster instead with ``cluster=ADDRESS`` (``--cluster``). Each metric
 column also becomes a PNG figure (:mod:`starsplus.analysis.figures`). Built-in grids live in
-``starsplus/grids/`` (see :func:`builtin_grids`).
+``starsplus/grids/`` (see :func:`builtin_grids`); ``synthetic`` runs on the synthetic city of the
+default scenario, with no data files (a few seconds a cell).
 """
 
 from __future__ import annotations

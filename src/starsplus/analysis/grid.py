@@ -15,7 +15,7 @@ from typing import Any
 
 from starsplus.config import read_toml
 from starsplus.datadir import resolve_path
-from starsplus.errors import StarsError
+from starsplus.errors import StarsError, did_you_mean
 
 #: the replicate axis: the scenario's ``seed`` (demand jitter, scaling, fleet start, rebalancing draws)
 SEED_AXIS = "seed"
@@ -43,8 +43,8 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
     grids = builtin_grids()
     path = grids.get(name_or_path) or Path(name_or_path)
     if not path.is_file():
-        raise StarsError(f"no such experiment; built-in ones: {', '.join(sorted(grids))}, or a grid TOML path",
-                         source=name_or_path)
+        raise StarsError(f"no such experiment{did_you_mean(str(name_or_path), grids)}; built-in ones: "
+                         f"{', '.join(sorted(grids))}, or a grid TOML path", source=name_or_path)
     grid = read_toml(path)
     if "suite" in grid:  # a suite of grids (e.g. ``paper``): each run in its own folder, one report
         if not isinstance(grid["suite"], list) or not all(isinstance(g, str) for g in grid["suite"]) \
@@ -56,6 +56,9 @@ def load_grid(name_or_path: str) -> tuple[dict, Path]:
             raise StarsError(f"missing key {key!r}", source=str(path))
     if not isinstance(grid["axes"], dict) or not all(isinstance(v, list) and v for v in grid["axes"].values()):
         raise StarsError("[axes] must map config keys to non-empty lists of values", source=str(path))
+    for key, what in (("regions", "a polygon file's path"), ("region_field", "the property naming the regions")):
+        if key in grid and not isinstance(grid[key], str):
+            raise StarsError(f"{key!r} must be a string ({what}), got {grid[key]!r}", source=str(path))
     return grid, path.parent
 
 

@@ -100,11 +100,35 @@ def region_tables(grid: dict, cells: list[Cell], out: Path, regions: dict[str, l
     return tables
 
 
-def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path) -> str:
-    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs)."""
+def tabulate_regions(grid: dict, cells: list[Cell], out: Path, regions_file: Path,
+                     region_field: str | None = None) -> str:
+    """The cells' metrics by region of the requests' origins (e.g. Manhattan vs the other boroughs).
+
+    Parameters
+    ----------
+    grid
+        The grid (as read by :func:`load_grid`).
+    cells
+        Its cells, all finished.
+    out
+        The experiment's output folder (holding ``cells/<key>/``).
+    regions_file
+        The polygon file of the regions (GeoJSON, ``.shp`` or a zipped shapefile:
+        :func:`starsplus.inputs.clip.read_named_polygons`).
+    region_field
+        The property naming the regions; default the grid's ``region_field``, else the first of
+        ``name``, ``borough``, ``zone``, ``region``... every feature has.
+
+    Returns
+    -------
+    str
+        The Markdown table: a row per cell and region (the grid's ``region_groups`` and all
+        requests included).
+    """
     from starsplus.inputs.clip import read_named_polygons
 
-    tables = region_tables(grid, cells, out, read_named_polygons(regions_file))
+    field = region_field or grid.get("region_field")
+    tables = region_tables(grid, cells, out, read_named_polygons(regions_file, field))
     keys = list(grid["axes"])
     cols = ["n_requests", "service_rate_pct", "t_wait_s", "t_total_s", "w_pick_m", "w_drop_m"]
     head = [k.split(".")[-1] for k in keys] + ["region"] + cols

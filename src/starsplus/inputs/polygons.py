@@ -15,10 +15,12 @@ matplotlib decides (consistently for the same ring); points with a NaN coordinat
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from matplotlib.path import Path as MplPath
+
+from starsplus.errors import StarsError
 
 Ring = np.ndarray  #: ``(k, 2)`` float coordinates, lon then lat
 Polygon = Sequence[Ring]  #: the outer ring, then its holes
@@ -69,6 +71,37 @@ def _box(rings: Sequence[Ring]) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper corners of the rings' bounding box."""
     pts = np.concatenate([np.asarray(r, dtype=np.float64)[:, :2] for r in rings])
     return pts.min(axis=0), pts.max(axis=0)
+
+
+def check_lonlat(regions: Iterable[Region], source: str, fix: str) -> None:
+    """Check that coordinates read without a coordinate system are lon/lat degrees.
+
+    Parameters
+    ----------
+    regions : iterable of regions
+        The polygons of a file (each region a sequence of polygons, as :func:`first_region` takes).
+    source : str
+        The file, named in the error.
+    fix : str
+        What would fix the file, ending the error (e.g. "add its .prj beside the .shp").
+
+    Raises
+    ------
+    StarsError
+        When a coordinate is not finite, or lies outside longitude [-180, 180] / latitude
+        [-90, 90] degrees: the file is projected (metres, feet) and names no coordinate system.
+    """
+    rings = [np.asarray(r, dtype=np.float64)[:, :2] for region in regions for poly in region for r in poly]
+    if not rings:
+        return
+    lo, hi = _box(rings)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise StarsError("some polygon coordinates are not finite numbers", source=source)
+    if lo[0] >= -180 and hi[0] <= 180 and lo[1] >= -90 and hi[1] <= 90:
+        return
+    raise StarsError(f"the coordinates look projected, not lon/lat degrees (x {lo[0]:,.0f} to {hi[0]:,.0f}, "
+                     f"y {lo[1]:,.0f} to {hi[1]:,.0f}), and the file names no coordinate system: {fix}",
+                     source=source)
 
 
 def first_region(lon: np.ndarray, lat: np.ndarray, regions: Sequence[Region]) -> np.ndarray:

@@ -77,11 +77,11 @@ def load_network_of(cfg: ScenarioConfig, base: Path, files: list[Path] | None = 
                            hour=nc.hour, missing_times=nc.missing_times, min_edge_time_s=nc.min_edge_time_s,
                            columns=nc.columns, crs=nc.crs, stop_only=nc.stop_only)
     if nc.clip:
-        from starsplus.inputs.clip import clip_network, read_polygons
+        from starsplus.inputs.clip import clip_network, polygon_file_parts, read_polygons
 
-        files.append(paths["network.clip"])
-        net = clip_network(net, read_polygons(paths["network.clip"], nc.clip_names), name=f"{net.name}-clipped",
-                           buffer_m=nc.clip_buffer_m)
+        files += polygon_file_parts(paths["network.clip"])  # a shapefile's .dbf and .prj too
+        net = clip_network(net, read_polygons(paths["network.clip"], nc.clip_names, nc.clip_field),
+                           name=f"{net.name}-clipped", buffer_m=nc.clip_buffer_m)
     return net
 
 

@@ -152,15 +152,33 @@ REGION_COLUMNS = [("n_requests", "requests", 0), ("service_rate_pct", "served %"
                   ("t_total_s", "total delay s", 1), ("w_pick_m", "walk to pickup m", 1)]
 
 
-def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
-    """The regions to split the metrics by: the given polygon file, else the polygons the first
-    run's network was clipped to (``network.clip``, e.g. the NYC boroughs), else None."""
+def regions_of(runs: list[RunDir], regions: Path | str | None, region_field: str | None = None) -> dict | None:
+    """The regions to split the metrics by, or None (no split).
+
+    Parameters
+    ----------
+    runs : list of RunDir
+        The runs of the page.
+    regions : Path or str, optional
+        A polygon file (GeoJSON in any coordinate system it names, a ``.shp`` or a ``.zip``
+        holding one: :func:`starsplus.inputs.clip.read_named_polygons`). Default: the polygons
+        the first run's network was clipped to (``network.clip``, e.g. the NYC boroughs), when
+        that file is here; else no split.
+    region_field : str, optional
+        The property (``.dbf`` field) naming the regions, e.g. ``"zone"``; default: the first of
+        ``name``, ``borough``, ``zone``, ``region``... every feature has.
+
+    Returns
+    -------
+    dict or None
+        Region name -> its lon/lat polygons.
+    """
     from starsplus.datadir import resolve_path
     from starsplus.errors import StarsError
     from starsplus.inputs.clip import read_named_polygons
 
     if regions is not None:
-        return read_named_polygons(regions)
+        return read_named_polygons(regions, region_field)
     clip = runs[0].config.get("network", {}).get("clip")
     if not clip:
         return None
@@ -168,7 +186,7 @@ def regions_of(runs: list[RunDir], regions: Path | str | None) -> dict | None:
         path = resolve_path(clip, data=runs[0].config.get("data_dir"))
     except StarsError:  # no data directory here (the run was made elsewhere): no split then
         return None
-    return read_named_polygons(path) if path.is_file() else None
+    return read_named_polygons(path, region_field) if path.is_file() else None
 
 
 def _regions_table(runs: list[RunDir], regions: dict) -> str:
@@ -221,7 +239,7 @@ def _page(title: str, intro: str, runs: list[RunDir], folder: Path, after: str =
     for heading, name, draw in _sections(runs):
         parts.append(f"<h2>{html.escape(heading)}</h2>{_figure(draw(runs), folder, name)}")
     parts.append(f"<p class='muted'>Written by starsplus {html.escape(__version__)} from the run "
-                 "directories alone; metric definitions in the README ('Metrics').</p></body></html>")
+                 "directories alone; metric definitions in starsplus's docs/outputs.md ('Metrics').</p></body></html>")
     return "\n".join(parts)
 
 
@@ -244,29 +262,33 @@ def _publish(out: Path, build: Callable[[Path], str]) -> Path:
     return out
 
 
-def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Path | str | None = None) -> Path:
+def write_report(run_dir: Path | str, out: Path | str | None = None, regions: Path | str | None = None,
+                 region_field: str | None = None) -> Path:
     """The HTML report of one run: ``<run_dir>/report.html`` by default, PNGs in ``report_files/``.
 
-    ``regions``: a GeoJSON of named polygons to split the metrics by region of origin (default:
-    the polygons the network was clipped to, when the run had ``network.clip``).
+    ``regions``: a polygon file of named regions (GeoJSON, ``.shp`` or a zipped shapefile) to
+    split the metrics by region of origin, named by their ``region_field`` property (default:
+    the polygons the network was clipped to, when the run had ``network.clip``):
+    :func:`regions_of`.
     """
     run = RunDir(Path(run_dir))
     out = Path(out) if out else run.path / "report.html"
-    shapes = regions_of([run], regions)
+    shapes = regions_of([run], regions, region_field)
     return _publish(out, lambda folder: _page(f"starsplus run: {run.label}", _summary([run]), [run], folder,
                                               regions=shapes))
 
 
 def write_comparison(run_dirs: list[Path | str], out: Path | str = "compare.html",
-                     labels: list[str] | None = None, regions: Path | str | None = None) -> Path:
+                     labels: list[str] | None = None, regions: Path | str | None = None,
+                     region_field: str | None = None) -> Path:
     """The side-by-side HTML page of several runs (the first is the baseline of the differences);
-    ``regions`` as in :func:`write_report`."""
+    ``regions`` and ``region_field`` as in :func:`write_report`."""
     runs = load_runs(list(run_dirs), labels)
     out = Path(out)
     intro = ("<p>" + ", ".join(f"<b>{html.escape(r.label)}</b>" for r in runs) + ". Differences are from the "
              f"first run, <b>{html.escape(runs[0].label)}</b>: <span class='better'>green</span> is better, "
              "<span class='worse'>red</span> worse; the best value of each row is in bold.</p>")
     after = "<h2>Settings that differ</h2>" + _differences(runs) + "<h2>Runs</h2>" + _summary(runs)
-    shapes = regions_of(runs, regions)
+    shapes = regions_of(runs, regions, region_field)
     return _publish(out, lambda folder: _page(f"starsplus comparison: {len(runs)} runs", intro, runs, folder, after,
                                               shapes))
