@@ -166,13 +166,16 @@ def examples(tmp_path_factory) -> Path:
 
 TINY_IDS = [101, 102, 103, 104]
 NETWORKS = {"graphml": ({"path": "tiny.graphml"}, TINY_IDS), "wallar": ({"path": "wallar", "format": "wallar"}, TINY_IDS),
-            "dimacs": ({"path": "tiny-d.gr"}, [1, 2, 3, 4]), "csv": ({"path": "tiny"}, TINY_IDS)}
+            "dimacs": ({"path": "tiny-d.gr"}, [1, 2, 3, 4]), "csv": ({"path": "tiny"}, TINY_IDS),
+            "fleetpy": ({"path": "networks/herald"}, [0, 1, 2, 3])}  # its stop-only node 4 left out
 
 
 def test_every_layout_has_its_examples():
     assert set(_examples()) == {"tiny.graphml", "wallar/points.csv", "wallar/edges.csv", "wallar/sun.csv", "tiny-d.gr",
                                 "tiny-d.co", "tiny/nodes.csv", "tiny/edges.csv", "trips_tlc.csv", "2013-09-01_trips.csv",
-                                "trip_nodes.csv", "requests.csv"}
+                                "trip_nodes.csv", "requests.csv", "networks/herald/base/nodes.csv",
+                                "networks/herald/base/edges.csv", "networks/herald/base/crs.info", "trips_herald.csv",
+                                "trips_green.csv"}
 
 
 @pytest.mark.parametrize("layout", NETWORKS)
@@ -189,6 +192,9 @@ DEMANDS = {
     "nodes": ({"path": "2013-09-01_trips.csv", "format": "nodes", "nodes": "trip_nodes.csv", "time_unit": "min",
                "time_jitter_s": 60}, 3, [1, 1, 1]),
     "table": ({"path": "requests.csv", "format": "table", "passengers": "file"}, 3, [1, 2, 1]),
+    "tlc, own column names": ({"path": "trips_green.csv", "format": "tlc", "passengers": "file", "columns": {
+        "pickup_datetime": "ptime", "dropoff_datetime": "dtime", "passenger_count": "npass", "pickup_lon": "olng",
+        "pickup_lat": "olat", "dropoff_lon": "dlng", "dropoff_lat": "dlat"}}, 3, [1, 3, 1]),
 }
 
 
@@ -200,6 +206,23 @@ def test_demand_examples_load(examples: Path, layout: str):
     assert len(req) == kept and sorted(req.passengers.tolist()) == sorted(passengers)
     if layout == "tlc":  # the third row has a zero coordinate
         assert req.cleaning["zero_coordinates"] == 1
+
+
+@pytest.mark.parametrize(("stop_only", "n_nodes", "n_edges"), [("drop", 4, 5), ("route", 5, 7)])
+def test_fleetpy_example_loads(examples: Path, stop_only: str, n_nodes: int, n_edges: int):
+    """The FleetPy example: UTM coordinates by its crs.info, the stop-only node kept out of routing by
+    default, the request there placed on the nearest routable node."""
+    scenario = api.Scenario.from_dict({"network": {"path": "networks/herald", "stop_only": stop_only},
+                                       "demand": {"path": "trips_herald.csv", "format": "fleetpy",
+                                                  "passengers": "file"}}, base=examples)
+    net, req = api.load_demand(scenario)
+    assert (net.n_nodes, net.n_edges) == (n_nodes, n_edges)
+    assert np.allclose(net.lat[:4], [40.7484, 40.7490, 40.7479, 40.7473], atol=1e-5)
+    assert np.allclose(net.lon[:4], [-73.9857, -73.9843, -73.9835, -73.9849], atol=1e-5)
+    assert len(req) == 3 and sorted(req.passengers.tolist()) == [1, 1, 2]
+    row = int(np.flatnonzero(req.request_id == 1)[0])
+    start = int(np.asarray(net.node_ids)[req.origin[row]])
+    assert (start, round(float(req.origin_snap_m[row]))) == ((1, 56) if stop_only == "drop" else (4, 0))
 
 
 def test_toml_snippets_are_valid_sections():

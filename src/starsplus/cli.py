@@ -352,7 +352,7 @@ def experiment(
 
 def _say(message: str) -> None:
     """Print a progress message as it is (no rich markup: names may hold brackets)."""
-    console.print(message, markup=False, highlight=False)
+    console.print(message, markup=False, highlight=False, soft_wrap=True)  # one line each: logs stay greppable
 
 
 def _one_line_notes() -> None:

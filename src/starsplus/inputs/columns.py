@@ -102,13 +102,15 @@ def to_lonlat(x: np.ndarray, y: np.ndarray, crs: str, source: str) -> tuple[np.n
     return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
 
-def projected_hint(lat: np.ndarray, lon: np.ndarray, key: str = "network.crs") -> str:
+def projected_hint(lat: np.ndarray, lon: np.ndarray, key: str = "network.crs", beside: bool = True) -> str:
     """A sentence for an error on invalid coordinates when they look projected (metres, not
-    degrees: most finite values beyond +-180), naming the setting that fixes it; else ``""``."""
+    degrees: most finite values beyond +-180), naming the setting that fixes it (and, ``beside``,
+    the .prj / crs.info file the loader also reads); else ``""``."""
     both = np.concatenate([np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)])
     finite = both[np.isfinite(both)]
     if finite.size == 0 or np.mean(np.abs(finite) > 180.0) < 0.5:
         return ""
     return (f". These look like projected coordinates (x up to {np.nanmax(np.abs(lon)):,.0f}, y up to "
             f"{np.nanmax(np.abs(lat)):,.0f}: metres, not degrees): set {key} to their coordinate system "
-            f"(e.g. \"EPSG:32632\" for UTM zone 32N), or put a .prj or crs.info file beside the file")
+            f"(e.g. \"EPSG:32632\" for UTM zone 32N)" + (", or put a .prj or crs.info file beside the file"
+                                                         if beside else ""))

@@ -200,6 +200,9 @@ def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, ed
     nd = nd.rename(columns={v: k for k, v in nmap.items()})
     ed = ed.rename(columns={v: k for k, v in emap.items()})
     system = crs or crs_beside(nf)
+    if not system and {"x", "y"} <= set(nd.columns) and not {"lat", "lon"} & set(nd.columns):
+        raise StarsError("node columns x, y (projected coordinates) but no coordinate system: set network.crs "
+                         "(e.g. \"EPSG:32632\"), or put a .prj or crs.info file beside the file", source=str(nf))
     xy = ("x", "y") if system and {"x", "y"} <= set(nd.columns) else ("lon", "lat")
     _need(nd, ("node_id",) + xy[::-1], nf)
     _need(ed, ("source", "target", "length_m"), ef)
@@ -215,8 +218,10 @@ def load_csv_network(path_or_dir: PathLike, *, nodes: PathLike | None = None, ed
     times = None
     if kw.get("weights", "auto") != "speed" and "travel_time_s" in ed.columns:
         times = pd.to_numeric(ed["travel_time_s"], errors="coerce").to_numpy(dtype=np.float64)  # NaN: replaced
-    return build_network(name or d.resolve().name, node_ids, lat, lon, src, dst, _column(ed, "length_m", ef, 1),
-                         times, source_files=(str(nf), str(ef)), **kw)
+    net = build_network(name or d.resolve().name, node_ids, lat, lon, src, dst, _column(ed, "length_m", ef, 1),
+                        times, source_files=(str(nf), str(ef)), **kw)
+    net.info["crs"] = system or "EPSG:4326"
+    return net
 
 
 # ----------------------------------------------------------------------------- dispatch and queries
@@ -234,7 +239,7 @@ def detect_format(path: PathLike) -> str:
                          f"{sorted(f.name for f in p.iterdir())[:10]}", source=str(p))
     low = p.name.lower()
     for suffixes, fmt in (((".graphml", ".graphml.gz"), "graphml"), ((".gr", ".gr.gz"), "dimacs"),
-                          ((".csv", ".csv.gz"), "csv"), ((".osm", ".osm.bz2", ".osm.pbf", ".pbf"), "osm")):
+                          ((".csv", ".csv.gz"), "csv"), ((".osm", ".osm.bz2", ".osm.gz", ".osm.pbf", ".pbf"), "osm")):
         if low.endswith(suffixes):
             return fmt
     raise StarsError("cannot tell the network format from the file name (expected .graphml[.gz], "

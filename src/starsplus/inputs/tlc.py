@@ -372,7 +372,7 @@ def tlc_rows(frame: pd.DataFrame, *, max_duration_s: float, max_speed_mps: float
             ok = np.isfinite(lon) & np.isfinite(lat) & (lon != 0) & (lat != 0)
             lon[ok], lat[ok] = to_lonlat(lon[ok], lat[ok], crs, source)
     elif (hint := projected_hint(np.concatenate([plat[~zero], dlat[~zero]]), np.concatenate([plon[~zero], dlon[~zero]]),
-                                 "demand.crs")):
+                                 "demand.crs", beside=False)):
         raise StarsError(f"pickup / dropoff coordinates are not longitude / latitude{hint}", source=source)
     for lon, lat in ((plon, plat), (dlon, dlat)):  # off the globe (inf, 1e308, lat 91) counts as missing
         off = ~((np.abs(lon) <= 180.0) & (np.abs(lat) <= 90.0))

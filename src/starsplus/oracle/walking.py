@@ -203,11 +203,12 @@ def estimate_entries(net: Network, max_walk_m: float, walk: WalkNetwork | None =
         return n
     indptr, indices, length = _graph(net, walk)
     sample = np.unique(np.linspace(0, n - 1, min(n, _SAMPLE)).astype(np.int64))
-    ptr = bounded_dijkstra(indptr, indices, length, float(max_walk_m), sample)[0]
-    return int(np.ceil(ptr[-1] / sample.size * n))
+    ptr, nodes, _ = bounded_dijkstra(indptr, indices, length, float(max_walk_m), sample)
+    found = int((nodes < n).sum())  # driving nodes only: a walking network's own nodes are not meeting points
+    return int(np.ceil(found / sample.size * n))
 
 
-def _key(net: Network, max_walk_m: float, walk: WalkNetwork | None) -> str:
+def _key(net: Network, max_walk_m: float, walk: WalkNetwork | None = None) -> str:
     if walk is None:
         return make_key(_FORMAT, net.indptr, net.indices, net.length_m, float(max_walk_m))
     return make_key(_FORMAT + "-walk", net.indptr, net.indices, net.length_m, float(max_walk_m), walk.net.indptr,
