@@ -81,6 +81,7 @@ def test_ilp_matches_brute_force_and_beats_greedy(inst):
     assert res.objective <= objective(greedy, trips, cost, n_req)
 
 
+@pytest.mark.slow
 def test_greedy_order_and_determinism():
     # the 2-trip goes first although singles are cheaper; then the cheaper single for request 2
     trips = np.array([[0, -1], [1, -1], [0, 1], [2, -1], [2, -1]])
@@ -96,6 +97,7 @@ def test_greedy_order_and_determinism():
     assert np.array_equal(greedy_assignment(*inst), greedy_assignment(*inst))
 
 
+@pytest.mark.slow
 def test_larger_instance_ilp_not_worse_than_greedy():
     trips, veh, cost, n_req, n_veh = inst = random_instance(2)
     res = solve_assignment(*inst)
@@ -119,6 +121,7 @@ def test_tiny_time_limit_returns_feasible_warm_start():
     assert cold.objective <= g_obj
 
 
+@pytest.mark.slow
 def test_node_limit_is_a_budget_not_a_clock():
     """At ``node_limit`` HiGHS returns its incumbent, feasible and no worse than greedy, and the same
     instance gives the same answer every time (the node count does not depend on the machine)."""

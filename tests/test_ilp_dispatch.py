@@ -10,11 +10,12 @@ import pytest
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 SMALL = ["demand.n_requests=1200", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="ilp"']
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("walk", "search"), [(0, "auto"), (300, "auto"), (300, "full")])
 def test_ilp_runs_are_valid(tmp_path, walk, search):
     cfg, base = load_config(None, [*SMALL, f"constraints.max_walk_m={walk}", 'rebalance.strategy="lp"',
@@ -39,6 +40,7 @@ def test_ilp_runs_are_valid(tmp_path, walk, search):
         assert (served["walk_pickup_m"] > 0).any()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("walk", [0, 300])
 def test_ilp_serves_more_than_one_to_one_matching_in_a_batch(tmp_path, walk):
     """One batch (every decision before t = 30 s), the same state: the ILP's feasible set holds every
@@ -52,6 +54,7 @@ def test_ilp_serves_more_than_one_to_one_matching_in_a_batch(tmp_path, walk):
     assert m_ilp["n_served"] > m_u["n_served"]
 
 
+@pytest.mark.slow
 def test_ilp_routes_respect_the_stop_slots(tmp_path):
     """Trips of up to four requests must still fit dispatch.max_stops (a route longer than the
     vehicle's stop slots would overwrite another vehicle's list)."""

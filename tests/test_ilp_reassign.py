@@ -27,7 +27,7 @@ from starsplus.config import load_config
 from starsplus.dispatch.ilp import dispatcher as ilp_dispatcher
 from starsplus.dispatch.ilp.assign import greedy_assignment, solve_assignment
 from starsplus.model.layouts import RequestStatus
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 PENALTY = 1e5
 
@@ -219,17 +219,18 @@ def _failing_apply(monkeypatch):
     """``apply_trips`` that refuses every trip holding a request assigned in an earlier batch."""
     real = ilp_dispatcher.apply_trips
 
-    def apply(f, rq, origin, dest, fixed, keys, vehicles, reqs, *rest):
+    def apply(f, rq, requests, keys, vehicles, reqs, *rest):
         members = np.stack([(keys >> np.int64(16 * (3 - i))) & 0xFFFF for i in range(4)], axis=1) - 1
         old = np.zeros(keys.size, bool)
         for i in range(4):
             m = members[:, i]
             old |= (m >= 0) & (rq.vehicle[reqs[np.maximum(m, 0)]] >= 0)
-        return real(f, rq, origin, dest, fixed, keys[~old], vehicles[~old], reqs, *rest) + int(old.sum())
+        return real(f, rq, requests, keys[~old], vehicles[~old], reqs, *rest) + int(old.sum())
 
     monkeypatch.setattr(ilp_dispatcher, "apply_trips", apply)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("walk", "fail", "carry"), [(300, False, True), (300, True, True), (0, False, False)])
 def test_a_rider_told_where_to_walk_is_never_stranded(tmp_path, monkeypatch, walk, fail, carry):
     told, changed = _recording(monkeypatch)

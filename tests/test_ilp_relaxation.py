@@ -55,10 +55,23 @@ def test_same_optimum_as_one_solve_on_all_columns(seed, n_req, n_veh, n_e, data)
     def model_of(cols):
         return _model(tr[cols], ev[cols], marginal[cols], c0, _restrict(req, cols), n_req, n_veh, PENALTY, False)
 
-    (value, d, x), its = lp_by_columns(model_of, tr, ev, marginal, n_req, n_veh,
-                                       np.concatenate([greedy, req[req >= 0]]), start=start, per_round=2,
-                                       ipm_after=ipm_after)
-    assert its >= 0
+    counted: list[int] = []  # HiGHS's own count of every run lp_by_columns makes
+
+    def run(h):
+        real_run(h)
+        info = h.getInfo()
+        counted.append(info.simplex_iteration_count + info.ipm_iteration_count + info.crossover_iteration_count)
+
+    real_run = highs.run
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(highs, "run", run)
+        (value, d, x), its = lp_by_columns(model_of, tr, ev, marginal, n_req, n_veh,
+                                           np.concatenate([greedy, req[req >= 0]]), start=start, per_round=2,
+                                           ipm_after=ipm_after)
+    # the iterations reported are all of the rounds' (a round solved again by IPX counts both runs);
+    # serving a request always beats its penalty (1e5 against costs under 3,100), so the first
+    # LP's starting point (nothing assigned) is never its optimum: at least one iteration
+    assert counted and its == sum(counted) and its > 0
     assert value == pytest.approx(full_lp(tr, ev, marginal, c0, req, n_req, n_veh), rel=1e-9, abs=1e-6)
     # no edge prices out (optimal over all of them); a negative one is at its upper bound 1
     assert (d[x < 1 - 1e-9] >= -1e-6).all()

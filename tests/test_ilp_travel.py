@@ -32,7 +32,10 @@ from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
+from starsplus.dispatch.ilp.bundles import Requests, TravelRules
 from starsplus.dispatch.ilp.travel import trip_route, workspace
+from starsplus.dispatch.insertion import Stops
+from starsplus.dispatch.meeting import Points
 from starsplus.inputs.synthetic import manhattan_grid
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP
 from starsplus.oracle.matrix import compute_matrices
@@ -197,11 +200,18 @@ def make_instance(seed: int, *, n_exist: int, k: int, cap: int, insertion: int, 
                     insertion=int(insertion), cap_hyp=cap)
 
 
-def fleet_arrays(inst: Instance):
-    """(V, S) fleet arrays with ``inst``'s vehicle at row ``inst.v`` and junk in the other rows."""
+def fleet_arrays(inst: Instance) -> Stops:
+    """(V, S) fleet arrays with ``inst``'s vehicle at row ``inst.v`` and junk in the other rows; for
+    the hypothetical vehicle (``inst.v = -1``) a one-vehicle fleet as the RR graph makes it: empty,
+    at ``inst.start`` at ``T_DEC``, of ``inst.cap_hyp`` seats (the kernel's vehicle 0)."""
     net, _ = network()
     rng = np.random.default_rng(12345)
     V, S = V_FLEET, S_SLOTS
+    if inst.v < 0:
+        return Stops(np.array([inst.cap_hyp], np.int32), np.array([inst.start], np.int32), np.array([T_DEC]),
+                     np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1, np.int8), np.zeros((1, S), np.int32),
+                     np.zeros((1, S), np.int8), np.zeros((1, S), np.int32), np.zeros((1, S), np.int32),
+                     np.zeros((1, S)), np.zeros((1, S)))
     cap = np.full(V, 1, np.int32)
     loc = rng.integers(net.n_nodes, size=V).astype(np.int32)
     t_loc = np.full(V, T_DEC + 5000.0)
@@ -215,35 +225,42 @@ def fleet_arrays(inst: Instance):
     s_e = np.full((V, S), -INF)
     s_l = np.full((V, S), T_DEC - 1e5)
     v = inst.v
-    if v >= 0:
-        cap[v], loc[v], t_loc[v] = inst.cap, inst.loc, inst.t_loc
-        n_stops[v], onboard[v], arrived[v] = len(inst.stops), inst.onboard, 1 if inst.arrived else 0
-        s_node[v], s_kind[v], s_req[v], s_pass[v], s_e[v], s_l[v] = 0, 0, -1, 0, 0.0, 0.0
-        for q, s in enumerate(inst.stops):
-            s_node[v, q], s_kind[v, q], s_req[v, q] = s["node"], s["kind"], s["req"]
-            s_pass[v, q], s_e[v, q], s_l[v, q] = s["pas"], s["earliest"], s["latest"]
-    return cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_e, s_l
+    cap[v], loc[v], t_loc[v] = inst.cap, inst.loc, inst.t_loc
+    n_stops[v], onboard[v], arrived[v] = len(inst.stops), inst.onboard, 1 if inst.arrived else 0
+    s_node[v], s_kind[v], s_req[v], s_pass[v], s_e[v], s_l[v] = 0, 0, -1, 0, 0.0, 0.0
+    for q, s in enumerate(inst.stops):
+        s_node[v, q], s_kind[v, q], s_req[v, q] = s["node"], s["kind"], s["req"]
+        s_pass[v, q], s_e[v, q], s_l[v, q] = s["pas"], s["earliest"], s["latest"]
+    return Stops(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_e, s_l)
 
 
 def free(inst: Instance) -> np.ndarray:
-    """``rq_fixed`` with every request's points free (NaN: none re-assigned with told points)."""
+    """``fixed_ready`` with every request's points free (NaN: none re-assigned with told points)."""
     return np.full(len(inst.time), np.nan)
+
+
+def kernel_args(inst: Instance, fa: Stops | None = None, *, k: int | None = None, budget: int = BIG_BUDGET,
+                ws=None, insertion: int | None = None) -> tuple:
+    """The arguments of ``trip_route`` / ``trip_feasible`` for ``inst``: its vehicle (row 0 of a
+    one-vehicle fleet for the hypothetical one), the first ``k`` requests of its trip."""
+    mp = mpoints(inst.max_walk)
+    k = len(inst.trip) if k is None else k
+    requests = Requests(inst.origin, inst.dest, inst.pas, inst.latest_p, inst.time, free(inst))
+    rules = TravelRules(T_DEC, inst.t_total, WALK_SPEED, budget)
+    return (fleet_arrays(inst) if fa is None else fa, max(inst.v, 0), np.array(inst.trip[:k], np.int64), k, requests,
+            Points(mp.indptr, mp.nodes, mp.dist_m), network()[1], rules,
+            inst.insertion if insertion is None else insertion, ws_for(inst.max_walk) if ws is None else ws)
 
 
 def run_kernel(inst: Instance, budget: int = BIG_BUDGET):
     """``trip_route`` on ``inst``: (duration, added, truncated, order, candidate nodes)."""
-    mp = mpoints(inst.max_walk)
     ws = ws_for(inst.max_walk)
-    fa = fleet_arrays(inst)
-    trip = np.array(inst.trip, np.int64)
-    dur, added, trunc = trip_route(*fa, inst.v, inst.start, trip, len(inst.trip), inst.origin, inst.dest, inst.pas,
-                                   inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr,
-                                   mp.nodes, mp.dist_m, inst.insertion, network()[1], budget, inst.cap_hyp, ws)
+    dur, added, trunc = trip_route(*kernel_args(inst, budget=budget, ws=ws))
     m = len(inst.stops) + 2 * len(inst.trip)
     order, nodes = None, None
     if dur < INF:  # the workspace holds a route only when one was found
-        order = [int(x) for x in ws[5][:m]]
-        nodes = [int(ws[2][c]) for c in ws[6][:m]]
+        order = [int(x) for x in ws.route.order[:m]]
+        nodes = [int(ws.table.point_node[c]) for c in ws.route.point[:m]]
     return float(dur), float(added), bool(trunc), order, nodes
 
 
@@ -474,6 +491,7 @@ SETTINGS = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow], "
 # 1. RP: exact
 
 
+@pytest.mark.slow
 @settings(max_examples=1500, **SETTINGS)
 @given(sh=shapes(max_exist=4, max_k=3, max_m=10), seed=st.integers(0, 2**32 - 1), loose=st.booleans())
 def test_rp_exact(sh, seed, loose):
@@ -485,6 +503,7 @@ def test_rp_exact(sh, seed, loose):
 # 2. RPMP with a non-binding T_total, tight latest pickups: exact
 
 
+@pytest.mark.slow
 @settings(max_examples=600, **SETTINGS)
 @given(sh=shapes(max_exist=4, max_k=3, max_m=8), seed=st.integers(0, 2**32 - 1),
        max_walk=st.sampled_from([100.0, 170.0]))
@@ -497,6 +516,7 @@ def test_rpmp_loose_total_exact(sh, seed, max_walk):
 # 3. RPMP in general: never better than brute force, routes feasible
 
 
+@pytest.mark.slow
 @settings(max_examples=600, **SETTINGS)
 @given(sh=shapes(max_exist=4, max_k=3, max_m=8), seed=st.integers(0, 2**32 - 1),
        max_walk=st.sampled_from([100.0, 170.0]), binding=st.booleans())
@@ -604,6 +624,7 @@ def budget_checks(inst: Instance, exact: bool):
     return b
 
 
+@pytest.mark.slow
 @settings(max_examples=150, **SETTINGS)
 @given(sh=shapes(max_exist=4, max_k=3, max_m=8), seed=st.integers(0, 2**32 - 1), rpmp=st.booleans())
 def test_budget(sh, seed, rpmp):
@@ -634,10 +655,7 @@ def test_trip_feasible_is_trip_route_finding_a_route(sh, seed, max_walk, tight, 
     if hyp:  # the RR graph's: an empty vehicle at an origin
         sh = {**sh, "n_exist": 0, "k": min(sh["k"], 2), "arrived": False}
     inst = make_instance(seed, **sh, max_walk=max_walk, t_total=None if tight else 1e6, tight_wait=tight, hyp=hyp)
-    mp, ws = mpoints(inst.max_walk), ws_for(inst.max_walk)
-    args = (*fleet_arrays(inst), inst.v, inst.start, np.array(inst.trip, np.int64), len(inst.trip), inst.origin,
-            inst.dest, inst.pas, inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr,
-            mp.nodes, mp.dist_m, inst.insertion, network()[1], budget, inst.cap_hyp, ws)
+    args = kernel_args(inst, budget=budget)
     dur, _, _ = trip_route(*args)
     assert trip_feasible(*args) == (dur < INF)
 
@@ -655,13 +673,9 @@ def test_roaming_vehicle_is_empty(k, seed, arrived):
     inst = make_instance(seed, n_exist=0, k=k, cap=4, insertion=0, arrived=False, max_walk=0.0, t_total=None)
     ref, plan, _ = brute_force(inst)
     assert plan == 0.0
-    mp, ws = mpoints(0.0), ws_for(0.0)
     fa = fleet_arrays(inst)
-    n_stops, arr, s_node, s_kind = fa[3], fa[5], fa[6], fa[7]
-    n_stops[inst.v], arr[inst.v], s_node[inst.v, 0], s_kind[inst.v, 0] = 1, 1 if arrived else 0, 0, K_ROAM
-    dur, added, trunc = trip_route(*fa, inst.v, inst.start, np.array(inst.trip, np.int64), k, inst.origin, inst.dest,
-                                   inst.pas, inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED,
-                                   mp.indptr, mp.nodes, mp.dist_m, 0, network()[1], BIG_BUDGET, 4, ws)
+    fa.n_stops[inst.v], fa.arrived[inst.v], fa.s_node[inst.v, 0], fa.s_kind[inst.v, 0] = 1, int(arrived), 0, K_ROAM
+    dur, added, trunc = trip_route(*kernel_args(inst, fa, k=k, insertion=0))
     assert not trunc
     assert (dur == INF) == (ref == INF)
     if ref < INF:
@@ -671,22 +685,15 @@ def test_roaming_vehicle_is_empty(k, seed, arrived):
 def test_table_overflow_and_foreign_stops():
     """A stop table larger than the workspace, or a stop kind the ILP does not reorder: no route."""
     inst = make_instance(5, n_exist=2, k=2, cap=4, insertion=0, arrived=False, max_walk=0.0, t_total=1e6)
-    mp = mpoints(0.0)
-
-    def args(fa, k, ws):
-        return (*fa, inst.v, inst.start, np.array(inst.trip[:k], np.int64), k, inst.origin, inst.dest, inst.pas,
-                inst.latest_p, inst.time, free(inst), T_DEC, inst.t_total, WALK_SPEED, mp.indptr, mp.nodes,
-                mp.dist_m, 0, network()[1], BIG_BUDGET, 4, ws)
-
     small = workspace(2, 1, 1)  # room for 2 + 2 * 1 stops
-    assert trip_route(*args(fleet_arrays(inst), 2, small)) == (INF, INF, False)
+    assert trip_route(*kernel_args(inst, k=2, ws=small)) == (INF, INF, False)
     inst1 = replace(inst, trip=inst.trip[:1])
     ref, _, _ = brute_force(inst1)
-    dur, _, _ = trip_route(*args(fleet_arrays(inst1), 1, small))
+    dur, _, _ = trip_route(*kernel_args(inst1, k=1, ws=small))
     assert (dur == INF) == (ref == INF) and (ref == INF or dur == pytest.approx(ref, abs=TOL))
     fa = fleet_arrays(inst)
-    fa[7][inst.v, 1] = 6  # neither a pickup nor a dropoff (e.g. a waypoint)
-    assert trip_route(*args(fa, 1, ws_for(0.0))) == (INF, INF, False)
+    fa.s_kind[inst.v, 1] = 6  # neither a pickup nor a dropoff (e.g. a waypoint)
+    assert trip_route(*kernel_args(inst, fa, k=1)) == (INF, INF, False)
 
 
 def test_route_longer_than_the_stop_slots_is_refused():
@@ -694,7 +701,10 @@ def test_route_longer_than_the_stop_slots_is_refused():
     run into the next vehicle's row of the fleet arrays."""
     import numpy as np
 
+    from starsplus.dispatch.ilp.bundles import Requests, TravelRules
     from starsplus.dispatch.ilp.travel import trip_route, workspace
+    from starsplus.dispatch.insertion import Stops
+    from starsplus.dispatch.meeting import Points
     from starsplus.inputs.synthetic import manhattan_grid
     from starsplus.oracle.matrix import compute_matrices
     from starsplus.oracle.walking import meeting_points
@@ -705,10 +715,11 @@ def test_route_longer_than_the_stop_slots_is_refused():
     for slots, expect_route in ((3, False), (4, True)):  # an empty vehicle, a trip of two: 4 stops
         z = np.zeros((1, slots))
         zi = np.zeros((1, slots), np.int32)
-        args = (np.array([4], np.int32), np.array([0], np.int32), np.zeros(1), np.zeros(1, np.int32),
-                np.zeros(1, np.int32), np.zeros(1, np.int8), zi, np.zeros((1, slots), np.int8), zi, zi, z, z, 0, 0,
-                np.array([0, 1]), 2, np.array([3, 7], np.int32), np.array([12, 20], np.int32), np.ones(2, np.int32),
-                np.full(2, 1e6), np.zeros(2), np.full(2, np.nan), 5.0, 1e6, 1.4, mp.indptr, mp.nodes, mp.dist_m, 0,
-                time_to, 10**6, 4, workspace(8, 2, 1))
+        plans = Stops(np.array([4], np.int32), np.array([0], np.int32), np.zeros(1), np.zeros(1, np.int32),
+                      np.zeros(1, np.int32), np.zeros(1, np.int8), zi, np.zeros((1, slots), np.int8), zi, zi, z, z)
+        requests = Requests(np.array([3, 7], np.int32), np.array([12, 20], np.int32), np.ones(2, np.int32),
+                            np.full(2, 1e6), np.zeros(2), np.full(2, np.nan))
+        args = (plans, 0, np.array([0, 1]), 2, requests, Points(mp.indptr, mp.nodes, mp.dist_m), time_to,
+                TravelRules(5.0, 1e6, 1.4, 10**6), 0, workspace(8, 2, 1))
         dur, _, _ = trip_route(*args)
         assert (dur < math.inf) == expect_route

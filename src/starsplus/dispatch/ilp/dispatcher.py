@@ -33,12 +33,20 @@ from typing import Any
 
 import numpy as np
 
-from starsplus._jitcache import njit
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.batch import R_NOT_MATCHED, BatchDispatcher
-from starsplus.dispatch.candidates import find_candidates
-from starsplus.dispatch.greedy import R_CAPACITY, R_INFEASIBLE, R_NO_RANGE
+from starsplus.dispatch.candidates import Reach, Roads
+from starsplus.dispatch.greedy import R_INFEASIBLE
 from starsplus.dispatch.ilp.assign import solve_assignment
+from starsplus.dispatch.ilp.batch_ends import apply_trips, collect_candidates
+from starsplus.dispatch.ilp.bundles import (
+    Candidates,
+    Requests,
+    RtvTrips,
+    RvGraph,
+    TravelRules,
+    TripSearch,
+)
 from starsplus.dispatch.ilp.reassign import (
     find_keys,
     plan_durations,
@@ -55,9 +63,9 @@ from starsplus.dispatch.ilp.rtv import (
     rtv_trips,
     rv_costs,
     shared_vehicle_pairs,
-    unpack,
 )
-from starsplus.dispatch.ilp.travel import apply_route, trip_route, workspace
+from starsplus.dispatch.insertion import Stops, fleet_stops
+from starsplus.dispatch.meeting import Points
 from starsplus.dispatch.protocol import SimState
 from starsplus.model.fleet import advance_all
 from starsplus.model.layouts import (
@@ -65,81 +73,13 @@ from starsplus.model.layouts import (
     P_VMAX,
     P_WALK,
     P_WALK_SPEED,
-    REJECTED,
-    ST_EVALUATED,
     ST_INFEASIBLE,
-    ST_NO_RANGE,
-    ST_REQUESTS,
     ST_SERVED,
     RequestStatus,
 )
 
-
-@njit(cache=True)
-def collect_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, reqs, t_dec, t_grid,
-                       vmax, walk, stats, prune, cand, mp_indptr, mp_nodes, out_ptr, out_veh):
-    """Candidate vehicles of each request (CSR ``out_ptr``/``out_veh``); rejects what has none."""
-    max_cap = f.cap.max()
-    k = 0
-    out_ptr[0] = 0
-    for i in range(reqs.shape[0]):
-        r = reqs[i]
-        stats[ST_REQUESTS] += 1
-        if rq.pas[r] > max_cap:
-            rq.status[r] = REJECTED
-            rq.reason[r] = R_CAPACITY
-        else:
-            cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, rq.origin[r],
-                                  t_dec, rq.latest_pickup[r], t_grid, vmax, walk, cand, stats, prune, mp_indptr,
-                                  mp_nodes)
-            if cnt == 0:
-                rq.status[r] = REJECTED
-                rq.reason[r] = R_NO_RANGE
-                stats[ST_NO_RANGE] += 1
-            for c in range(cnt):
-                out_veh[k] = cand[c]
-                k += 1
-            stats[ST_EVALUATED] += cnt
-        out_ptr[i + 1] = k
-
-
-@njit(cache=True)
-def apply_trips(f, rq, rq_origin, rq_dest, rq_fixed, keys, vehicles, reqs, t_dec, t_total, walk_speed, mp_indptr,
-                mp_nodes, mp_dist, insertion, time_to, budget, max_set, chain, stats):
-    """Give each chosen trip (packed key of batch-local requests) to its vehicle; returns how many failed.
-
-    The route is recomputed as the RTV graph computed it: the full search, or (``chain``) the same
-    insertion steps, each applied to the vehicle before the next; ``rq_origin``, ``rq_dest`` and
-    ``rq_fixed`` as the RTV graph had them (:func:`starsplus.dispatch.ilp.travel.build_stops`).
-    """
-    ws = workspace(f.s_node.shape[1], MAX_TRIP, max_set)
-    members = np.empty(MAX_TRIP, np.int64)
-    trip = np.empty(MAX_TRIP, np.int64)
-    failed = 0
-    for e in range(keys.shape[0]):
-        k = unpack(keys[e], members)
-        for q in range(k):
-            trip[q] = reqs[members[q]]
-        v = vehicles[e]
-        steps = k if chain else 1
-        for step in range(steps):
-            part = trip[step:step + 1] if chain else trip[:k]
-            mode = insertion if step == 0 else 1  # later chain steps keep the route so far in order
-            dur, _, _ = trip_route(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind,
-                                   f.s_req, f.s_pass, f.s_earliest, f.s_latest, v, 0, part, part.shape[0], rq_origin,
-                                   rq_dest, rq.pas, rq.latest_pickup, rq.time, rq_fixed, t_dec, t_total, walk_speed,
-                                   mp_indptr, mp_nodes, mp_dist, mode, time_to, budget, 0, ws)
-            if dur == np.inf:
-                failed += 1  # cannot happen: the RTV graph evaluated the same route on the same state
-                break
-            apply_route(f, rq, v, part, part.shape[0], t_dec, t_total, ws, time_to)
-            stats[ST_SERVED] += part.shape[0]
-    return failed
-
-
-# cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest
-_FleetArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                     np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+# the Stops fields that taking the re-assignable requests off changes (copies)
+_TAKEN_OFF = ("n_stops", "s_node", "s_kind", "s_req", "s_pass", "s_earliest", "s_latest")
 _MAX_BATCH = 0xFFFF - 1  # requests a batch may hold: trip keys pack batch indices + 1 in 16 bits
 
 
@@ -169,32 +109,28 @@ class IlpDispatcher(BatchDispatcher):
         self.batches: list[dict[str, Any]] = []
         walk = cfg.constraints.max_walk_m > 0
         self.chain = cfg.ilp.trip_search == "chain" or (cfg.ilp.trip_search == "auto" and walk)
-        self._points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # RP's sets, made on first use
+        self._points: Points | None = None  # RP's sets, made on first use
         self.reassign = cfg.ilp.reassign
         self.route_cost = cfg.ilp.cost == "route"
         self._ends: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # per request, made on first use
 
-    def _prefilter(self, sim, reqs, t_dec, cand_ptr, cand_veh, req_idx, fleet_arrays, rq_arrays):
+    def _prefilter(self, sim: SimState, reqs: np.ndarray, cands: Candidates, req_idx: np.ndarray, plans: Stops,
+                   requests: Requests, roads: Roads, rules: TravelRules) -> tuple[Candidates, np.ndarray]:
         """The paper's RV heuristic for RPMP: rank the candidates by ``travel`` without meeting points
         under T_wait and T_total relaxed by ``ilp.flexibility``; keep the best ``ilp.rv_vehicles``
         per request for the meeting-point evaluation."""
         rq, flex, n = sim.rq, 1.0 + self.ilp.flexibility, sim.node_x.shape[0]
         if self._points is None:  # every node its own only point: RP
-            self._points = (np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n))
+            self._points = Points(np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int32), np.zeros(n))
         latest = rq.latest_pickup.copy()
         latest[reqs] = rq.time[reqs] + (rq.latest_pickup[reqs] - rq.time[reqs]) * flex
-        cost = np.empty(cand_veh.size)
-        # ignored: mypy cannot count the arguments after `*fleet_arrays` (of unknown length to it)
-        # against the kernel's parameters (numba types @njit functions by ParamSpec)
-        origin, dest, pas, _, time_s, fixed = rq_arrays
-        rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, origin, dest, pas, latest, time_s, fixed, t_dec,  # type: ignore[call-arg]
-                 float(sim.params[P_MAX_TOTAL]) * flex, float(sim.params[P_WALK_SPEED]), *self._points,
-                 self.insertion, sim.time_to, self.ilp.search_budget, 1, cost)
-        keep = _top_n(req_idx, cand_veh, cost, self.ilp.rv_vehicles)
+        cost = np.empty(cands.vehicle.size)
+        rv_costs(plans, reqs, cands, requests._replace(latest_pickup=latest), roads, self._points,
+                 rules._replace(t_total=rules.t_total * flex), self.insertion, 1, cost)
+        keep = _top_n(req_idx, cands.vehicle, cost, self.ilp.rv_vehicles)
         req_idx = req_idx[keep]
         cand_ptr = np.searchsorted(req_idx, np.arange(reqs.size + 1)).astype(np.int64)
-        return cand_ptr, cand_veh[keep], req_idx
-
+        return Candidates(cand_ptr, cands.vehicle[keep]), req_idx
 
     def _reassignable(self, sim: SimState, t_dec: float, n_new: int) -> tuple[np.ndarray, np.ndarray]:
         """With ``ilp.reassign``: the requests assigned earlier and not yet picked up that this batch
@@ -227,31 +163,27 @@ class IlpDispatcher(BatchDispatcher):
         origin, dest, fixed = self._ends
         origin[olds], dest[olds], fixed[olds] = rq.origin[olds], rq.dest[olds], np.nan
 
-    def _candidates(self, sim: SimState, reqs: np.ndarray, t_dec: float, t_grid: float,
-                    stats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Candidate vehicles of ``reqs`` (CSR pointer, vehicles); rejects the requests without any."""
-        f, p, g, mp = sim.fleet, sim.params, sim.grid, sim.meeting_points
+    def _candidates(self, sim: SimState, reqs: np.ndarray, t_dec: float, roads: Roads, points: Points, reach: Reach,
+                    stats: np.ndarray) -> Candidates:
+        """Candidate vehicles of ``reqs`` (CSR); rejects the requests without any."""
         cand_ptr = np.zeros(reqs.size + 1, np.int64)
-        cand_veh = np.empty(reqs.size * f.cap.shape[0], np.int32)
-        collect_candidates(f, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x, sim.node_y,
-                           reqs, t_dec, t_grid, float(p[P_VMAX]), float(p[P_WALK]), stats, self.prune, sim.cand,
-                           mp.indptr, mp.nodes, cand_ptr, cand_veh)
-        return cand_ptr, cand_veh[: cand_ptr[-1]]
+        cand_veh = np.empty(reqs.size * sim.fleet.cap.shape[0], np.int32)
+        collect_candidates(sim.fleet, sim.rq, roads, sim.grid, points, reach, reqs, t_dec, stats, sim.cand,
+                           Candidates(cand_ptr, cand_veh))
+        return Candidates(cand_ptr, cand_veh[: cand_ptr[-1]])
 
     @staticmethod
-    def _taken_off(f, n_req: int, olds: np.ndarray, homes: np.ndarray) -> _FleetArrays:
-        """The fleet arrays the RV / RTV graphs see: the stops of ``olds`` taken off (copies)."""
-        n_stops, node, kind, req, pas, early, late = (f.n_stops, f.s_node, f.s_kind, f.s_req, f.s_pass,
-                                                       f.s_earliest, f.s_latest)
+    def _taken_off(f, n_req: int, olds: np.ndarray, homes: np.ndarray) -> Stops:
+        """The vehicles' stop lists the RV / RTV graphs see: the stops of ``olds`` taken off (copies)."""
+        plans = fleet_stops(f)
         if olds.size:
-            n_stops, node, kind, req, pas, early, late = (a.copy() for a in (n_stops, node, kind, req, pas, early,
-                                                                              late))
+            plans = plans._replace(**{name: getattr(plans, name).copy() for name in _TAKEN_OFF})
             is_old = np.zeros(n_req, np.bool_)
             is_old[olds] = True
-            take_off(n_stops, node, kind, req, pas, early, late, np.unique(homes), is_old)
-        return f.cap, f.loc, f.t_loc, n_stops, f.onboard, f.arrived, node, kind, req, pas, early, late
+            take_off(plans, np.unique(homes), is_old)
+        return plans
 
-    def _fallbacks(self, f, fleet_arrays, t_dec, time_to, olds, homes, n_new, vehicles, out_key, out_n, keys, added,
+    def _fallbacks(self, f, plans, t_dec, time_to, olds, homes, n_new, vehicles, out_key, out_n, keys, added,
                    edge_vehicle):
         """Each vehicle with re-assignable requests keeps its current plan as an RTV edge: the search's
         edge for that trip when it found one as good, else the plan itself (``restore``: applied by
@@ -272,9 +204,8 @@ class IlpDispatcher(BatchDispatcher):
         find_keys(out_key, out_n, rows, hkeys, found)
         # the plan's added time over the list without its requests (>= 0: taking stops off never delays)
         full, red = np.empty(hv.size), np.empty(hv.size)
-        plan_durations(f.loc, f.t_loc, f.n_stops, f.s_node, f.s_kind, f.s_earliest, hv, t_dec, time_to, full)
-        plan_durations(f.loc, f.t_loc, fleet_arrays[3], fleet_arrays[6], fleet_arrays[7], fleet_arrays[10], hv,
-                       t_dec, time_to, red)
+        plan_durations(fleet_stops(f), hv, t_dec, time_to, full)
+        plan_durations(plans, hv, t_dec, time_to, red)
         current = np.maximum(full - red, 0.0)
         offset = np.concatenate([[0], np.cumsum(out_n)[:-1]]).astype(np.int64)
         edge = np.where(found >= 0, offset[np.maximum(rows, 0)] + found, -1)
@@ -310,65 +241,61 @@ class IlpDispatcher(BatchDispatcher):
         olds, homes = self._reassignable(sim, t_dec, new.size)
         reqs = np.concatenate([new, olds])
         n_new = new.size
-        t_total, walk_speed = float(p[P_MAX_TOTAL]), float(p[P_WALK_SPEED])
         max_set = max(1, int(np.max(np.diff(mp.indptr))))
-        cand_ptr, cand_veh = self._candidates(sim, new, t_dec, t_grid, sim.stats)
+        roads = Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y)
+        points = Points(mp.indptr, mp.nodes, mp.dist_m)
+        reach = Reach(self.prune, t_grid, float(p[P_VMAX]), float(p[P_WALK]))
+        rules = TravelRules(t_dec, float(p[P_MAX_TOTAL]), float(p[P_WALK_SPEED]), cfg.search_budget)
+        search = TripSearch(self.insertion, max_set, self.max_trip, cfg.max_calls_per_vehicle, self.chain)
+        cands = self._candidates(sim, new, t_dec, roads, points, reach, sim.stats)
         if olds.size:  # their candidates too, neither counted nor rejected: they keep their vehicle at worst
             status, reason = rq.status[olds].copy(), rq.reason[olds].copy()
-            ptr2, veh2 = self._candidates(sim, olds, t_dec, t_grid, np.zeros_like(sim.stats))
+            cands_old = self._candidates(sim, olds, t_dec, roads, points, reach, np.zeros_like(sim.stats))
             rq.status[olds], rq.reason[olds] = status, reason
-            cand_ptr = np.concatenate([cand_ptr, cand_ptr[-1] + ptr2[1:]])
-            cand_veh = np.concatenate([cand_veh, veh2])
-        fleet_arrays = self._taken_off(f, rq.time.shape[0], olds, homes)
+            cands = Candidates(np.concatenate([cands.ptr, cands.ptr[-1] + cands_old.ptr[1:]]),
+                               np.concatenate([cands.vehicle, cands_old.vehicle]))
+        plans = self._taken_off(f, rq.time.shape[0], olds, homes)
         origin, dest, fixed = self._request_ends(rq, olds)
-        rq_arrays = (origin, dest, rq.pas, rq.latest_pickup, rq.time, fixed)
-        common = (t_dec, t_total, walk_speed, mp.indptr, mp.nodes, mp.dist_m)
+        requests = Requests(origin, dest, rq.pas, rq.latest_pickup, rq.time, fixed)
         t_cand = time.perf_counter()
         # RV graph
-        req_idx = np.repeat(np.arange(reqs.size), np.diff(cand_ptr))
+        req_idx = np.repeat(np.arange(reqs.size), np.diff(cands.ptr))
         if cfg.rv_prefilter and max_set > 1:
-            cand_ptr, cand_veh, req_idx = self._prefilter(sim, reqs, t_dec, cand_ptr, cand_veh, req_idx, fleet_arrays,
-                                                          rq_arrays)
-        cost = np.empty(cand_veh.size)
-        rv_costs(*fleet_arrays, reqs, cand_ptr, cand_veh, *rq_arrays, *common, self.insertion, sim.time_to,
-                 cfg.search_budget, max_set, cost)
-        keep = _top_n(req_idx, cand_veh, cost, cfg.rv_vehicles)
-        rv_req, rv_veh, rv_cost = req_idx[keep], cand_veh[keep].astype(np.int64), cost[keep]
+            cands, req_idx = self._prefilter(sim, reqs, cands, req_idx, plans, requests, roads, rules)
+        cost = np.empty(cands.vehicle.size)
+        rv_costs(plans, reqs, cands, requests, roads, points, rules, self.insertion, max_set, cost)
+        keep = _top_n(req_idx, cands.vehicle, cost, cfg.rv_vehicles)
+        rv_req, rv_veh, rv_cost = req_idx[keep], cands.vehicle[keep].astype(np.int64), cost[keep]
         t_rv = time.perf_counter()
         # per vehicle its RV requests, ascending (the RTV graph's input; the RR pairs it reads)
         order = np.lexsort((rv_req, rv_veh))
         vehicles, first = np.unique(rv_veh[order], return_index=True)
-        vr_ptr = np.append(first, order.size).astype(np.int64)
+        rv = RvGraph(vehicles, np.append(first, order.size).astype(np.int64), rv_req[order], rv_cost[order])
         # RR edges, for the pairs of requests that share an RV vehicle
-        rr = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
+        rr_graph = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
         if self.max_trip > 1 and reqs.size > 1:
-            need = shared_vehicle_pairs(vr_ptr, rv_req[order], reqs.size)
-            rr_edges(reqs, *rq_arrays, *common, sim.time_to, cfg.search_budget, int(f.cap.max()), max_set,
-                     f.s_node.shape[1], sim.node_x, sim.node_y, float(p[P_VMAX]), float(p[P_WALK]), need, rr)
+            need = shared_vehicle_pairs(rv, reqs.size)
+            rr_edges(reqs, requests, roads, points, rules, reach, int(f.cap.max()), max_set, f.s_node.shape[1], need,
+                     rr_graph)
         t_rr = time.perf_counter()
         # RTV graph
         slab = cfg.max_trips_per_vehicle
-        out_key = np.zeros((vehicles.size, slab), np.int64)
-        out_cost = np.zeros((vehicles.size, slab))
-        out_n = np.zeros(vehicles.size, np.int64)
-        out_trunc = np.zeros(vehicles.size, np.bool_)
+        rtv = RtvTrips(np.zeros((vehicles.size, slab), np.int64), np.zeros((vehicles.size, slab)),
+                       np.zeros(vehicles.size, np.int64), np.zeros(vehicles.size, np.bool_))
         if vehicles.size:
-            rtv_trips(*fleet_arrays, vehicles, vr_ptr, rv_req[order], rv_cost[order], rr, reqs, *rq_arrays, *common,
-                      self.insertion, sim.time_to, cfg.search_budget, max_set, self.max_trip,
-                      cfg.max_calls_per_vehicle, self.chain, out_key, out_cost, out_n, out_trunc)
-        mask = np.arange(slab)[None, :] < out_n[:, None]
-        keys, added = out_key[mask], out_cost[mask]
-        edge_vehicle = np.repeat(np.arange(vehicles.size), out_n)
+            rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search, rtv)
+        mask = np.arange(slab)[None, :] < rtv.n[:, None]
+        keys, added = rtv.key[mask], rtv.cost[mask]
+        edge_vehicle = np.repeat(np.arange(vehicles.size), rtv.n)
         restore, required = np.zeros(keys.size, dtype=bool), None
         if olds.size:
             vehicles, keys, added, edge_vehicle, restore, required = self._fallbacks(
-                f, fleet_arrays, t_dec, sim.time_to, olds, homes, n_new, vehicles, out_key, out_n, keys, added,
+                f, plans, t_dec, sim.time_to, olds, homes, n_new, vehicles, rtv.key, rtv.n, keys, added,
                 edge_vehicle)
         vehicle_cost = None
         if self.route_cost:  # the paper's: a route's whole duration; a vehicle without a trip, its plan's
             vehicle_cost = np.empty(vehicles.size)
-            plan_durations(f.loc, f.t_loc, fleet_arrays[3], fleet_arrays[6], fleet_arrays[7], fleet_arrays[10],
-                           vehicles, t_dec, sim.time_to, vehicle_cost)
+            plan_durations(plans, vehicles, t_dec, sim.time_to, vehicle_cost)
             edge_cost = np.maximum(added + vehicle_cost[edge_vehicle], 0.0)
         else:  # a reordered route can beat the vehicle's current plan: such a trip costs 0, not less
             edge_cost = np.maximum(added, 0.0)
@@ -390,12 +317,14 @@ class IlpDispatcher(BatchDispatcher):
                                reduced_cost_window=window)
         t_ilp = time.perf_counter()
         chosen = res.chosen
-        apply = (f, rq, origin, dest, fixed)
-        tail = (reqs, t_dec, t_total, walk_speed, mp.indptr, mp.nodes, mp.dist_m, self.insertion, sim.time_to,
-                cfg.search_budget, max_set, self.chain, sim.stats)
+
+        def apply(edges: np.ndarray) -> int:  # the chosen trips ``edges`` to their vehicles; how many failed
+            return apply_trips(f, rq, requests, keys[edges], vehicles[edge_vehicle[edges]], reqs, roads, points, rules,
+                               search, sim.stats)
+
         moved, fell_back = 0, False
         if olds.size == 0:
-            failed = apply_trips(*apply, keys[chosen], vehicles[edge_vehicle[chosen]], *tail)
+            failed = apply(chosen)
         else:
             snap = snapshot(f, rq, reqs, sim.stats)
             walks = rq.walk_pickup_m[olds].copy(), rq.walk_dropoff_m[olds].copy()
@@ -404,10 +333,9 @@ class IlpDispatcher(BatchDispatcher):
             hv = np.unique(homes)
             left = hv[~np.isin(hv, vehicles[edge_vehicle[chosen[kept]]])]
             rq.status[olds[np.isin(homes, left)]] = RequestStatus.PENDING
-            fa = fleet_arrays
-            write_lists(f, left, fa[3], fa[6], fa[7], fa[8], fa[9], fa[10], fa[11], t_dec)
+            write_lists(f, left, plans, t_dec)
             go = chosen[~kept]
-            failed = apply_trips(*apply, keys[go], vehicles[edge_vehicle[go]], *tail)
+            failed = apply(go)
             settle_emptied(f, left)
             if (rq.status[olds] != RequestStatus.ASSIGNED).any():
                 # cannot happen (the same routes, the same state as in the RTV graph), but if it did a
@@ -415,7 +343,7 @@ class IlpDispatcher(BatchDispatcher):
                 # stays where it was, and only the trips of vehicles that had none apply
                 rollback(f, rq, sim.stats, snap)
                 ok = ~np.isin(vehicles[edge_vehicle[chosen]], hv) & (trips[chosen] < n_new).all(axis=1)
-                failed = apply_trips(*apply, keys[chosen[ok]], vehicles[edge_vehicle[chosen[ok]]], *tail)
+                failed = apply(chosen[ok])
                 fell_back = True
             else:
                 rq.walk_pickup_m[olds], rq.walk_dropoff_m[olds] = walks  # her walks are the ones she was told
@@ -438,10 +366,10 @@ class IlpDispatcher(BatchDispatcher):
         self.iterations.append(t_end - t_start)
         self.batches.append({
             "t_decision_s": t_dec, "requests": int(n_new), "reassignable": int(olds.size), "moved": moved,
-            "reassign_fallback": int(fell_back), "candidates": int(cand_veh.size),
-            "rv_edges": int(rv_req.size), "rr_edges": int(rr.sum() // 2), "rtv_edges": int(keys.size),
-            "vehicles": int(vehicles.size), "truncated_vehicles": int(out_trunc.sum()),
-            "assigned": int(np.count_nonzero((rq.status[new] == RequestStatus.ASSIGNED))),
+            "reassign_fallback": int(fell_back), "candidates": int(cands.vehicle.size),
+            "rv_edges": int(rv_req.size), "rr_edges": int(rr_graph.sum() // 2), "rtv_edges": int(keys.size),
+            "vehicles": int(vehicles.size), "truncated_vehicles": int(rtv.truncated.sum()),
+            "assigned": int(np.count_nonzero(rq.status[new] == RequestStatus.ASSIGNED)),
             "apply_failed": int(failed),
             "ilp_status": res.status, "mip_gap": float(res.mip_gap), "mip_nodes": res.nodes, "lp_iterations": res.lp_iterations,
             "lp_s": res.lp_s, "mip_edges": res.mip_edges, "objective": float(res.objective),

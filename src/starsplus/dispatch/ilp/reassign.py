@@ -67,8 +67,21 @@ def reassignable(f, max_k, out_req, out_home):
 
 
 @njit(cache=True)
-def take_off(n_stops, s_node, s_kind, s_req, s_pass, s_earliest, s_latest, homes, is_old):
-    """Remove the stops of the requests flagged in ``is_old`` from the lists of ``homes`` (in place)."""
+def take_off(plans, homes, is_old):
+    """Remove the stops of the requests flagged in ``is_old`` from the lists of ``homes``, in place.
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`); ``n_stops`` and the
+        ``s_*`` arrays ``(V, S)`` (``s_node``, ``s_kind``, ``s_req``, ``s_pass``, ``s_earliest`` and
+        ``s_latest`` in s) are changed (the caller passes copies).
+    homes : int array
+        The vehicles to change.
+    is_old : bool array (R,)
+        Per request: its stops are taken off.
+    """
+    _, _, _, n_stops, _, _, s_node, s_kind, s_req, s_pass, s_earliest, s_latest = plans
     for v in homes:
         w = 0
         for q in range(n_stops[v]):
@@ -82,9 +95,26 @@ def take_off(n_stops, s_node, s_kind, s_req, s_pass, s_earliest, s_latest, homes
 
 
 @njit(cache=True)
-def plan_durations(loc, t_loc, n_stops, s_node, s_kind, s_earliest, vehicles, t_dec, time_to, out):
+def plan_durations(plans, vehicles, t_dec, time_to, out):
     """Duration (s) of each vehicle's plan as it stands, from when it can leave ``loc`` (the
-    baseline :func:`starsplus.dispatch.ilp.travel.build_stops` computes, the same way)."""
+    baseline :func:`starsplus.dispatch.ilp.travel.build_stops` computes, the same way).
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`); ``loc``, ``t_loc``
+        (s), ``n_stops``, ``s_node``, ``s_kind`` and ``s_earliest`` (s) are read.
+    vehicles : int array (n,)
+        The vehicles.
+    t_dec : float, s
+        The decision time (an idle vehicle leaves at ``max(t_loc, t_dec)``).
+    time_to : TravelTimes
+        The oracle.
+    out : float64 array (n,)
+        Receives the durations (s).
+    """
+    loc, t_loc, n_stops, s_node, s_kind, s_earliest = (plans.loc, plans.t_loc, plans.n_stops, plans.s_node,
+                                                       plans.s_kind, plans.s_earliest)
     for i in range(vehicles.shape[0]):
         v = vehicles[i]
         n = n_stops[v]
@@ -114,10 +144,23 @@ def find_keys(out_key, out_n, rows, keys, out_slot):
 
 
 @njit(cache=True)
-def write_lists(f, homes, n_stops, s_node, s_kind, s_req, s_pass, s_earliest, s_latest, t_dec):
-    """Give each vehicle of ``homes`` its list from the ``n_stops``/``s_*`` arrays (its requests taken
-    off). Where the first stop changes, the vehicle turns at ``loc`` (a waypoint, as when a new
-    request changes its first stop), so the stop log stays a chain of shortest paths."""
+def write_lists(f, homes, plans, t_dec):
+    """Give each vehicle of ``homes`` its list from ``plans`` (its requests taken off). Where the first
+    stop changes, the vehicle turns at ``loc`` (a waypoint, as when a new request changes its first
+    stop), so the stop log stays a chain of shortest paths.
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet, changed.
+    homes : int array
+        The vehicles.
+    plans : Stops
+        The lists to give them (:func:`take_off`'s): ``n_stops`` and the ``s_*`` arrays are read.
+    t_dec : float, s
+        When a vehicle turns.
+    """
+    _, _, _, n_stops, _, _, s_node, s_kind, s_req, s_pass, s_earliest, s_latest = plans
     for v in homes:
         n = n_stops[v]
         if n == 0 or s_node[v, 0] != f.s_node[v, 0]:

@@ -30,16 +30,24 @@ import numpy as np
 from numba import prange
 
 from starsplus._jitcache import njit
+from starsplus.dispatch.ilp.bundles import TripRoutes
 from starsplus.dispatch.ilp.travel import (
     trip_feasible,
     trip_route,
     workspace,
     write_route,
 )
+from starsplus.dispatch.insertion import Stops
 from starsplus.model.fleet import K_ROAM
 from starsplus.oracle.query import tt
 
 MAX_TRIP = 4  # requests per trip the packed keys hold
+
+# _NO_UNPACKING: the parallel kernels (rv_costs, rr_edges, rtv_trips) take a bundle's fields one
+# assignment each (``a = bundle.a``) where they start, never by unpacking it (``a, b = bundle``, or
+# ``a, b = bundle.a, bundle.b`` of different types): in a ``parallel=True`` kernel numba (0.68) makes
+# the arrays of such a tuple copies, so what the loop writes to them is lost (and the reads cost a
+# copy). The kernels they call are compiled apart and unpack as usual.
 
 
 @njit(cache=True)
@@ -67,152 +75,214 @@ def unpack(key, out):
 
 
 @njit(cache=True)
-def _virtual_row(max_stops):
-    """A one-vehicle copy of the fleet arrays (``cap``, ``loc``, ... ``s_latest``), for a route in the making."""
+def _one_vehicle(max_stops):
+    """An empty one-vehicle :class:`~starsplus.dispatch.insertion.Stops` of ``max_stops`` slots: a route in
+    the making, or the RR graph's hypothetical vehicle."""
     s = max_stops
-    return (np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int32), np.zeros(1, np.int32),
-            np.zeros(1, np.int8), np.zeros((1, s), np.int32), np.zeros((1, s), np.int8), np.zeros((1, s), np.int32),
-            np.zeros((1, s), np.int32), np.zeros((1, s)), np.zeros((1, s)))
+    return Stops(np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int32),
+                 np.zeros(1, np.int32), np.zeros(1, np.int8), np.zeros((1, s), np.int32), np.zeros((1, s), np.int8),
+                 np.zeros((1, s), np.int32), np.zeros((1, s), np.int32), np.zeros((1, s)), np.zeros((1, s)))
 
 
 @njit(cache=True)
-def _route_store(slab, max_stops):
-    """Per-trip routes of one vehicle's slab: ``(stops, node, kind, req, pass, earliest, latest, plan)``;
-    ``stops[t] = 0`` while trip ``t``'s route is not built yet, ``-1`` when it is infeasible."""
+def _trip_routes(slab, max_stops):
+    """Empty :class:`TripRoutes` for one vehicle's slab: no trip's route made yet (``n_stops`` 0)."""
     s = max_stops
-    return (np.zeros(slab, np.int64), np.empty((slab, s), np.int32), np.empty((slab, s), np.int8),
-            np.empty((slab, s), np.int32), np.empty((slab, s), np.int32), np.empty((slab, s)), np.empty((slab, s)),
-            np.empty(slab))
+    return TripRoutes(np.zeros(slab, np.int64), np.empty((slab, s), np.int32), np.empty((slab, s), np.int8),
+                      np.empty((slab, s), np.int32), np.empty((slab, s), np.int32), np.empty((slab, s)),
+                      np.empty((slab, s)), np.empty(slab))
 
 
 @njit(cache=True)
-def _save(vrow, store, t):
-    """Keep the virtual row's route as trip ``t``'s."""
-    n = vrow[3][0]
-    store[0][t] = n
-    store[1][t, :n] = vrow[6][0, :n]
-    store[2][t, :n] = vrow[7][0, :n]
-    store[3][t, :n] = vrow[8][0, :n]
-    store[4][t, :n] = vrow[9][0, :n]
-    store[5][t, :n] = vrow[10][0, :n]
-    store[6][t, :n] = vrow[11][0, :n]
+def _save(partial, routes, t):
+    """Keep the route in the making (``partial``, a one-vehicle Stops) as trip ``t``'s."""
+    n = partial.n_stops[0]
+    routes.n_stops[t] = n
+    routes.s_node[t, :n] = partial.s_node[0, :n]
+    routes.s_kind[t, :n] = partial.s_kind[0, :n]
+    routes.s_req[t, :n] = partial.s_req[0, :n]
+    routes.s_pass[t, :n] = partial.s_pass[0, :n]
+    routes.s_earliest[t, :n] = partial.s_earliest[0, :n]
+    routes.s_latest[t, :n] = partial.s_latest[0, :n]
 
 
 @njit(cache=True)
-def _load(vrow, store, t):
-    """Put trip ``t``'s route back in the virtual row."""
-    n = store[0][t]
-    vrow[3][0] = n
-    vrow[6][0, :n] = store[1][t, :n]
-    vrow[7][0, :n] = store[2][t, :n]
-    vrow[8][0, :n] = store[3][t, :n]
-    vrow[9][0, :n] = store[4][t, :n]
-    vrow[10][0, :n] = store[5][t, :n]
-    vrow[11][0, :n] = store[6][t, :n]
+def _load(partial, routes, t):
+    """Put trip ``t``'s route back in the route in the making."""
+    n = routes.n_stops[t]
+    partial.n_stops[0] = n
+    partial.s_node[0, :n] = routes.s_node[t, :n]
+    partial.s_kind[0, :n] = routes.s_kind[t, :n]
+    partial.s_req[0, :n] = routes.s_req[t, :n]
+    partial.s_pass[0, :n] = routes.s_pass[t, :n]
+    partial.s_earliest[0, :n] = routes.s_earliest[t, :n]
+    partial.s_latest[0, :n] = routes.s_latest[t, :n]
 
 
 @njit(cache=True)
-def _chain_root(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                v, r, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-                mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, ws, vrow, one):
+def _chain_root(plans, v, r, requests, points, time_to, rules, insertion, ws, partial, single):
     """First step of ``travel(v, T)`` by insertion along the trip: request ``r`` alone into vehicle
-    ``v``'s list (the full search). Returns ``(duration_s, plan_s)``; when feasible its route is
-    left in the virtual row ``vrow`` for the next members."""
-    one[0] = r
-    dur, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                               s_earliest, s_latest, v, 0, one, 1, rq_origin, rq_dest, rq_pas, rq_latest_p,
-                               rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
-                               insertion, time_to, budget, 0, ws)
+    ``v``'s list (the full search; ``single`` is the one-request trip's scratch). Returns
+    ``(duration_s, plan_s)``; when feasible its route is left in ``partial`` (a one-vehicle
+    Stops) for the next members."""
+    single[0] = r
+    dur, added, _ = trip_route(plans, v, single, 1, requests, points, time_to, rules, insertion, ws)
     if dur == np.inf:
         return dur, np.inf
-    vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl = vrow
+    cap, loc, t_loc, n_stops, onboard, arrived, _, s_kind, _, _, _, _ = plans
+    p_cap, p_loc, p_t_loc, p_n_stops, p_onboard, p_arrived, _, _, _, _, _, _ = partial
     n_old = n_stops[v]
     if n_old > 0 and s_kind[v, 0] == K_ROAM:
         n_old = 0
-    vcap[0], vloc[0], von[0] = cap[v], loc[v], onboard[v]
-    vt[0] = t_loc[v] if n_old > 0 else max(t_loc[v], t_dec)
-    varr[0] = arrived[v] if n_old > 0 else 0
-    vn[0] = write_route(ws, one, n_old, 1, s_node[v], s_kind[v], s_req[v], s_pass[v], s_earliest[v], s_latest[v],
-                        vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
+    p_cap[0], p_loc[0], p_onboard[0] = cap[v], loc[v], onboard[v]
+    p_t_loc[0] = t_loc[v] if n_old > 0 else max(t_loc[v], rules.t_dec)
+    p_arrived[0] = arrived[v] if n_old > 0 else 0
+    p_n_stops[0] = write_route(ws, single, n_old, 1, plans, v, partial, 0, requests.time, rules.t_total, time_to)
     return dur, dur - added
 
 
 @njit(cache=True)
-def _chain_step(vrow, r, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-                mp_indptr, mp_nodes, mp_dist, time_to, budget, ws, one, keep):
-    """Next step: request ``r`` inserted into the route in ``vrow``, the earlier stops kept in order.
+def _chain_step(partial, r, requests, points, time_to, rules, ws, single, keep):
+    """Next step: request ``r`` inserted into the route in ``partial``, the earlier stops kept in order.
     Returns the route's duration (s, ``inf`` if infeasible); with ``keep`` the new route replaces
-    the one in ``vrow``."""
-    vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl = vrow
-    one[0] = r
-    dur, _, _ = trip_route(vcap, vloc, vt, vn, von, varr, vnode, vkind, vreq, vpass, ve, vl, 0, 0, one, 1,
-                           rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
-                           walk_speed, mp_indptr, mp_nodes, mp_dist, 1, time_to, budget, 0, ws)
+    the one in ``partial``."""
+    single[0] = r
+    dur, _, _ = trip_route(partial, 0, single, 1, requests, points, time_to, rules, 1, ws)
     if keep and dur < np.inf:
-        vn[0] = write_route(ws, one, vn[0], 1, vnode[0], vkind[0], vreq[0], vpass[0], ve[0], vl[0], vnode[0],
-                            vkind[0], vreq[0], vpass[0], ve[0], vl[0], rq_time, t_total, time_to)
+        p_n_stops = partial.n_stops
+        p_n_stops[0] = write_route(ws, single, p_n_stops[0], 1, partial, 0, partial, 0, requests.time,
+                                   rules.t_total, time_to)
     return dur
 
 
 @njit(parallel=True, cache=True)
-def rv_costs(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-             reqs, cand_ptr, cand_veh, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
-             walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, max_set, out_cost):
-    """Added route time of ``travel(v, {r})`` for every candidate pair (``inf``: infeasible)."""
+def rv_costs(plans, reqs, candidates, requests, roads, points, rules, insertion, max_set, out_cost):
+    """The RV graph's costs: the added route time of ``travel(v, {r})`` for every candidate pair.
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``, ``loc``,
+        ``t_loc`` (s), ``n_stops``, ``onboard``, ``arrived``; ``s_node``, ``s_kind``, ``s_req``,
+        ``s_pass``, ``s_earliest`` (s), ``s_latest`` (s), ``(V, S)``), with the re-assignable
+        requests taken off.
+    reqs : int64 array (n,)
+        The batch's requests.
+    candidates : Candidates
+        Per batch request its candidate vehicles (``ptr`` (n + 1,), ``vehicle``).
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s, NaN:
+        points free), per request.
+    roads : Roads
+        ``time_to`` (the oracle) is read.
+    points : Points
+        The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
+    rules : TravelRules
+        ``t_dec`` (s), ``t_total`` (s), ``walk_speed`` (m/s), ``budget`` (layer expansions).
+    insertion : int
+        :attr:`TripSearch.insertion`.
+    max_set : int
+        The largest meeting-point set.
+    out_cost : float64 array (E,)
+        Receives per candidate pair the added time (s), ``inf``: infeasible.
+    """
+    cand_ptr = candidates.ptr  # one by one: see _NO_UNPACKING
+    cand_veh = candidates.vehicle
+    time_to = roads.time_to
+    max_stops = plans.s_node.shape[1]
     for i in prange(reqs.shape[0]):
-        ws = workspace(s_node.shape[1], 1, max_set)
+        ws = workspace(max_stops, 1, max_set)
         trip = np.empty(1, np.int64)
         trip[0] = reqs[i]
         for e in range(cand_ptr[i], cand_ptr[i + 1]):
-            _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                     s_earliest, s_latest, cand_veh[e], 0, trip, 1, rq_origin, rq_dest, rq_pas,
-                                     rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes,
-                                     mp_dist, insertion, time_to, budget, 0, ws)
+            _, added, _ = trip_route(plans, cand_veh[e], trip, 1, requests, points, time_to, rules, insertion, ws)
             out_cost[e] = added
 
 
 @njit(cache=True)
-def shared_vehicle_pairs(vr_ptr, vr_req, n):
+def shared_vehicle_pairs(rv, n):
     """``need[i, j]``: batch requests ``i`` and ``j`` are both RV requests of some vehicle.
 
-    ``vr_ptr, vr_req``: per vehicle its RV requests (CSR). The RTV search reads ``rr[i, j]`` only
-    for two RV requests of the vehicle it extends trips for, so the RR graph is decided for these
-    pairs alone: the same trips, without the pairs no vehicle could take together (at 3.5x most of
-    the pairs that pass the distance bounds are a few kilometres apart and share no vehicle).
+    The RTV search reads the RR graph only for two RV requests of the vehicle it extends trips for,
+    so the RR graph is decided for these pairs alone: the same trips, without the pairs no vehicle
+    could take together (at 3.5x most of the pairs that pass the distance bounds are a few
+    kilometres apart and share no vehicle).
+
+    Parameters
+    ----------
+    rv : RvGraph
+        Per vehicle its RV requests, CSR (``ptr``, batch-local ``req``; ``vehicles`` and ``cost``
+        are not read).
+    n : int
+        Requests in the batch.
+
+    Returns
+    -------
+    bool array (n, n)
     """
+    rv_ptr, rv_req = rv.ptr, rv.req
     need = np.zeros((n, n), np.bool_)
-    for iv in range(vr_ptr.shape[0] - 1):
-        for e in range(vr_ptr[iv], vr_ptr[iv + 1]):
-            for f in range(e + 1, vr_ptr[iv + 1]):
-                need[vr_req[e], vr_req[f]] = True
-                need[vr_req[f], vr_req[e]] = True
+    for iv in range(rv_ptr.shape[0] - 1):
+        for e in range(rv_ptr[iv], rv_ptr[iv + 1]):
+            for f in range(e + 1, rv_ptr[iv + 1]):
+                need[rv_req[e], rv_req[f]] = True
+                need[rv_req[f], rv_req[e]] = True
     return need
 
 
 @njit(parallel=True, cache=True)
-def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-             mp_indptr, mp_nodes, mp_dist, time_to, budget, cap_hyp, max_set, max_stops, node_x, node_y, vmax, walk_m,
-             need, rr):
-    """``rr[i, j]``: a hypothetical vehicle at either origin can serve batch requests ``i`` and ``j``.
+def rr_edges(reqs, requests, roads, points, rules, reach, cap_hyp, max_set, max_stops, need, rr_graph):
+    """The RR graph: ``rr_graph[i, j]``, an empty vehicle at either origin can serve batch requests ``i`` and ``j``.
 
     Only the pairs with ``need[i, j]`` (:func:`shared_vehicle_pairs`) are decided; the others stay
-    ``False``, which no trip reads.
+    ``False``, which no trip reads. A great-circle bound is checked before the oracle's: no
+    vehicle covers more than ``v_max`` metres of straight line per second, and every pickup point
+    of a request lies within ``D_w`` of her origin (a fixed point is the origin itself), so a
+    pair that fails it fails the oracle's check too (exact: the same edges, fewer lookups).
 
-    ``node_x, node_y`` (metres), ``vmax`` (m/s, the largest straight-line speed of any edge) and
-    ``walk_m`` (D_w) give a great-circle bound checked before the oracle's: no vehicle covers
-    more than ``vmax`` metres of straight line per second, and every pickup point of a request
-    lies within ``walk_m`` of her origin (a fixed point is the origin itself), so a pair that
-    fails it fails the oracle's check too (exact: the same edges, fewer lookups).
+    Parameters
+    ----------
+    reqs : int64 array (n,)
+        The batch's requests.
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s).
+    roads : Roads
+        ``time_to`` (the oracle), ``node_x``, ``node_y`` (m) are read.
+    points : Points
+        The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
+    rules : TravelRules
+        ``t_dec`` (s, when the hypothetical vehicle is at the origin), ``t_total`` (s),
+        ``walk_speed`` (m/s), ``budget``.
+    reach : Reach
+        ``vmax`` (m/s, the largest straight-line speed of any edge) and ``walk_m`` (D_w, m) are read.
+    cap_hyp : int
+        The hypothetical vehicle's seats (the fleet's largest).
+    max_set, max_stops : int
+        The largest meeting-point set; stop slots per vehicle (size the workspace).
+    need : bool array (n, n)
+        The pairs to decide.
+    rr_graph : bool array (n, n)
+        Receives the RR edges (symmetric).
     """
+    rq_origin = requests.origin  # one by one: see _NO_UNPACKING
+    rq_pas = requests.pas
+    rq_latest_p = requests.latest_pickup
+    rq_fixed = requests.fixed_ready
+    mp_indptr = points.indptr
+    mp_nodes = points.nodes
+    time_to = roads.time_to
+    node_x = roads.node_x
+    node_y = roads.node_y
+    t_dec = rules.t_dec
+    vmax = reach.vmax
+    walk_m = reach.walk_m
     n = reqs.shape[0]
-    dummy_i = np.zeros((1, 1), np.int32)
-    dummy_k = np.zeros((1, 1), np.int8)
-    dummy_f = np.zeros((1, 1))
-    one_i = np.zeros(1, np.int32)
-    one_k = np.zeros(1, np.int8)
-    one_f = np.zeros(1)
     for i in prange(n):
         ws = workspace(max_stops, 2, max_set)
+        hyp = _one_vehicle(ws.table.kind.shape[0])  # the empty vehicle, at an origin at t_dec
+        hyp_loc = hyp.loc
+        hyp.cap[0] = cap_hyp
+        hyp.t_loc[0] = t_dec
         trip = np.empty(2, np.int64)
         for j in range(i + 1, n):
             a, b = reqs[i], reqs[j]
@@ -222,7 +292,7 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t
             for first in range(2):
                 s, t = (a, b) if first == 0 else (b, a)
                 # cheap bound: from s's origin, some pickup point of t must be reachable in time
-                reach = False
+                reach_t = False
                 o = rq_origin[t]
                 fixed = not np.isnan(rq_fixed[t])
                 radius = (rq_latest_p[t] - t_dec) * vmax + (0.0 if fixed else walk_m)
@@ -231,23 +301,21 @@ def rr_edges(reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t
                 if radius < 0.0 or dx * dx + dy * dy > radius * radius:
                     continue  # too far even in a straight line at v_max
                 if fixed:  # her point is fixed: rq_origin[t] itself
-                    reach = t_dec + tt(time_to, rq_origin[s], o) <= rq_latest_p[t]
+                    reach_t = t_dec + tt(time_to, rq_origin[s], o) <= rq_latest_p[t]
                 else:
                     for kp in range(mp_indptr[o], mp_indptr[o + 1]):
                         if t_dec + tt(time_to, rq_origin[s], mp_nodes[kp]) <= rq_latest_p[t]:
-                            reach = True
+                            reach_t = True
                             break
-                if not reach:
+                if not reach_t:
                     continue
                 trip[0], trip[1] = s, t
-                if trip_feasible(one_i, one_i, one_f, one_i, one_i, one_k, dummy_i, dummy_k, dummy_i, dummy_i,
-                                 dummy_f, dummy_f, -1, rq_origin[s], trip, 2, rq_origin, rq_dest, rq_pas, rq_latest_p,
-                                 rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, 0,
-                                 time_to, budget, cap_hyp, ws):
+                hyp_loc[0] = rq_origin[s]
+                if trip_feasible(hyp, 0, trip, 2, requests, points, time_to, rules, 0, ws):
                     ok = True
                     break
-            rr[i, j] = ok
-            rr[j, i] = ok
+            rr_graph[i, j] = ok
+            rr_graph[j, i] = ok
 
 
 @njit(cache=True)
@@ -264,27 +332,71 @@ def _has(keys, lo, hi, key):
 
 
 @njit(parallel=True, cache=True)
-def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-              vehicles, vr_ptr, vr_req, vr_cost, rr, reqs, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time,
-              rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget,
-              max_set, max_trip, max_calls, chain, out_key, out_cost, out_n, out_trunc):
-    """Feasible trips of each vehicle (the RTV graph), into per-vehicle slabs ``out_key/out_cost``."""
+def rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search, out):
+    """The RTV graph: the feasible trips of each vehicle, into per-vehicle slabs of ``out``.
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (``cap``, ``loc``, ``t_loc`` (s), ``n_stops``, ``onboard``,
+        ``arrived``, ``s_*`` ``(V, S)``), the re-assignable requests taken off.
+    rv : RvGraph
+        ``vehicles`` (Vb,), per vehicle its RV edges (CSR ``ptr``, batch-local ``req`` ascending,
+        ``cost`` s).
+    rr_graph : bool array (n, n)
+        The RR graph (:func:`rr_edges`).
+    reqs : int64 array (n,)
+        The batch's requests.
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s).
+    roads : Roads
+        ``time_to`` (the oracle) is read.
+    points : Points
+        The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
+    rules : TravelRules
+        ``t_dec`` (s), ``t_total`` (s), ``walk_speed`` (m/s), ``budget`` (layer expansions).
+    search : TripSearch
+        ``insertion``, ``max_set``, ``max_trip``, ``max_calls`` (travel() calls per vehicle),
+        ``chain`` (insertion along the trip).
+    out : RtvTrips
+        Receives per vehicle of ``rv`` its trips (``key`` packed, ``cost`` s added) in a slab of
+        ``key.shape[1]``, their number ``n`` and whether the search was ``truncated``.
+    """
+    vehicles = rv.vehicles  # one by one: see _NO_UNPACKING
+    rv_ptr = rv.ptr
+    rv_req = rv.req
+    rv_cost = rv.cost
+    cap = plans.cap
+    rq_pas = requests.pas
+    time_to = roads.time_to
+    insertion = search.insertion
+    max_set = search.max_set
+    max_trip = search.max_trip
+    max_calls = search.max_calls
+    chain = search.chain
+    out_key = out.key
+    out_cost = out.cost
+    out_n = out.n
+    out_trunc = out.truncated
     slab = out_key.shape[1]
+    max_stops = plans.s_node.shape[1]
     for iv in prange(vehicles.shape[0]):
         v = vehicles[iv]
-        ws = workspace(s_node.shape[1], max_trip, max_set)
-        vrow = _virtual_row(s_node.shape[1])
-        store = _route_store(slab if chain else 1, s_node.shape[1])
-        one = np.empty(1, np.int64)
+        ws = workspace(max_stops, max_trip, max_set)
+        partial = _one_vehicle(max_stops)
+        routes = _trip_routes(slab if chain else 1, max_stops)
+        routes_n = routes.n_stops
+        routes_plan = routes.plan
+        single = np.empty(1, np.int64)
         members = np.empty(MAX_TRIP, np.int64)
         sub = np.empty(MAX_TRIP, np.int64)
         trip = np.empty(MAX_TRIP, np.int64)
         n_t = 0
-        for e in range(vr_ptr[iv], vr_ptr[iv + 1]):  # size 1: the RV edges
+        for e in range(rv_ptr[iv], rv_ptr[iv + 1]):  # size 1: the RV edges
             if n_t < slab:
-                one[0] = vr_req[e]  # the vehicle's scratch key, not a new array per edge
-                out_key[iv, n_t] = pack(one, 1)
-                out_cost[iv, n_t] = vr_cost[e]
+                single[0] = rv_req[e]  # the vehicle's scratch key, not a new array per edge
+                out_key[iv, n_t] = pack(single, 1)
+                out_cost[iv, n_t] = rv_cost[e]
                 n_t += 1
         lo, hi = 0, n_t
         calls = 0
@@ -297,13 +409,13 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                 load = 0
                 for q in range(k):
                     load += rq_pas[reqs[members[q]]]
-                for e in range(vr_ptr[iv], vr_ptr[iv + 1]):
-                    r = vr_req[e]
+                for e in range(rv_ptr[iv], rv_ptr[iv + 1]):
+                    r = rv_req[e]
                     if r <= members[k - 1] or load + rq_pas[reqs[r]] > cap[v]:
                         continue
                     clique = True
                     for q in range(k):
-                        if not rr[members[q], r]:
+                        if not rr_graph[members[q], r]:
                             clique = False
                             break
                     if not clique:
@@ -331,33 +443,26 @@ def rtv_trips(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
                     if chain:
                         # the trip's route is its parent's (this trip less r, kept when the parent was
                         # made; a single request's made here) with r inserted: one travel() per trip
-                        if store[0][t] == 0:
-                            d1, plan = _chain_root(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind,
-                                                   s_req, s_pass, s_earliest, s_latest, v, trip[0], rq_origin,
-                                                   rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
-                                                   walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to,
-                                                   budget, ws, vrow, one)
-                            store[0][t] = -1
+                        if routes_n[t] == 0:
+                            d1, plan = _chain_root(plans, v, trip[0], requests, points, time_to, rules, insertion,
+                                                   ws, partial, single)
+                            routes_n[t] = -1
                             if d1 < np.inf:
-                                _save(vrow, store, t)
-                                store[7][t] = plan
+                                _save(partial, routes, t)
+                                routes_plan[t] = plan
                         added = np.inf
-                        if store[0][t] > 0:
-                            _load(vrow, store, t)
+                        if routes_n[t] > 0:
+                            _load(partial, routes, t)
                             keep = k + 1 < max_trip
-                            dur = _chain_step(vrow, trip[k], rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time,
-                                              rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist,
-                                              time_to, budget, ws, one, keep)
+                            dur = _chain_step(partial, trip[k], requests, points, time_to, rules, ws, single, keep)
                             if dur < np.inf:
-                                added = dur - store[7][t]
+                                added = dur - routes_plan[t]
                                 if keep:
-                                    _save(vrow, store, n_t)
-                                    store[7][n_t] = store[7][t]
+                                    _save(partial, routes, n_t)
+                                    routes_plan[n_t] = routes_plan[t]
                     else:
-                        _, added, _ = trip_route(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req,
-                                                 s_pass, s_earliest, s_latest, v, 0, trip, k + 1, rq_origin, rq_dest,
-                                                 rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total, walk_speed,
-                                                 mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, 0, ws)
+                        _, added, _ = trip_route(plans, v, trip, k + 1, requests, points, time_to, rules, insertion,
+                                                 ws)
                     if added < np.inf:
                         members[k] = r
                         out_key[iv, n_t] = pack(members, k + 1)

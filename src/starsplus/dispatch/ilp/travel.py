@@ -5,7 +5,7 @@ meeting-point extension. A route is an order of the stops (the vehicle's remaini
 dropoffs, and a pickup and a dropoff per request of ``T``) that respects precedence (a pickup
 before its dropoff) and capacity; each stop of a new request may be moved to any meeting point of
 its set (RP: the sets are ``{o}`` and ``{d}``); existing stops keep their node, which their riders
-were told, and so does a request of ``T`` re-assigned from an earlier batch (``rq_fixed``).
+were told, and so does a request of ``T`` re-assigned from an earlier batch (``Requests.fixed_ready``).
 Along the route the vehicle leaves a stop at ``max(arrival, ready)`` (it holds for a walker:
 Transition-hold). Constraints: each boarding by its latest boarding time, each arrival
 at a dropoff by its deadline; for a new request that deadline is ``time + T_total + tt(m_p, m_d)``
@@ -40,7 +40,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._jitcache import njit, njit_borrowing
+from starsplus.dispatch.ilp.bundles import Route, RouteStart, StopTable, Workspace
+from starsplus.dispatch.insertion import stops_of
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
 from starsplus.model.layouts import ASSIGNED, I64
 from starsplus.oracle.query import tt
@@ -51,40 +53,30 @@ T_PICKUP, T_DROPOFF = 0, 1
 
 
 @njit(cache=True)
-def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use_seq, st_lo, st_hi, st_latest,
-                 st_new, st_base, first_fixed, c_node, c_ready, time_to, budget, n_new, bound, best_order, best_cand,
-                 first_only):
-    """Best route over the ``m`` stops of a stop table (or the first feasible one, ``first_only``).
+def route_search(table, m, n_new, start, use_seq, time_to, budget, bound, out, first_only):
+    """Best route over the first ``m`` stops of a stop table (or the first feasible one, ``first_only``).
 
     Parameters
     ----------
-    t0 : float, s
-        When the vehicle can leave ``start``.
-    start, load0, cap : int
-        Start node, passengers on board, capacity.
-    st_kind, st_pass : (m,) int
-        ``T_PICKUP`` / ``T_DROPOFF``; passengers boarding (+) or alighting (-).
-    st_pre : (m,) int
-        Stop that must come before (a dropoff's pickup), -1 for none.
-    st_seq : (m,) int
-        The existing stop just before in the current plan, -1 for none.
+    table : StopTable
+        The stops (``kind``, ``passengers``, ``pre``, ``seq``, ``lo``/``hi``, ``slot``, ``latest``
+        and ``base`` in s) and their candidate points (``point_node``, ``point_ready`` in s), as
+        :func:`build_stops` wrote them.
+    m, n_new : int
+        Stops in the table; new requests (trip slots) among them.
+    start : RouteStart
+        ``t0`` (s, when the vehicle can leave), ``node``, ``load``, ``cap``, ``first_fixed`` (the
+        vehicle is holding at stop 0: it stays first).
     use_seq : bool
-        ``insertion`` mode: keep the existing stops in that order.
-    st_lo, st_hi : (m,) int
-        The stop's candidate points ``c_node[st_lo:st_hi]``, earliest departures ``c_ready``.
-    st_latest : (m,) float, s
-        Pickup: latest boarding; dropoff of an existing rider: latest arrival.
-    st_new, st_base : (m,) int, float
-        New request slot (0..n_new-1) of the stop or -1; a new dropoff's deadline is
-        ``st_base + tt(m_p, m_d)``.
-    first_fixed : bool
-        The vehicle is holding at stop 0: it stays first.
+        ``insertion`` mode: keep the existing stops in their order (``table.seq``).
+    time_to : TravelTimes
+        The oracle (:func:`starsplus.oracle.query.tt`).
     budget : int
         Most layer expansions.
     bound : float, s
         Only routes finishing before this absolute time count (an incumbent's finish, or inf).
-    best_order, best_cand : (m,) int, out
-        The best order (stop indices) and, per position, the chosen candidate index.
+    out : Route
+        Receives the best route: per position the stop (``order``) and its point (``point``).
     first_only : bool
         Stop at the first complete route: whether any route is feasible, not the best one (the RR
         graph). The search is the same up to there, so the answer is the full search's.
@@ -92,9 +84,12 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
     Returns
     -------
     (duration_s, expansions, truncated) : (float, int, bool)
-        ``duration_s = inf`` when no route is feasible (or none beats ``bound``); the outputs are
+        ``duration_s = inf`` when no route is feasible (or none beats ``bound``); ``out`` is
         written only when one is found.
     """
+    st_kind, st_pass, st_pre, st_seq, st_lo, st_hi, st_slot, st_latest, st_base, c_node, c_ready, _ = table
+    t0, start_node, load0, cap, first_fixed = start
+    best_order, best_point = out
     mc = 1
     for s in range(m):
         mc = max(mc, st_hi[s] - st_lo[s])
@@ -123,7 +118,7 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
                 found = True
                 for q in range(m - 1, -1, -1):
                     best_order[q] = order[q]
-                    best_cand[q] = st_lo[order[q]] + bc
+                    best_point[q] = st_lo[order[q]] + bc
                     bc = lab_pred[q + 1, bc]
                 if first_only:
                     break
@@ -150,9 +145,9 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
             expansions += 1
             # one layer of Algorithm 1: labels for every point of cand_s from the previous layer
             lo, hi = st_lo[cand_s], st_hi[cand_s]
-            slot = st_new[cand_s]
+            slot = st_slot[cand_s]
             pickup = st_kind[cand_s] == T_PICKUP
-            pre_slot = st_new[st_pre[cand_s]] if (not pickup and st_pre[cand_s] >= 0) else -1
+            pre_slot = st_slot[st_pre[cand_s]] if (not pickup and st_pre[cand_s] >= 0) else -1
             any_ok = False
             layer_min = INF
             if d > 0:
@@ -164,7 +159,7 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
                 n_prev = 1 if d == 0 else phi - plo
                 for u in range(n_prev):
                     if d == 0:
-                        tu, nu = t0, start
+                        tu, nu = t0, start_node
                     else:
                         tu = lab_t[d, u]
                         if tu == INF:
@@ -211,41 +206,40 @@ def route_search(t0, start, load0, cap, m, st_kind, st_pass, st_pre, st_seq, use
     return best - t0, expansions, truncated
 
 
-@njit(cache=True)
-def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-                s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
-                t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node,
-                c_ready, c_walk):
-    """Fill the stop table of vehicle ``v`` (``-1``: an empty hypothetical vehicle at ``start``) plus trip ``trip[:k]``.
+@njit_borrowing(cache=True)
+def build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, table):
+    """Fill the stop table of vehicle ``v`` of ``plans`` (:class:`~starsplus.dispatch.insertion.Stops`) plus
+    trip ``trip[:k]`` (request indices of ``requests``, a :class:`Requests`).
 
-    ``st`` (int, ``(7, M)``) rows: kind, passengers, pre, seq, lo, hi, new slot; ``st_f`` (float,
-    ``(2, M)``) rows: latest, base. Candidate points go to ``c_node``/``c_ready``/``c_walk``.
-    ``rq_fixed[r]`` (s) is NaN for a request whose points are chosen here from its meeting-point
-    sets (ready at ``t_dec`` plus the walk); otherwise its points are fixed, ``rq_origin[r]`` and
-    ``rq_dest[r]`` (a request re-assigned after its rider was told where to go: the caller passes
-    the told points there), and its rider is ready at ``rq_fixed[r]`` (``c_walk`` 0: the walk is known).
+    The table's ``point_*`` arrays receive the candidate points. ``requests.fixed_ready[r]`` (s) is
+    NaN for a request whose points are chosen here from its meeting-point sets (``points``, ready
+    at ``rules.t_dec`` plus the walk); otherwise its points are fixed, ``requests.origin[r]`` and
+    ``requests.dest[r]`` (a request re-assigned after its rider was told where to go: the caller
+    passes the told points there), and its rider is ready at ``fixed_ready[r]`` (``point_walk`` 0:
+    the walk is known). ``insertion`` as :attr:`TripSearch.insertion`.
 
-    Returns ``(m, t0, start, load0, cap, first_fixed, plan_s, keep_order)``; ``m = -1`` when the vehicle's list
-    holds stops the ILP does not reorder (shifts) or the table would not fit. ``plan_s`` is the
-    duration of the vehicle's current plan (the baseline of the trip's added cost).
+    Returns ``(m, start, plan_s, keep_order)``: the stops in the table, the :class:`RouteStart`, the
+    duration of the vehicle's current plan (the baseline of the trip's added cost) and whether the
+    vehicle's stops keep their order; ``m = -1`` when the vehicle's list holds stops the ILP does
+    not reorder (shifts) or the table would not fit.
     """
-    n = 0
-    load0 = 0
-    first_fixed = False
-    t0 = t_dec
-    cap = 0
-    if v >= 0:
-        cap = cap_all[v]
-        start = loc_all[v]
-        load0 = onboard_all[v]
-        n = n_stops[v]
-        if n > 0 and s_kind[v, 0] == K_ROAM:  # a rebalancing trip is dropped for a request
-            n = 0
-        t0 = max(t_loc_all[v], t_dec) if n == 0 else t_loc_all[v]
-        first_fixed = n > 0 and arrived_all[v] == 1
+    (cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
+     s_latest) = plans
+    rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed = requests
+    mp_indptr, mp_nodes, mp_dist = points
+    t_dec, t_total, walk_speed, _ = rules
+    st_kind, st_pass, st_pre, st_seq, st_lo, st_hi, st_slot, st_latest, st_base, c_node, c_ready, c_walk = table
+    cap = cap_all[v]
+    start = loc_all[v]
+    load0 = onboard_all[v]
+    n = n_stops[v]
+    if n > 0 and s_kind[v, 0] == K_ROAM:  # a rebalancing trip is dropped for a request
+        n = 0
+    t0 = max(t_loc_all[v], t_dec) if n == 0 else t_loc_all[v]
+    first_fixed = n > 0 and arrived_all[v] == 1
     # the route must fit the vehicle's stop slots (dispatch.max_stops), not only the stop table
-    if n + 2 * k > (s_node.shape[1] if v >= 0 else st.shape[1]) or n + 2 * k > st.shape[1]:
-        return -1, t0, start, load0, cap, first_fixed, 0.0, False
+    if n + 2 * k > s_node.shape[1] or n + 2 * k > st_kind.shape[0]:
+        return -1, RouteStart(t0, start, load0, cap, first_fixed), 0.0, False
     # insertion: 0 exhaustive, 1 insertion (existing order kept), >= 2 insertion above that many stops
     keep_order = insertion == 1 or (insertion >= 2 and n + 2 * k > insertion)
     nc = 0
@@ -254,18 +248,18 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
     for q in range(n):
         kind = s_kind[v, q]
         if kind != K_PICKUP and kind != K_DROPOFF:  # only riders' stops are reordered
-            return -1, t0, start, load0, cap, first_fixed, 0.0, False
-        st[0, q] = T_PICKUP if kind == K_PICKUP else T_DROPOFF
-        st[1, q] = s_pass[v, q]
-        st[2, q] = -1
+            return -1, RouteStart(t0, start, load0, cap, first_fixed), 0.0, False
+        st_kind[q] = T_PICKUP if kind == K_PICKUP else T_DROPOFF
+        st_pass[q] = s_pass[v, q]
+        st_pre[q] = -1
         if kind == K_DROPOFF:
             for q2 in range(q):
                 if s_req[v, q2] == s_req[v, q] and s_kind[v, q2] == K_PICKUP:
-                    st[2, q] = q2
-        st[3, q] = q - 1
-        st[4, q], st[5, q], st[6, q] = nc, nc + 1, -1
-        st_f[0, q] = s_latest[v, q]
-        st_f[1, q] = 0.0
+                    st_pre[q] = q2
+        st_seq[q] = q - 1
+        st_lo[q], st_hi[q], st_slot[q] = nc, nc + 1, -1
+        st_latest[q] = s_latest[v, q]
+        st_base[q] = 0.0
         c_node[nc], c_ready[nc], c_walk[nc] = s_node[v, q], s_earliest[v, q], 0.0
         nc += 1
         t = max(t + tt(time_to, prev, s_node[v, q]), s_earliest[v, q])
@@ -276,8 +270,8 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
         r = trip[j]
         lp = rq_latest_p[r]
         # pickup: the points of M_origin the rider can reach before the latest boarding
-        st[0, m], st[1, m], st[2, m], st[3, m], st[6, m] = T_PICKUP, rq_pas[r], -1, -1, j
-        st[4, m] = nc
+        st_kind[m], st_pass[m], st_pre[m], st_seq[m], st_slot[m] = T_PICKUP, rq_pas[r], -1, -1, j
+        st_lo[m] = nc
         o = rq_origin[r]
         fixed = not np.isnan(rq_fixed[r])
         if fixed:  # the point she was told, where she is (or will be) ready at rq_fixed[r]
@@ -291,11 +285,11 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
                     break  # sorted by distance
                 c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kp], ready, mp_dist[kp]
                 nc += 1
-        st[5, m] = nc
-        st_f[0, m], st_f[1, m] = lp, 0.0
+        st_hi[m] = nc
+        st_latest[m], st_base[m] = lp, 0.0
         m += 1
-        st[0, m], st[1, m], st[2, m], st[3, m], st[6, m] = T_DROPOFF, -rq_pas[r], m - 1, -1, j
-        st[4, m] = nc
+        st_kind[m], st_pass[m], st_pre[m], st_seq[m], st_slot[m] = T_DROPOFF, -rq_pas[r], m - 1, -1, j
+        st_lo[m] = nc
         d = rq_dest[r]
         if fixed:
             c_node[nc], c_ready[nc], c_walk[nc] = d, -INF, 0.0
@@ -304,122 +298,147 @@ def build_stops(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, 
             for kd in range(mp_indptr[d], mp_indptr[d + 1]):
                 c_node[nc], c_ready[nc], c_walk[nc] = mp_nodes[kd], -INF, mp_dist[kd]
                 nc += 1
-        st[5, m] = nc
-        st_f[0, m], st_f[1, m] = INF, rq_time[r] + t_total
+        st_hi[m] = nc
+        st_latest[m], st_base[m] = INF, rq_time[r] + t_total
         m += 1
-    return m, t0, start, load0, cap, first_fixed, plan, keep_order
+    return m, RouteStart(t0, start, load0, cap, first_fixed), plan, keep_order
 
 
 @njit(cache=True)
-def trip_route(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-               s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
-               t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws):
+def trip_route(plans, v, trip, k, requests, points, time_to, rules, insertion, ws):
     """``travel(v, T)``: the best route's duration and its added duration over the current plan (s).
 
-    ``ws`` is a :class:`Workspace` tuple (reused scratch); ``rq_fixed`` as in :func:`build_stops`
-    (all NaN: every request's points free). Returns ``(duration_s, added_s, truncated)``; ``inf``
-    when infeasible; the route stays in ``ws`` (order, cand) for :func:`apply_route`.
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``, ``loc``,
+        ``t_loc`` in s, ``n_stops``, ``onboard``, ``arrived``, the ``s_*`` arrays ``(V, S)``). An
+        empty hypothetical vehicle (the RR graph's) is a one-vehicle ``Stops`` with no stops.
+    v : int
+        The vehicle (row of ``plans``).
+    trip : int array, k : int
+        The trip's requests, ``trip[:k]``.
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s, NaN:
+        the points are free; see :func:`build_stops`).
+    points : Points
+        The meeting-point sets (:class:`starsplus.dispatch.meeting.Points`: ``indptr``, ``nodes``,
+        ``dist`` in m).
+    time_to : TravelTimes
+        The oracle.
+    rules : TravelRules
+        ``t_dec`` (s), ``t_total`` (s), ``walk_speed`` (m/s), ``budget`` (layer expansions).
+    insertion : int
+        0 exhaustive, 1 insertion (the vehicle's stops keep their order), >= 2 insertion above that
+        many stops.
+    ws : Workspace
+        Scratch (:func:`workspace`); ``ws.route`` receives the route (stop order and points) for
+        :func:`write_route` / :func:`apply_route`.
+
+    Returns
+    -------
+    (duration_s, added_s, truncated) : (float, float, bool)
+        ``inf`` when infeasible.
     """
-    return _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-                   s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
-                   t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws,
-                   False)
+    return _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, False)
 
 
 @njit(cache=True)
-def trip_feasible(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-                  s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
-                  t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws):
-    """Whether :func:`trip_route` finds a route: the same search, stopped at its first complete route
-    (the RR graph needs feasibility only; exact, since the search up to there is the same)."""
-    dur, _, _ = _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req,
-                        s_pass, s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p,
-                        rq_time, rq_fixed, t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion,
-                        time_to, budget, cap_hyp, ws, True)
+def trip_feasible(plans, v, trip, k, requests, points, time_to, rules, insertion, ws):
+    """Whether :func:`trip_route` (same parameters) finds a route: the same search, stopped at its first
+    complete route (the RR graph needs feasibility only; exact, since the search up to there is the same)."""
+    dur, _, _ = _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, True)
     return dur < INF
 
 
 @njit(cache=True)
-def _travel(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass,
-            s_earliest, s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed,
-            t_dec, t_total, walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, budget, cap_hyp, ws,
-            first_only):
+def _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, first_only):
     """:func:`trip_route`, or with ``first_only`` the first feasible route's (for :func:`trip_feasible`)."""
-    st, st_f, c_node, c_ready, c_walk, order, cand, order2, cand2 = ws
-    m, t0, start_, load0, cap, first_fixed, plan, keep_order = build_stops(
-        cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
-        s_latest, v, start, trip, k, rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed, t_dec, t_total,
-        walk_speed, mp_indptr, mp_nodes, mp_dist, insertion, time_to, st, st_f, c_node, c_ready, c_walk)
+    table, route, alt = ws
+    budget = rules.budget
+    m, start, plan, keep_order = build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, table)
     if m < 0:
         return INF, INF, False
-    if v < 0:
-        cap = cap_hyp
     n_old = m - 2 * k
     # the existing order first (the insertion heuristic): cheap, and its route bounds the full search
-    dur, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], n_old >= 2, st[4], st[5],
-                                 st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k, INF,
-                                 order, cand, first_only)
+    dur, _, trunc = route_search(table, m, k, start, n_old >= 2, time_to, budget, INF, route, first_only)
     if n_old >= 2 and not keep_order and not (first_only and dur < INF):
-        dur2, _, trunc = route_search(t0, start_, load0, cap, m, st[0], st[1], st[2], st[3], False, st[4], st[5],
-                                      st_f[0], st[6], st_f[1], first_fixed, c_node, c_ready, time_to, budget, k,
-                                      t0 + dur, order2, cand2, first_only)
+        dur2, _, trunc = route_search(table, m, k, start, False, time_to, budget, start.t0 + dur, alt, first_only)
         if dur2 < dur:
             dur = dur2
+            order, point = route
+            alt_order, alt_point = alt
             for q in range(m):
-                order[q] = order2[q]
-                cand[q] = cand2[q]
+                order[q] = alt_order[q]
+                point[q] = alt_point[q]
     return dur, dur - plan, trunc
 
 
 @njit(cache=True)
 def workspace(max_stops, max_trip, max_set):
-    """Scratch arrays for :func:`trip_route` (one per thread): a stop table for ``max_stops`` existing
-    stops plus ``max_trip`` new requests with meeting-point sets of up to ``max_set`` points."""
+    """Scratch for :func:`trip_route` (one per thread), a :class:`Workspace`: a stop table for ``max_stops``
+    existing stops plus ``max_trip`` new requests with meeting-point sets of up to ``max_set`` points."""
     mm = max_stops + 2 * max_trip
     nc = max_stops + 2 * max_trip * max_set
-    return (np.empty((7, mm), np.int64), np.empty((2, mm)), np.empty(nc, np.int64), np.empty(nc), np.empty(nc),
-            np.empty(mm, np.int64), np.empty(mm, np.int64), np.empty(mm, np.int64), np.empty(mm, np.int64))
+    rows, rows_f = np.empty((7, mm), np.int64), np.empty((2, mm))
+    table = StopTable(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows_f[0], rows_f[1],
+                      np.empty(nc, np.int64), np.empty(nc), np.empty(nc))
+    return Workspace(table, Route(np.empty(mm, np.int64), np.empty(mm, np.int64)),
+                     Route(np.empty(mm, np.int64), np.empty(mm, np.int64)))
 
 
 @njit(cache=True)
-def write_route(ws, trip, n, k, src_node, src_kind, src_req, src_pass, src_e, src_l, dst_node, dst_kind, dst_req,
-                dst_pass, dst_e, dst_l, rq_time, t_total, time_to):
-    """Write the route left in ``ws`` (``n`` old stops from the ``src_*`` rows, plus ``trip[:k]``) to ``dst_*``.
+def write_route(ws, trip, n, k, src, v_src, dst, v_dst, rq_time, t_total, time_to):
+    """Write the route left in ``ws`` (``n`` old stops of vehicle ``v_src`` of ``src``, plus ``trip[:k]``)
+    as the stop list of vehicle ``v_dst`` of ``dst`` (both :class:`~starsplus.dispatch.insertion.Stops`).
 
-    ``src`` and ``dst`` may be the same row. A new dropoff is due by request time + T_total +
-    the direct time between the route's pickup and dropoff points. Returns the number of stops.
+    ``src`` and ``dst`` may be the same row. A new dropoff is due by request time (``rq_time``, s)
+    + ``t_total`` (s) + the direct time between the route's pickup and dropoff points. Returns the
+    number of stops (the caller sets ``n_stops``).
     """
-    st, st_f, c_node, c_ready, _, order, cand, _, _ = ws
+    table, route, _ = ws
+    st_kind, st_pass, _, _, _, _, st_slot, st_latest, _, c_node, c_ready, _ = table
+    order, point = route
+    src_node, src_kind, src_req, src_pass, src_e, src_l = (src.s_node, src.s_kind, src.s_req, src.s_pass,
+                                                           src.s_earliest, src.s_latest)
+    dst_node, dst_kind, dst_req, dst_pass, dst_e, dst_l = (dst.s_node, dst.s_kind, dst.s_req, dst.s_pass,
+                                                           dst.s_earliest, dst.s_latest)
     m = n + 2 * k
-    old_node, old_kind, old_req = src_node[:n].copy(), src_kind[:n].copy(), src_req[:n].copy()
-    old_pass, old_e, old_l = src_pass[:n].copy(), src_e[:n].copy(), src_l[:n].copy()
+    old_node, old_kind = src_node[v_src, :n].copy(), src_kind[v_src, :n].copy()
+    old_req, old_pass = src_req[v_src, :n].copy(), src_pass[v_src, :n].copy()
+    old_e, old_l = src_e[v_src, :n].copy(), src_l[v_src, :n].copy()
     pick_node = np.empty(max(k, 1), np.int64)
     for q in range(m):
         s = order[q]
-        if st[0, s] == T_PICKUP and st[6, s] >= 0:
-            pick_node[st[6, s]] = c_node[cand[q]]
+        if st_kind[s] == T_PICKUP and st_slot[s] >= 0:
+            pick_node[st_slot[s]] = c_node[point[q]]
     for q in range(m):
         s = order[q]
-        c = cand[q]
+        c = point[q]
         if s < n:
-            dst_node[q], dst_kind[q], dst_req[q] = old_node[s], old_kind[s], old_req[s]
-            dst_pass[q], dst_e[q], dst_l[q] = old_pass[s], old_e[s], old_l[s]
+            dst_node[v_dst, q], dst_kind[v_dst, q], dst_req[v_dst, q] = old_node[s], old_kind[s], old_req[s]
+            dst_pass[v_dst, q], dst_e[v_dst, q], dst_l[v_dst, q] = old_pass[s], old_e[s], old_l[s]
             continue
-        j = st[6, s]
+        j = st_slot[s]
         r = trip[j]
-        dst_node[q], dst_req[q], dst_pass[q] = c_node[c], r, st[1, s]
-        if st[0, s] == T_PICKUP:
-            dst_kind[q], dst_e[q], dst_l[q] = K_PICKUP, c_ready[c], st_f[0, s]
+        dst_node[v_dst, q], dst_req[v_dst, q], dst_pass[v_dst, q] = c_node[c], r, st_pass[s]
+        if st_kind[s] == T_PICKUP:
+            dst_kind[v_dst, q], dst_e[v_dst, q], dst_l[v_dst, q] = K_PICKUP, c_ready[c], st_latest[s]
         else:
-            dst_kind[q], dst_e[q] = K_DROPOFF, -INF
-            dst_l[q] = rq_time[r] + t_total + tt(time_to, pick_node[j], c_node[c])
+            dst_kind[v_dst, q], dst_e[v_dst, q] = K_DROPOFF, -INF
+            dst_l[v_dst, q] = rq_time[r] + t_total + tt(time_to, pick_node[j], c_node[c])
     return m
 
 
 @njit(cache=True)
-def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
-    """Make the route left in ``ws`` by :func:`trip_route` vehicle ``v``'s stop list, and assign ``trip``."""
-    c_node, c_walk, order, cand = ws[2], ws[4], ws[5], ws[6]
+def apply_route(f, rq, v, trip, k, rules, ws, time_to):
+    """Make the route left in ``ws`` by :func:`trip_route` vehicle ``v``'s stop list (of the
+    :class:`~starsplus.model.fleet.Fleet` ``f``), and assign ``trip[:k]`` (in the
+    :class:`~starsplus.model.fleet.RequestState` ``rq``); ``rules.t_dec`` is when the vehicle turns."""
+    t_dec, t_total = rules.t_dec, rules.t_total
+    c_node, c_walk = ws.table.point_node, ws.table.point_walk
+    order, point = ws.route
+    stops = stops_of(f)
     n = f.n_stops[v]
     if n > 0 and f.s_kind[v, 0] == K_ROAM:
         depart(f, I64(v), t_dec)  # the rebalancing trip is overridden where the vehicle is now
@@ -427,15 +446,13 @@ def apply_route(f, rq, v, trip, k, t_dec, t_total, ws, time_to):
         n = 0
     elif n == 0 or order[0] != 0:
         depart(f, I64(v), t_dec)  # a new first stop: the vehicle turns at loc
-    m = write_route(ws, trip, n, k, f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
-                    f.s_latest[v], f.s_node[v], f.s_kind[v], f.s_req[v], f.s_pass[v], f.s_earliest[v],
-                    f.s_latest[v], rq.time, t_total, time_to)
+    m = write_route(ws, trip, n, k, stops, v, stops, v, rq.time, t_total, time_to)
     f.n_stops[v] = m
     for q in range(m):
         if order[q] < n:
             continue
         r = f.s_req[v, q]
-        c = cand[q]
+        c = point[q]
         if f.s_kind[v, q] == K_PICKUP:
             rq.pickup_node[r] = c_node[c]
             rq.walk_pickup_m[r] = c_walk[c]
