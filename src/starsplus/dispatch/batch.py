@@ -34,6 +34,7 @@ vehicles as they are then, and rejected with the reason of its last try once the
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -41,20 +42,23 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from starsplus._jitcache import njit
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import find_candidates
+from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
 from starsplus.dispatch.greedy import (
     R_CAPACITY,
     R_INFEASIBLE,
     R_NO_RANGE,
+    Options,
     apply_insertion,
     reject,
 )
+from starsplus.dispatch.insertion import Buffers, Riders, stops_of
 from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,
     A_T_NOW,
     A_T_START_LB,
-    mp_insertion,
+    Points,
+    meeting_insertion,
     search_buffers,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
@@ -82,21 +86,67 @@ from starsplus.types import RejectReason
 R_NOT_MATCHED = int(RejectReason.NOT_MATCHED)
 
 
-@njit(cache=True)
-def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, reqs, t_dec, t_grid,
-                params, stats, prune, cand, mp_indptr, mp_nodes, mp_dist, exhaustive, out_f, out_i):
-    """Every feasible (request, vehicle) pair of the requests ``reqs`` decided at ``t_dec``.
+class Batch(NamedTuple):
+    """The requests :func:`batch_pairs` evaluates together, and when."""
 
-    Writes per pair ``out_i[k] = (request, vehicle, i, j, m_p, m_d)`` and ``out_f[k] = (cost,
-    walk_p, walk_d)``; returns the number of pairs, and marks requests without any (rejected).
+    reqs: np.ndarray  # int64, the requests (the interval's, and those carried over)
+    t_dec: float  # s, when they are decided (the vehicles are brought up to it)
+    t_grid: float  # s, when the interval starts (and its vehicle grid was built)
+
+
+class Found(NamedTuple):
+    """Where :func:`batch_pairs` writes the feasible (request, vehicle) pairs, one row each."""
+
+    ids: np.ndarray  # int64 (rows, 6): request, vehicle, i, j, m_p, m_d
+    costs: np.ndarray  # float64 (rows, 3): cost, walk_p (m), walk_d (m)
+
+
+@njit(cache=True)
+def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options, found):
+    """Every feasible (request, vehicle) pair of the requests ``batch.reqs`` decided at ``batch.t_dec``.
+
+    Parameters
+    ----------
+    f : Fleet
+    rq : RequestState
+    roads : Roads
+        The oracle and the nodes' coordinates (:class:`starsplus.dispatch.candidates.Roads`).
+    grid : Grid
+        The vehicles by grid cell, built at ``batch.t_grid``.
+    points : Points
+        The meeting points (:class:`starsplus.dispatch.meeting.Points`).
+    batch : Batch
+        The requests, their decision time and the grid's time.
+    params : float64 array
+        The scenario's scalars (``P_*``), the cost weights as the matching wants them.
+    stats : int64 array
+        The dispatch counters (``ST_*``), added to.
+    cand : int array (V,)
+        Scratch space for the candidates.
+    options : Options
+        Pruning on or off, the meeting-point search.
+    found : Found
+        Receives per pair ``ids[k] = (request, vehicle, i, j, m_p, m_d)`` and ``costs[k] = (cost,
+        walk_p, walk_d)``.
+
+    Returns
+    -------
+    int
+        The number of pairs; requests without any are marked rejected.
     """
+    reqs, t_dec, t_grid = batch
+    prune, exhaustive = options
+    out_i, out_f = found
     c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
     vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
-    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, params[P_WALK_SPEED],
+    stops = stops_of(f)
+    cap, t_loc, n_stops, s_kind = stops.cap, stops.t_loc, stops.n_stops, stops.s_kind
+    scratch, pairs, args = search_buffers(stops.s_node.shape[1], points.indptr, exhaustive, params[P_WALK_SPEED],
                                           max_extra, c1, c2, params[P_INSERTION])
-    cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
-    s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
-                                                            f.s_latest)
+    bufs = Buffers(scratch, pairs)
+    riders = Riders(rq.board_time, rq.direct)
+    reach = Reach(prune, t_grid, vmax, walk)
+    time_to = roads.time_to
     max_cap = cap.max()
     k = 0
     for r in reqs:
@@ -110,27 +160,24 @@ def batch_pairs(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, nod
         args[A_T_NOW] = t_dec
         args[A_LATEST_P] = lp
         args[A_DROPOFF_BASE] = rq.time[r] + t_total
-        cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_dec, lp,
-                              t_grid, vmax, walk, cand, stats, prune, mp_indptr, mp_nodes)
-        found = 0
+        cnt = vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_dec, lp, cand, stats)
+        found_r = 0
         for c in range(cnt):
             v = cand[c]
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
             args[A_T_START_LB] = max(t_loc[v], t_dec) if idle else t_loc[v]
-            cost, i, j, m_p, m_d, wp, wd = mp_insertion(
-                cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, rq.board_time, rq.direct, scratch, exhaustive,
-                args, pairs)
+            cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs,
+                                                             exhaustive)
             if cost < np.inf:
                 out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5] = r, v, i, j, m_p, m_d
                 out_f[k, 0], out_f[k, 1], out_f[k, 2] = cost, wp, wd
                 k += 1
-                found += 1
+                found_r += 1
         if cnt == 0:
             reject(rq, I64(r), I64(R_NO_RANGE))
             stats[ST_NO_RANGE] += 1
-        elif found == 0:
+        elif found_r == 0:
             reject(rq, I64(r), I64(R_INFEASIBLE))
             stats[ST_INFEASIBLE] += 1
     return k
@@ -284,10 +331,10 @@ class BatchDispatcher(DispatcherBase):
         if self.weighted and self.vmt_cost:
             params[P_C1], params[P_C2] = 1.0, 0.0  # added driving time only: the VMT the match adds
         t_dec = t_grid + self.dt  # the whole batch is decided at the end of its interval
-        g, mp = sim.grid, sim.meeting_points
-        k = batch_pairs(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
-                        sim.node_y, reqs, t_dec, t_grid, params, sim.stats, self.prune, sim.cand, mp.indptr,
-                        mp.nodes, mp.dist_m, self.exhaustive, out_f, out_i)
+        mp = sim.meeting_points
+        k = batch_pairs(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), sim.grid,
+                        Points(mp.indptr, mp.nodes, mp.dist_m), Batch(reqs, t_dec, t_grid), params, sim.stats,
+                        sim.cand, Options(self.prune, self.exhaustive), Found(out_i, out_f))
         chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted, self.matching)
         apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])

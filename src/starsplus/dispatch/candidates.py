@@ -18,6 +18,7 @@ import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
 from starsplus.dispatch.insertion import BOUND_SLACK_S
+from starsplus.dispatch.meeting import Points
 from starsplus.model.fleet import K_ROAM, advance
 from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
@@ -33,6 +34,24 @@ class Grid(NamedTuple):
     start: np.ndarray  # int64 (nx*ny + 1,) CSR over cells
     items: np.ndarray  # int32 (V,) vehicles sorted by cell
     geom: np.ndarray  # float64 (5,): x0, y0, cell_m, nx, ny
+
+
+class Roads(NamedTuple):
+    """What the candidate search reads of the network: the oracle and the nodes' coordinates."""
+
+    time_to: object  # the travel times: the matrix or the cover cache's arrays (starsplus.oracle.query.tt)
+    next_hop_to: object  # the next hops, from the same oracle (starsplus.oracle.query.next_hop)
+    node_x: np.ndarray  # float64 (n,) metres
+    node_y: np.ndarray  # float64 (n,) metres
+
+
+class Reach(NamedTuple):
+    """How far the candidate search looks (the same for every request of an interval)."""
+
+    prune: bool  # the grid and the great-circle radius (dispatch.pruning); else every vehicle
+    t_grid: float  # s, when the grid was built (vehicles were at their cell then)
+    vmax: float  # m/s, the largest great-circle speed of any edge
+    walk_m: float  # D_w, which widens the radius for meeting points
 
 
 def grid_geometry(node_x: np.ndarray, node_y: np.ndarray, cell_m: float) -> np.ndarray:
@@ -69,14 +88,16 @@ def build_grid(node_x, node_y, loc, geom):
 
 
 @njit(cache=True, inline="always")
-def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc, n_stops,
-               s_kind, mp_indptr, mp_nodes, reach_o):
+def _reachable(f, roads, points, v, o, t_now, latest_p, ox, oy, r2, prune, reach_o):
     """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate.
 
     ``reach_o`` (s): the longest drive from a point of ``M_o`` to ``o``; by the triangle inequality
     no point of ``M_o`` is nearer to the vehicle than ``tt(loc, o) - reach_o``, so one lookup
     prunes most of the vehicles the loop over ``M_o`` would (and only those).
     """
+    active, loc, t_loc, n_stops, s_kind = f.active, f.loc, f.t_loc, f.n_stops, f.s_kind
+    time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
+    mp_indptr, mp_nodes = points.indptr, points.nodes
     if active[v] == 0:
         return 0
     lv = loc[v]
@@ -96,21 +117,50 @@ def _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to
 
 
 @njit_borrowing(cache=True)
-def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                    latest_p, t_grid, vmax, walk_m, out, stats, prune, mp_indptr, mp_nodes):
+def vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, latest_p, out, stats):
     """Vehicles that may reach a pickup point of ``o`` by ``latest_p``, brought up to ``t_now``.
 
-    ``walk_m`` (D_w) widens the radius for meeting points (the rider walks towards the vehicle);
-    the oracle bound takes the nearest point of ``M_o`` (``mp_indptr``/``mp_nodes``). Returns the
-    number of candidates written to ``out``.
+    The grid and the great-circle radius first (``reach``), then the oracle's bound on the
+    nearest point of ``M_o``; the survivors are brought up to ``t_now`` (:func:`advance`).
+
+    Parameters
+    ----------
+    f : Fleet
+    rq : RequestState
+    roads : Roads
+        The oracle and the nodes' coordinates.
+    grid : Grid
+        The vehicles by grid cell, as they were at ``reach.t_grid``.
+    points : Points
+        The meeting-point sets (``points.dist`` is not read).
+    reach : Reach
+        Pruning on or off, the grid's time, ``v_max`` and ``D_w`` (which widens the radius: the
+        rider walks towards the vehicle).
+    o : int
+        The request's origin node.
+    t_now : float, s
+        Decision time.
+    latest_p : float, s
+        Latest boarding time.
+    out : int array (V,)
+        Receives the candidates.
+    stats : int64 array
+        Counters (``ST_*``), added to.
+
+    Returns
+    -------
+    int
+        The number of candidates written to ``out``.
     """
+    time_to, next_hop_to, node_x, node_y = roads
+    g_start, g_items, geom = grid
+    mp_indptr, mp_nodes = points.indptr, points.nodes
+    prune, t_grid, vmax, walk_m = reach
     ox = node_x[o]
     oy = node_y[o]
     radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
     r2 = radius * radius
-    # The Fleet arrays are unpacked once: in numba, attribute access on a NamedTuple and passing
-    # one to a call cost atomic refcount operations, too many to pay per vehicle.
-    active, loc, t_loc, n_stops, s_kind = f.active, f.loc, f.t_loc, f.n_stops, f.s_kind
+    n_stops, t_loc = f.n_stops, f.t_loc
     reach_o = 0.0
     for k in range(mp_indptr[o], mp_indptr[o + 1]):
         x = tt(time_to, mp_nodes[k], o)
@@ -129,16 +179,15 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
                 out[cnt] = g_items[k]
                 cnt += 1
     else:
-        for v in range(loc.shape[0]):
+        for v in range(f.loc.shape[0]):
             out[v] = v
-        cnt = loc.shape[0]
+        cnt = f.loc.shape[0]
     stats[ST_GRID] += cnt
     kept = 0
     n_radius = 0
     for k in range(cnt):
         v = out[k]
-        res = _reachable(v, o, t_now, latest_p, ox, oy, r2, node_x, node_y, prune, time_to, active, loc, t_loc,
-                         n_stops, s_kind, mp_indptr, mp_nodes, reach_o)
+        res = _reachable(f, roads, points, v, o, t_now, latest_p, ox, oy, r2, prune, reach_o)
         if res == 0:
             continue
         n_radius += 1
@@ -154,3 +203,13 @@ def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x,
             advance(f, rq, time_to, next_hop_to, I64(v), t_now)  # only when something happened since
             stats[ST_UPDATED] += 1
     return kept
+
+
+@njit_borrowing(cache=True)
+def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
+                    latest_p, t_grid, vmax, walk_m, out, stats, prune, mp_indptr, mp_nodes):
+    """:func:`vehicles_in_reach` with its arrays one by one, the form :mod:`starsplus.dispatch.ilp` calls;
+    it bundles them (the meeting points without their distances, which the search does not read)."""
+    return vehicles_in_reach(f, rq, Roads(time_to, next_hop_to, node_x, node_y), Grid(g_start, g_items, geom),
+                             Points(mp_indptr, mp_nodes, None), Reach(prune, t_grid, vmax, walk_m), o, t_now, latest_p,
+                             out, stats)

@@ -2,19 +2,32 @@
 
 For request ``r`` issued at ``t`` the decision is taken at ``t + C_run`` (the paper's computation
 delay, which therefore counts in the rider's wait). Candidates come from
-:mod:`starsplus.dispatch.candidates`; each is evaluated with
-:func:`starsplus.dispatch.insertion.best_insertion`; ties go to the lowest vehicle id, so runs are
-deterministic. A request nobody can serve is rejected at once, with the reason.
+:mod:`starsplus.dispatch.candidates`; each is evaluated with the insertion search
+(:func:`starsplus.dispatch.insertion.insert_pairs`, through
+:func:`starsplus.dispatch.meeting.meeting_insertion` when riders walk); ties go to the lowest
+vehicle id, so runs are deterministic. A request nobody can serve is rejected at once, with the reason.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import find_candidates
-from starsplus.dispatch.insertion import BOUND_SLACK_S, insert_pairs, timetable
+from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
+from starsplus.dispatch.insertion import (
+    BOUND_SLACK_S,
+    Buffers,
+    Plan,
+    Riders,
+    Rules,
+    fleet_stops,
+    insert_pairs,
+    plan_of,
+    stops_of,
+)
 from starsplus.dispatch.meeting import (
     A_BEST,
     A_DROPOFF_BASE,
@@ -22,7 +35,8 @@ from starsplus.dispatch.meeting import (
     A_RIDE_LB,
     A_T_NOW,
     A_T_START_LB,
-    mp_insertion,
+    Points,
+    meeting_insertion,
     search_buffers,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
@@ -62,6 +76,21 @@ R_INFEASIBLE = int(RejectReason.NO_FEASIBLE_INSERTION)
 R_CAPACITY = int(RejectReason.EXCEEDS_CAPACITY)
 
 
+class Window(NamedTuple):
+    """The requests :func:`greedy_window` dispatches: ``lo .. hi - 1``, of the interval that starts at ``t_grid``."""
+
+    lo: int
+    hi: int
+    t_grid: float  # s, when the interval starts (and its vehicle grid was built)
+
+
+class Options(NamedTuple):
+    """The dispatcher's switches, from the scenario's ``dispatch`` table."""
+
+    prune: bool  # dispatch.pruning: the candidate search's grid and radius (else every vehicle)
+    exhaustive: bool  # dispatch.meeting_points = "exhaustive" (else the paper's two stages)
+
+
 @njit_borrowing(cache=True)
 def apply_insertion(f, rq, v, i, j, r, t_now):
     """Insert request ``r``'s pickup at ``i`` and dropoff at ``j`` (original positions) into ``v``."""
@@ -79,16 +108,13 @@ def apply_insertion(f, rq, v, i, j, r, t_now):
     rq.vehicle[r] = v
 
 
-@njit(cache=True, inline="always")  # inlined at both call sites: a call would incref its arrays
-def _pair_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d):
-    """The cheapest insertion of the one pair ``pairs[0]`` = (o, d) into ``v`` (no walking), as
-    :func:`starsplus.dispatch.meeting.mp_insertion` returns it."""
-    nn, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass, s_earliest, v,
-                                            time_to, t_now, scratch)
-    cost, i, j, _, _ = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                                    v, time_to, nn, t0, drive_old, hold_old, pairs, I64(1), lp, p, max_extra, c1, c2,
-                                    board_time, direct, scratch, paper)
+@njit_borrowing(cache=True)
+def _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d):
+    """The cheapest insertion of the one pair ``bufs.pairs[0]`` = (o, d) into ``v`` (no walking), as
+    :func:`starsplus.dispatch.meeting.meeting_insertion` returns it. A call, not inlined: compiled
+    without reference counting, it costs its caller's loop no incref/decref of the bundles' arrays."""
+    plan = plan_of(stops, v, time_to, t_now, bufs.scratch)
+    cost, i, j, _, _ = insert_pairs(stops, riders, rules, time_to, plan, bufs, I64(1), lp, p)
     return cost, i, j, o, d, 0.0, 0.0
 
 
@@ -98,11 +124,10 @@ def pair_insertion_types(f, rq, time_to, cand: np.ndarray) -> tuple:
     in step with the call by a test (the cache holds one ``insert_pairs`` after a first run)."""
     from numba import typeof, types
 
-    f64, i64, m2 = types.float64, types.int64, types.Array(types.float64, 2, "C")
-    return (typeof(f.cap), typeof(f.loc), typeof(f.onboard), typeof(f.arrived), typeof(f.s_node), typeof(f.s_kind),
-            typeof(f.s_req), typeof(f.s_pass), typeof(f.s_earliest), typeof(f.s_latest), typeof(cand).dtype,
-            typeof(time_to), i64, f64, f64, f64, m2, i64, f64, typeof(rq.pas).dtype, f64, f64, f64,
-            typeof(rq.board_time), typeof(rq.direct), m2, i64)
+    m2 = np.empty((1, 1))  # the scratch space and the pairs: float64, 2-d, C order
+    return (typeof(fleet_stops(f)), typeof(Riders(rq.board_time, rq.direct)), typeof(Rules(0.0, 0.0, 0.0, 0)),
+            typeof(time_to), typeof(Plan(0, 0, 0.0, 0.0, 0.0)), typeof(Buffers(m2, m2)), types.int64,
+            types.float64, typeof(rq.pas).dtype)
 
 
 @njit_borrowing(cache=True)
@@ -113,11 +138,11 @@ def reject(rq, r, reason):
 
 
 @njit_borrowing(cache=True)
-def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, mp_indptr, mp_nodes, c1):
+def _order_by_bound(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, points, c1):
     """The candidates of a request with meeting points in the order :func:`greedy_window` evaluates
     them, with a lower bound on each one's cost (``order``, ``bound``). Returns ``cnt`` and a lower
     bound on the ride of any (pickup point, dropoff point) pair, ``min_{m_p in M_o} tt(m_p, d) -
-    max_{m_d in M_d} tt(m_d, d)`` (s, the triangle inequality), for :func:`mp_insertion`'s bound.
+    max_{m_d in M_d} tt(m_d, d)`` (s, the triangle inequality), for :func:`meeting_insertion`'s bound.
 
     An idle vehicle (no stop, or only a rebalancing trip) drives ``loc -> m_p -> m_d`` and may hold
     at ``m_p``: its cost ``c1 (tt(loc, m_p) + tt(m_p, m_d)) + c2 hold`` is at least
@@ -127,6 +152,7 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, m
     first, then those with stops, then the other idle ones, each skipped when its bound is above the
     best cost found so far: exact, since the winner (least cost, then least id) is never skipped.
     """
+    mp_indptr, mp_nodes = points.indptr, points.nodes
     reach = 0.0  # max over M_d of tt(m_d, d)
     for kd in range(mp_indptr[d], mp_indptr[d + 1]):
         x = tt(time_to, mp_nodes[kd], d)
@@ -161,31 +187,73 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, m
             m += 1
     if first < m and first > 0:
         # the idle vehicle of least bound first of all: its cost, often low, then lets
-        # mp_insertion's own bound leave out vehicles with stops too
+        # meeting_insertion's own bound leave out vehicles with stops too
         order[0], order[first] = order[first], order[0]
         bound[0], bound[first] = bound[first], bound[0]
     return m, ride - reach
 
 
+def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, mp_indptr, mp_nodes, c1):
+    """:func:`_order_by_bound` with the meeting points' arrays one by one, from Python
+    (``tests/test_meeting_points.py`` calls it so): plain Python, not a kernel."""
+    no_dist = np.zeros(0)  # not read; of the dist array's type, so that this compiles the dispatcher's kernel
+    return _order_by_bound(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d,
+                           Points(mp_indptr, mp_nodes, no_dist), c1)
+
+
 @njit(cache=True)
-def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, lo, hi, t_grid,
-                  params, stats, prune, cand, mp_indptr, mp_nodes, mp_dist, exhaustive):
-    """Dispatch requests ``lo..hi-1`` one by one (the STaRS+ greedy strategy), with meeting points."""
+def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, cand, options):
+    """Dispatch requests ``window.lo .. window.hi - 1`` one by one (the STaRS+ greedy strategy), with meeting points.
+
+    Parameters
+    ----------
+    f : Fleet
+    rq : RequestState
+    roads : Roads
+        The oracle and the nodes' coordinates (:class:`starsplus.dispatch.candidates.Roads`).
+    grid : Grid
+        The vehicles by grid cell, built at ``window.t_grid``.
+    points : Points
+        The meeting-point sets (:class:`starsplus.dispatch.meeting.Points`).
+    walking : None or bool
+        None when no rider walks (RP: every meeting-point set is the node alone): numba then prunes
+        the meeting-point branches at compile time, so an RP run never compiles
+        :func:`~starsplus.dispatch.meeting.meeting_insertion`. True otherwise.
+    window : Window
+        The requests and the interval's start.
+    params : float64 array
+        The scenario's scalars (``P_*``, :mod:`starsplus.model.layouts`).
+    stats : int64 array
+        The dispatch counters (``ST_*``), added to.
+    cand : int array (V,)
+        Scratch space for the candidates.
+    options : Options
+        Pruning on or off, the meeting-point search.
+    """
+    lo, hi, t_grid = window
+    prune, exhaustive = options
+    time_to = roads.time_to
+    mp_indptr = points.indptr
     crun, c1, c2, max_extra, vmax, walk = (params[P_CRUN], params[P_C1], params[P_C2], params[P_MAX_EXTRA],
                                            params[P_VMAX], params[P_WALK])
     walk_speed = params[P_WALK_SPEED]
+    # the bundles, and the arrays read here, once: attribute access on a NamedTuple inside the loops
+    # costs atomic refcounting (the kernels called in them take no references)
+    stops = stops_of(f)
+    loc, t_loc, n_stops, s_kind = stops.loc, stops.t_loc, stops.n_stops, stops.s_kind
+    cap = stops.cap
     max_cap = 0
-    for v in range(f.cap.shape[0]):  # a loop, not f.cap.max(): numba's max takes ~1 s to compile on a first run
-        if f.cap[v] > max_cap:
-            max_cap = f.cap[v]
+    for v in range(cap.shape[0]):  # a loop, not f.cap.max(): numba's max takes ~1 s to compile on a first run
+        if cap[v] > max_cap:
+            max_cap = cap[v]
     paper = np.int64(params[P_INSERTION])
-    scratch, pairs, args = search_buffers(f.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1, c2,
-                                          paper)
-    # unpacked once: attribute access on a NamedTuple inside the loops costs atomic refcounting
-    cap, loc, t_loc, n_stops, onboard, arrived = f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived
-    s_node, s_kind, s_req, s_pass, s_earliest, s_latest = (f.s_node, f.s_kind, f.s_req, f.s_pass, f.s_earliest,
-                                                            f.s_latest)
-    board_time, direct, lat_p, pas = rq.board_time, rq.direct, rq.latest_pickup, rq.pas
+    rules = Rules(max_extra, c1, c2, paper)
+    reach = Reach(prune, t_grid, vmax, walk)
+    riders = Riders(rq.board_time, rq.direct)
+    scratch, pairs, args = search_buffers(stops.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1,
+                                          c2, paper)
+    bufs = Buffers(scratch, pairs)
+    lat_p, pas = rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
     order = np.empty(cand.shape[0], np.int64)  # meeting points: the candidates in evaluation order
     bound = np.empty(cand.shape[0])  # and a lower bound on each one's cost
@@ -199,8 +267,7 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
         o = rq.origin[r]
         d = rq.dest[r]
         lp, base_d = lat_p[r], rq.time[r] + t_total
-        cnt = find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                              lp, t_grid, vmax, walk, cand, stats, prune, mp_indptr, mp_nodes)
+        cnt = vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, lp, cand, stats)
         best = np.inf
         bv, bi, bj, bmp, bmd, bwp, bwd = -1, -1, -1, -1, -1, 0.0, 0.0
         args[A_T_NOW] = t_now
@@ -210,13 +277,12 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
         if singleton:
             ride = tt(time_to, o, d)
             pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, t_now, base_d + ride, ride
-        if mp_dist is not None and not singleton:
-            cnt, ride_lb = _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, mp_indptr,
-                                        mp_nodes, c1)
+        if walking is not None and not singleton:
+            cnt, ride_lb = _order_by_bound(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, points, c1)
             args[A_RIDE_LB] = ride_lb
         for k in range(cnt):
             v = cand[k]
-            if mp_dist is not None and not singleton:
+            if walking is not None and not singleton:
                 v = order[k]
                 if bound[k] > best:
                     stats[ST_COST_BOUND] += 1  # an idle vehicle that cannot beat the best so far
@@ -224,24 +290,19 @@ def greedy_window(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, n
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
             args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]
-            if mp_dist is None:
+            if walking is None:
                 # RP (every meeting-point set is the node itself): numba prunes the other branches
-                # at compile time, so an RP run never compiles mp_insertion
-                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(
-                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d)
+                # at compile time, so an RP run never compiles meeting_insertion
+                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p,
+                                                               o, d)
             elif singleton:
-                # no walking at either end: the only pair is (o, d); skip the meeting-point loop and its
-                # call, whose array arguments numba would incref and decref for every candidate
-                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(
-                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                    v, time_to, t_now, scratch, pairs, lp, p, max_extra, c1, c2, board_time, direct, paper, o, d)
+                # no walking at either end: the only pair is (o, d); skip the meeting-point loop
+                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p,
+                                                               o, d)
             else:
                 args[A_BEST] = best
-                cost, i, j, m_p, m_d, wp, wd = mp_insertion(
-                    cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest,
-                    s_latest, v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch,
-                    exhaustive, args, pairs)
+                cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args,
+                                                                 bufs, exhaustive)
             if cost < best or (cost == best and bv >= 0 and v < bv):
                 best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
         if bv >= 0:
@@ -266,6 +327,8 @@ class GreedyDispatcher(DispatcherBase):
     """The paper's STaRS+ (one request at a time, cheapest insertion)."""
 
     name = "stars+"
+    #: a first run compiles its kernels in a second process too (:mod:`starsplus.sim.ahead`)
+    compiles_ahead = True
 
     def __init__(self, cfg: ScenarioConfig) -> None:
         self.prune = bool(cfg.dispatch.pruning)
@@ -275,12 +338,12 @@ class GreedyDispatcher(DispatcherBase):
         """Requests ``lo .. hi-1`` one at a time, in order, each given its cheapest feasible insertion
         (or rejected) at its request time; ``t_grid`` (seconds) starts the interval.
         """
-        g, mp = sim.grid, sim.meeting_points
+        mp = sim.meeting_points
         # None: every node's set is the node alone (RP), so greedy_window is compiled without meeting points
-        mp_dist = None if mp.nodes.shape[0] == mp.indptr.shape[0] - 1 else mp.dist_m
-        greedy_window(sim.fleet, sim.rq, sim.time_to, sim.next_hop_to, g.start, g.items, g.geom, sim.node_x,
-                      sim.node_y, lo, hi, t_grid, sim.params, sim.stats, self.prune, sim.cand, mp.indptr, mp.nodes,
-                      mp_dist, self.exhaustive)
+        walking = None if mp.nodes.shape[0] == mp.indptr.shape[0] - 1 else True
+        greedy_window(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), sim.grid,
+                      Points(mp.indptr, mp.nodes, mp.dist_m), walking, Window(lo, hi, t_grid), sim.params, sim.stats,
+                      sim.cand, Options(self.prune, self.exhaustive))
 
 
 __all__ = ["K_PICKUP", "GreedyDispatcher", "apply_insertion", "greedy_window"]

@@ -56,12 +56,23 @@ each ``i`` in ``O(1)``: one comparison of the delay P causes at stop ``i`` with 
 of the existing stops' slacks (plus the holds that absorb delay), computed once per vehicle
 (with ``T_extra`` set, the stops after P are re-simulated instead).
 
-:func:`best_insertion` is the numba kernel (``paper``: :data:`SEARCHES`); its plain-Python twins,
-which rebuild and re-simulate each candidate route, are in
+:func:`best_insertion` is the entry point (``paper``: :data:`SEARCHES`) and :func:`insertion_core`
+its kernel; its plain-Python twins, which rebuild and re-simulate each candidate route, are in
 :mod:`starsplus.dispatch.insertion_reference`; the tests check that the kernel agrees with both.
+
+The kernels take their arrays in a few named bundles (NamedTuples, which numba passes as structs):
+:class:`Stops` (the fleet's stop lists), :class:`Riders` (what re-checking T_extra reads),
+:class:`Rules` (the request-independent scalars), :class:`Plan` (a vehicle's timetable),
+:class:`Trip` (one request's pickup and dropoff) and :class:`Buffers` (the scratch space). Each
+kernel unpacks them once, where it starts. The kernels called per candidate are compiled without
+reference counting (:func:`starsplus._jitcache.njit_borrowing`), so neither passing a bundle nor
+reading its fields costs them the atomic incref/decref pairs that a NamedTuple's attribute access
+costs in a kernel with it (``docs/benchmarks.md``).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,6 +90,85 @@ BOUND_SLACK_S = 0.01
 SCRATCH_ROWS = 7
 #: the kernels' code of each ``dispatch.insertion`` search (their ``paper`` argument)
 SEARCHES = {"exhaustive": 0, "two-stage": 1, "joint": 2}
+
+
+class Stops(NamedTuple):
+    """What the insertion reads of the fleet: each vehicle's capacity, position and stop list.
+
+    The :class:`~starsplus.model.fleet.Fleet` fields of the same names (:func:`stops_of`), ``V``
+    vehicles of ``S`` stop slots; the first ``n_stops[v]`` stops of a vehicle are its plan.
+    """
+
+    cap: np.ndarray  # int32 (V,)
+    loc: np.ndarray  # int32 (V,) node the vehicle is at or committed to reach next
+    t_loc: np.ndarray  # float64 (V,) s, when it is/was at loc
+    n_stops: np.ndarray  # int32 (V,)
+    onboard: np.ndarray  # int32 (V,) passengers on board
+    arrived: np.ndarray  # int8 (V,) 1 while it is at its first stop, not yet departed
+    s_node: np.ndarray  # int32 (V, S)
+    s_kind: np.ndarray  # int8 (V, S)
+    s_req: np.ndarray  # int32 (V, S) request index, -1 for none
+    s_pass: np.ndarray  # int32 (V, S) +boarding / -alighting passengers
+    s_earliest: np.ndarray  # float64 (V, S) s, earliest departure
+    s_latest: np.ndarray  # float64 (V, S) s, pickup: latest boarding; dropoff: latest arrival
+
+
+class Riders(NamedTuple):
+    """Per request, what re-checking the in-vehicle delay (T_extra) of the riders already assigned reads
+    (the :class:`~starsplus.model.fleet.RequestState` fields of the same names)."""
+
+    board_time: np.ndarray  # float64 (R,) s, NaN until boarded
+    direct: np.ndarray  # float64 (R,) s, the rider's direct time
+
+
+class Rules(NamedTuple):
+    """The insertion's request-independent scalars."""
+
+    max_extra: float  # s, T_extra, the in-vehicle delay limit (inf: none)
+    c1: float  # weight of added driving time
+    c2: float  # weight of added holding time
+    paper: int | np.integer  # the search, :data:`SEARCHES`
+
+
+class Trip(NamedTuple):
+    """One request's pickup and dropoff, to insert (times in seconds)."""
+
+    o: int | np.integer  # pickup node
+    d: int | np.integer  # dropoff node
+    ready: float  # when the rider can board at o
+    latest_pickup: float  # latest boarding at o
+    latest_dropoff: float  # latest arrival at d
+    direct: float  # direct time o -> d (for T_extra)
+    p: int | np.integer  # group size
+
+
+class Plan(NamedTuple):
+    """Vehicle ``v``'s plan as :func:`timetable` left it in the scratch rows (:func:`plan_of`)."""
+
+    v: int | np.integer  # the vehicle
+    n: int | np.integer  # the stops that count (a rebalancing trip does not); -1 when the stop list is full
+    t0: float  # s, when the vehicle can leave loc
+    drive: float  # s, the plan's total driving
+    hold: float  # s, the plan's total holding
+
+
+class Buffers(NamedTuple):
+    """The insertion's scratch space, made once for many insertions."""
+
+    scratch: np.ndarray  # float64 (SCRATCH_ROWS, S + 1): the timetable's rows (:func:`timetable`)
+    pairs: np.ndarray  # float64 (rows, >= 5): the (pickup, dropoff) pairs of :func:`insert_pairs`
+
+
+def fleet_stops(f) -> Stops:
+    """The :class:`Stops` of a :class:`~starsplus.model.fleet.Fleet`, in Python (kernels: :func:`stops_of`)."""
+    return Stops(*(getattr(f, name) for name in Stops._fields))
+
+
+@njit(cache=True, inline="always")
+def stops_of(f):
+    """The :class:`Stops` of a :class:`~starsplus.model.fleet.Fleet` (in a kernel, once where it starts)."""
+    return Stops(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind, f.s_req, f.s_pass,
+                 f.s_earliest, f.s_latest)
 
 
 @njit(cache=True, inline="always")  # scalars only: inlined, it costs nothing to call
@@ -105,12 +195,12 @@ def _pickup_time_of(s_req_all, s_kind_all, v, k, i, scratch, req, board_time):
     return board_time[req]  # already on board
 
 
-@njit(cache=True)
 def best_insertion(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, direct_od, p,
                    max_extra, c1, c2, board_time, direct, paper):
-    """Cheapest feasible insertion of a request into vehicle ``v``.
+    """Cheapest feasible insertion of a request into vehicle ``v`` (from Python).
 
-    Allocates its scratch space; hot loops call :func:`best_insertion_scratch` with a reused one.
+    Bundles its arguments, allocates the scratch space and calls the kernel, :func:`insertion_core`;
+    the dispatchers' loops call the kernels with bundles made once.
 
     Parameters
     ----------
@@ -144,30 +234,45 @@ def best_insertion(f, v, time_to, t_now, o, d, ready_p, latest_p, latest_d, dire
     (cost, i, j, t_board) : (float, int, int, float)
         ``cost = inf`` and ``i = j = -1`` when no insertion is feasible.
     """
-    return insertion_core(f.cap, f.loc, f.t_loc, f.n_stops, f.onboard, f.arrived, f.s_node, f.s_kind, f.s_req,
-                          f.s_pass, f.s_earliest, f.s_latest, v, time_to, t_now, o, d, ready_p, latest_p, latest_d,
-                          direct_od, p, max_extra, c1, c2, board_time, direct,
-                          np.empty((SCRATCH_ROWS, f.s_node.shape[1] + 1)),
-                          paper)
+    return insertion_core(fleet_stops(f), Riders(board_time, direct), Rules(max_extra, c1, c2, paper), time_to, v,
+                          t_now, Trip(o, d, ready_p, latest_p, latest_d, direct_od, p),
+                          np.empty((SCRATCH_ROWS, f.s_node.shape[1] + 1)))
 
 
 @njit(cache=True)
-def insertion_core(cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node_all, s_kind_all,
-                   s_req_all, s_pass_all, s_earliest_all, s_latest_all, v, time_to, t_now, o, d, ready_p,
-                   latest_p, latest_d, direct_od, p, max_extra, c1, c2, board_time, direct, scratch, paper):
-    """:func:`best_insertion` on the unpacked Fleet arrays, with caller-provided scratch ``(SCRATCH_ROWS, S + 1)``.
+def insertion_core(stops, riders, rules, time_to, v, t_now, trip, scratch):
+    """The cheapest feasible insertion of one request into vehicle ``v``: :func:`best_insertion`'s kernel.
 
-    The hot loops call this form: in numba every attribute access on a NamedTuple costs an
-    atomic incref/decref pair, which cost more than the insertion itself when done per candidate.
+    Parameters
+    ----------
+    stops : Stops
+        The fleet's stop lists.
+    riders : Riders
+        Per request: boarding time and direct time (the T_extra re-check).
+    rules : Rules
+        T_extra, the cost weights and the search.
+    time_to : oracle
+        The travel times (the matrix or the cover cache's arrays, :func:`starsplus.oracle.query.tt`).
+    v : int
+        The vehicle.
+    t_now : float, s
+        Decision time.
+    trip : Trip
+        The request's pickup and dropoff, their windows, its direct time and group size.
+    scratch : float64 (SCRATCH_ROWS, S + 1)
+        Scratch space.
+
+    Returns
+    -------
+    (cost, i, j, t_board) : (float, int, int, float)
+        ``cost = inf`` and ``i = j = -1`` when no insertion is feasible.
     """
-    n, t0, drive_old, hold_old = timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all,
-                                           s_pass_all, s_earliest_all, v, time_to, t_now, scratch)
+    o, d, ready_p, latest_p, latest_d, direct_od, p = trip
+    plan = plan_of(stops, v, time_to, t_now, scratch)
     pairs = np.empty((1, 5))
     pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, ready_p, latest_d, direct_od
-    cost, i, j, t_board, _ = insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all,
-                                          s_req_all, s_pass_all, s_earliest_all, s_latest_all, v, time_to, n, t0,
-                                          drive_old, hold_old, pairs, I64(1), latest_p, p, max_extra, c1, c2,
-                                          board_time, direct, scratch, paper)
+    cost, i, j, t_board, _ = insert_pairs(stops, riders, rules, time_to, plan, Buffers(scratch, pairs), I64(1),
+                                          latest_p, p)
     return cost, i, j, t_board
 
 
@@ -179,7 +284,8 @@ def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, 
     Returns ``(n, t0, drive, hold)``: the stops that count (a rebalancing trip does not; ``-1``
     when the stop list is full), when the vehicle can leave ``loc``, and the plan's total driving
     and holding. Fills scratch rows (indexed, never sliced: a view costs refcounting): 0 arrival,
-    1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding.
+    1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding. The kernels call
+    it through :func:`plan_of`.
     """
     n = n_stops[v]
     if n > 0 and s_kind_all[v, 0] == K_ROAM:
@@ -210,10 +316,17 @@ def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, 
     return n, t0, drive, hold
 
 
+@njit_borrowing(cache=True, inline="always")  # inlined: no call in the callers' loops
+def plan_of(stops, v, time_to, t_now, scratch):
+    """Vehicle ``v``'s :class:`Plan` at ``t_now`` (s), its timetable in ``scratch`` (:func:`timetable`)."""
+    n, t0, drive, hold = timetable(stops.loc, stops.t_loc, stops.n_stops, stops.onboard, stops.s_node, stops.s_kind,
+                                   stops.s_pass, stops.s_earliest, v, time_to, t_now, scratch)
+    return Plan(I64(v), I64(n), t0, drive, hold)
+
+
 @njit(cache=True, inline="always")  # inlined into both searches, like _paper_stage1
-def _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all, v, time_to, k0, n, node0, t_start,
-                 drive, hold, drive_old, hold_old, i, check_extra, max_extra, board_time, direct, scratch):
-    """Re-simulate original stops ``k0..n-1`` after a new stop at ``node0`` left at ``t_start`` (s).
+def _shift_stops(stops, riders, rules, time_to, plan, k0, node0, t_start, drive, hold, i, scratch):
+    """Re-simulate original stops ``k0..n-1`` of ``plan`` after a new stop at ``node0`` left at ``t_start`` (s).
 
     The first leg is a lookup, the later ones are read off the timetable (a subtraction, not a
     random read of the matrix). Stops back on the original timetable end the walk: the rest is
@@ -222,6 +335,12 @@ def _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all
     :func:`_pickup_time_of`; ``i`` is the new pickup's position). Returns ``(feasible, drive,
     hold, departure from the last stop)``.
     """
+    s_node_all, s_kind_all, s_req_all = stops.s_node, stops.s_kind, stops.s_req
+    s_earliest_all, s_latest_all = stops.s_earliest, stops.s_latest
+    board_time, direct = riders
+    max_extra = rules.max_extra
+    check_extra = max_extra < INF
+    v, n, _, drive_old, hold_old = plan
     cn = node0
     ct = t_start
     for k in range(k0, n):
@@ -252,10 +371,8 @@ def _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all
     return True, drive, hold, ct
 
 
-@njit(cache=True, inline="always")  # inlined: a call would incref and decref its 9 arrays
-def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all, v, time_to, n,
-                  t0, drive_old, hold_old, i_lo, o, d, ready_p, latest_p, latest_d, direct_od, max_extra, c1, c2,
-                  board_time, direct, scratch):
+@njit(cache=True, inline="always")  # inlined into insert_pairs: no call per pair
+def _paper_stage1(stops, riders, rules, time_to, plan, trip, i_lo, scratch):
     """Stage 1 of the paper's heuristic: D at the end of the list, the cheapest pickup index ``i >= i_lo``.
 
     Feasible: every constraint of the route ``S[:i] + P + S[i:] + D``. P delays stop ``i`` by
@@ -269,6 +386,12 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
     legs read off the timetable. Returns ``(i*, cost, t_board)`` of ``(i*, n)``, ``i* = -1`` when
     none is feasible; ties to the lowest ``i``.
     """
+    s_node_all = stops.s_node
+    max_extra, c1, c2 = rules.max_extra, rules.c1, rules.c2
+    v, n, t0, drive_old, hold_old = plan
+    o, d, ready_p, direct_od = trip.o, trip.d, trip.ready, trip.direct
+    latest_p, latest_d = trip.latest_pickup, trip.latest_dropoff
+    loc = stops.loc[v]
     check_extra = max_extra < INF
     best = INF
     bi = -1
@@ -314,9 +437,8 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
                 bi = i
                 bboard = dP
             continue
-        feasible, cdrive, chold, ct = _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all, s_latest_all,
-                                                   v, time_to, i, n, o, dP, cdrive, chold, drive_old, hold_old, i,
-                                                   check_extra, max_extra, board_time, direct, scratch)
+        feasible, cdrive, chold, ct = _shift_stops(stops, riders, rules, time_to, plan, i, o, dP, cdrive, chold, i,
+                                                   scratch)
         if not feasible:
             continue
         legd = leg_end if i < n else leg_od
@@ -332,19 +454,47 @@ def _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_al
 
 
 @njit_borrowing(cache=True)
-def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_all, s_req_all, s_pass_all,
-                 s_earliest_all, s_latest_all, v, time_to, n, t0, drive_old, hold_old, pairs, npairs, latest_p, p,
-                 max_extra, c1, c2, board_time, direct, scratch, paper):
-    """Best positions, over several (pickup, dropoff) pairs, in the timetable left by :func:`timetable`.
+def insert_pairs(stops, riders, rules, time_to, plan, bufs, npairs, latest_p, p):
+    """Best positions, over several (pickup, dropoff) pairs, in the plan left by :func:`timetable`.
 
-    ``pairs[q]`` = (pickup node, dropoff node, ready time at the pickup, latest dropoff, direct
-    time between them) for ``q < npairs``; meeting points evaluate dozens of pairs per vehicle, and
-    doing them in one call matters: numba increfs every array argument at each call, and that
-    cost more than the insertion itself. Row 5 of ``scratch`` receives the new departures of the
-    stops between P and D, row 6 stage 1's slacks. ``paper``: the search (:data:`SEARCHES`, the
-    module docstring): 0 every ``(i, j)``, 1 the two stages, 2 every ``(i, j)`` with ``i >= i_cap``.
-    Returns ``(cost, i, j, t_board, q)``, ties to the lowest ``q``.
+    Meeting points evaluate dozens of pairs per vehicle, in one call. Row 5 of ``bufs.scratch``
+    receives the new departures of the stops between P and D, row 6 stage 1's slacks.
+
+    Parameters
+    ----------
+    stops : Stops
+        The fleet's stop lists.
+    riders : Riders
+        Per request: boarding time and direct time (the T_extra re-check).
+    rules : Rules
+        T_extra, the cost weights and the search (:data:`SEARCHES`, the module docstring): 0 every
+        ``(i, j)``, 1 the two stages, 2 every ``(i, j)`` with ``i >= i_cap``.
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`).
+    plan : Plan
+        The vehicle and its timetable (:func:`plan_of`, with ``bufs.scratch``).
+    bufs : Buffers
+        The scratch space and the pairs: ``pairs[q]`` = (pickup node, dropoff node, ready time at
+        the pickup, latest dropoff, direct time between them) for ``q < npairs``.
+    npairs : int
+        How many pairs.
+    latest_p : float, s
+        Latest boarding time (the same at every pickup point).
+    p : int
+        Group size.
+
+    Returns
+    -------
+    (cost, i, j, t_board, q) : (float, int, int, float, int)
+        The cheapest insertion, ties to the lowest ``q``; ``cost = inf`` and ``q = -1`` when none is feasible.
     """
+    cap_all, loc_all, onboard_all, arrived_all = stops.cap, stops.loc, stops.onboard, stops.arrived
+    s_node_all, s_kind_all, s_req_all, s_pass_all = stops.s_node, stops.s_kind, stops.s_req, stops.s_pass
+    s_earliest_all, s_latest_all = stops.s_earliest, stops.s_latest
+    board_time, direct = riders
+    max_extra, c1, c2, paper = rules
+    v, n, t0, drive_old, hold_old = plan
+    scratch, pairs = bufs
     best = INF
     bi = -1
     bj = -1
@@ -403,10 +553,8 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
         if two_stage:
             # stage 1: D at the end, the cheapest feasible pickup index i*; stage 2 is the j loop
             # below for i* alone, up to j = n - 1 (stage 1 priced (i*, n), taken after the loop)
-            istar, cost1, board1 = _paper_stage1(loc, onboard, s_node_all, s_kind_all, s_req_all, s_earliest_all,
-                                                 s_latest_all, v, time_to, n, t0, drive_old, hold_old, imin, o, d,
-                                                 ready_p, latest_p, latest_d, direct_od, max_extra, c1, c2,
-                                                 board_time, direct, scratch)
+            istar, cost1, board1 = _paper_stage1(stops, riders, rules, time_to, plan,
+                                                 Trip(o, d, ready_p, latest_p, latest_d, direct_od, p), imin, scratch)
             if istar < 0:
                 continue
             i_lo, i_hi = istar, (istar + 1 if istar < n else istar)
@@ -439,9 +587,7 @@ def insert_pairs(cap_all, loc_all, onboard_all, arrived_all, s_node_all, s_kind_
                 if check_extra and aD - dP - direct_od > max_extra:
                     break
                 # suffix: original stops j..n-1 after D, the new rider gone
-                feasible, sdrive, shold, _ = _shift_stops(s_node_all, s_kind_all, s_req_all, s_earliest_all,
-                                                          s_latest_all, v, time_to, j, n, d, aD, 0.0, 0.0, drive_old,
-                                                          hold_old, i, check_extra, max_extra, board_time, direct,
+                feasible, sdrive, shold, _ = _shift_stops(stops, riders, rules, time_to, plan, j, d, aD, 0.0, 0.0, i,
                                                           scratch)
                 if feasible:
                     cost = c1 * (cdrive + legd + sdrive - drive_old) + c2 * (chold + shold - hold_old)

@@ -21,19 +21,25 @@ With ``D_w = 0`` the sets are ``{o}`` and ``{d}`` and this is exactly RP's inser
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from starsplus._jitcache import njit, njit_borrowing
 from starsplus.dispatch.insertion import (
     SCRATCH_ROWS,
+    Buffers,
+    Riders,
+    Rules,
+    Stops,
     cost_bound,
     insert_pairs,
-    timetable,
+    plan_of,
 )
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
-# layout of the request scalars passed to mp_insertion (numba inlines at most ~30 arguments)
+# layout of the request scalars passed to meeting_insertion
 ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra", "c1", "c2", "t_start_lb",
              "insertion_paper", "best_so_far", "ride_lb")
 (A_T_NOW, A_LATEST_P, A_DROPOFF_BASE, A_WALK_SPEED, A_MAX_EXTRA, A_C1, A_C2, A_T_START_LB, A_PAPER, A_BEST,
@@ -41,9 +47,18 @@ ARG_NAMES = ("t_now", "latest_pickup", "dropoff_base", "walk_speed", "max_extra"
 N_ARGS = len(ARG_NAMES)
 
 
+class Points(NamedTuple):
+    """The meeting-point sets in CSR form, for the kernels (:class:`starsplus.oracle.walking.MeetingPoints`'s
+    arrays): ``M_v = nodes[indptr[v]:indptr[v + 1]]``, each set sorted by walking distance, ``v`` itself first."""
+
+    indptr: np.ndarray  # int64 (n + 1,)
+    nodes: np.ndarray  # int32
+    dist: np.ndarray | None  # float64, metres walked from v (the candidate search reads none: None there)
+
+
 @njit(cache=True)
 def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, c2, paper):
-    """Scratch space for :func:`mp_insertion`, made once per batch of requests.
+    """Scratch space for :func:`meeting_insertion`, made once per batch of requests.
 
     ``paper``: the insertion search's code (:data:`starsplus.dispatch.insertion.SEARCHES`), ``params[P_INSERTION]``. Returns ``(scratch, pairs,
     args)`` with the request-independent entries of ``args`` filled.
@@ -66,18 +81,38 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
 
 
 @njit_borrowing(cache=True)
-def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                 v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch, exhaustive, args,
-                 pairs):
+def meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, exhaustive):
     """Best (meeting points, insertion) of a request into vehicle ``v``.
 
-    ``args`` (float64, see ``A_*``): decision time; latest boarding; ``dropoff_base`` = request
-    time + T_total (the dropoff at ``m_d`` is due by ``dropoff_base + tt(m_p, m_d)``); walking
-    speed (m/s); T_extra; c1, c2; ``t_start_lb``, when the vehicle can leave ``loc`` at the
-    earliest (pickup points it cannot reach in time even driving straight there are skipped); and
-    the insertion search of each pair (:data:`starsplus.dispatch.insertion.SEARCHES`: 1 the two stages, 2 the
-    joint search after the capacity prune, 0 every ``(i, j)``).
-    ``pairs`` is scratch space, ``(max |M_o| * |M_d|, 7)`` for exhaustive, ``(max |M|, 7)`` else.
+    Parameters
+    ----------
+    stops : Stops
+        The fleet's stop lists (:class:`starsplus.dispatch.insertion.Stops`).
+    riders : Riders
+        Per request: boarding time and direct time (the T_extra re-check).
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`).
+    v : int
+        The vehicle.
+    o, d : int
+        The request's origin and destination nodes.
+    p : int
+        Group size.
+    points : Points
+        The meeting-point sets.
+    args : float64 (N_ARGS,)
+        The request's scalars (``A_*``): decision time; latest boarding; ``dropoff_base`` =
+        request time + T_total (the dropoff at ``m_d`` is due by ``dropoff_base + tt(m_p,
+        m_d)``); walking speed (m/s); T_extra; c1, c2; ``t_start_lb``, when the vehicle can leave
+        ``loc`` at the earliest (pickup points it cannot reach in time even driving straight there
+        are skipped); the insertion search of each pair
+        (:data:`starsplus.dispatch.insertion.SEARCHES`: 1 the two stages, 2 the joint search after
+        the capacity prune, 0 every ``(i, j)``); ``best_so_far`` and ``ride_lb`` (the vehicle bound).
+    bufs : Buffers
+        Scratch space (:func:`search_buffers`): ``pairs`` is ``(max |M_o| * |M_d|, 7)`` for
+        exhaustive, ``(max |M|, 7)`` else.
+    exhaustive : bool
+        Every (pickup point, dropoff point) pair, else the paper's two stages.
 
     Returns
     -------
@@ -86,12 +121,14 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
     t_now, latest_p, dropoff_base = args[A_T_NOW], args[A_LATEST_P], args[A_DROPOFF_BASE]
     walk_speed, max_extra, c1, c2, t_start_lb = (args[A_WALK_SPEED], args[A_MAX_EXTRA], args[A_C1], args[A_C2],
                                                  args[A_T_START_LB])
-    paper = np.int64(args[A_PAPER])
+    rules = Rules(max_extra, c1, c2, np.int64(args[A_PAPER]))
+    mp_indptr, mp_nodes, mp_dist = points
+    scratch, pairs = bufs
     p0, p1 = mp_indptr[o], mp_indptr[o + 1]
     d0, d1 = mp_indptr[d], mp_indptr[d + 1]
-    lv = loc[v]
-    n, t0, drive_old, hold_old = timetable(loc, t_loc, n_stops, onboard, s_node, s_kind, s_pass, s_earliest, v,
-                                           time_to, t_now, scratch)
+    lv = stops.loc[v]
+    plan = plan_of(stops, v, time_to, t_now, scratch)
+    n, t0, drive_old, hold_old = plan.n, plan.t0, plan.drive, plan.hold
     if n < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # the cost bound of every pair at once, with ``ride_lb`` (s), a lower bound on the ride of any
@@ -114,9 +151,7 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
             pairs[k, 0], pairs[k, 1], pairs[k, 2] = m_p, mp_nodes[kd], ready
             pairs[k, 3], pairs[k, 4], pairs[k, 5], pairs[k, 6] = dropoff_base + ride, ride, kp, kd
             k += 1
-    cost, i, j, _, q = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
-                                    v, time_to, n, t0, drive_old, hold_old, pairs, k, latest_p, p, max_extra, c1,
-                                    c2, board_time, direct, scratch, paper)
+    cost, i, j, _, q = insert_pairs(stops, riders, rules, time_to, plan, bufs, k, latest_p, p)
     if q < 0:
         return np.inf, -1, -1, -1, -1, 0.0, 0.0
     # numba kernel: int and np.int64 unify there; mypy sees two types
@@ -137,18 +172,26 @@ def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_r
             k += 1
         cost2, i2, j2, q2 = np.inf, -1, -1, -1
         if k > 0:
-            cost2, i2, j2, _, q2 = insert_pairs(cap, loc, onboard, arrived, s_node, s_kind, s_req, s_pass,
-                                                s_earliest, s_latest, v, time_to, n, t0, drive_old, hold_old, pairs, k,
-                                                latest_p, p, max_extra, c1, c2, board_time, direct, scratch, paper)
+            cost2, i2, j2, _, q2 = insert_pairs(stops, riders, rules, time_to, plan, bufs, k, latest_p, p)
         if cost2 < cost:
             # numba kernel: int and np.int64 unify there; mypy sees two types
             cost, i, j, kd = cost2, i2, j2, np.int64(pairs[q2, 6])  # type: ignore[assignment]
     return cost, i, j, mp_nodes[kp], mp_nodes[kd], mp_dist[kp], mp_dist[kd]
 
 
+def mp_insertion(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass, s_earliest, s_latest,
+                 v, time_to, o, d, mp_indptr, mp_nodes, mp_dist, p, board_time, direct, scratch, exhaustive, args,
+                 pairs):
+    """:func:`meeting_insertion` with its arrays one by one, from Python (``tests/test_meeting_points.py``
+    calls it so): plain Python, not a kernel; it bundles them and calls the kernel."""
+    return meeting_insertion(Stops(cap, loc, t_loc, n_stops, onboard, arrived, s_node, s_kind, s_req, s_pass,
+                                   s_earliest, s_latest), Riders(board_time, direct), time_to, v, o, d, p,
+                             Points(mp_indptr, mp_nodes, mp_dist), args, Buffers(scratch, pairs), exhaustive)
+
+
 def mp_insertion_reference(f, v, time_to, t_now, o, d, mp, walk_speed, latest_p, dropoff_base, p,
                            max_extra, c1, c2, board_time, direct, exhaustive, paper):
-    """Plain-Python twin of :func:`mp_insertion` on top of the insertion references (``paper``: the
+    """Plain-Python twin of :func:`meeting_insertion` on top of the insertion references (``paper``: the
     search's code, :data:`starsplus.dispatch.insertion.SEARCHES`)."""
     from starsplus.dispatch.insertion_reference import REFERENCES
 

@@ -11,9 +11,29 @@ sets first, frequencies kept in a bucket queue, ``O(sum of set sizes)``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from starsplus._jitcache import njit
+
+
+class Leaves(NamedTuple):
+    """The fork trees' leaves, as :func:`_fork_leaves` appends them: leaf ``k``'s nodes past its root are
+    ``nodes[ptr[k]:ptr[k + 1]]``, and ``dest[k]`` is one destination (column) whose path takes it."""
+
+    ptr: np.ndarray  # int64 (leaves + 1,)
+    nodes: np.ndarray  # int32 (room,), grown by the caller when a root's leaves do not fit
+    dest: np.ndarray  # int64 (leaves,)
+
+
+class ForkBuffers(NamedTuple):
+    """:func:`_fork_leaves`'s scratch space, made once for every root (:func:`_all_leaves`)."""
+
+    groups: np.ndarray  # int64 (levels, |D|): the destination groups, a child's a sub-range of its parent's
+    path: np.ndarray  # int64 (n,): the branch's nodes past the root
+    stack: np.ndarray  # int64 (frames, 5): pending frames (node, level, group start, group end, prefix length)
+    prefixes: np.ndarray  # int64 (frames, need + 1): each pending frame's prefix
 
 
 @njit(cache=True)
@@ -30,13 +50,17 @@ def _emit(pbuf, pl, jrep, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item):
 
 
 @njit(cache=True)
-def _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item, sbuf, pbuf, stack, spath):
+def _fork_leaves(r, hop, dest, need, leaves, n_leaf, n_item, bufs):
     """Append the leaves of root ``r``'s fork tree: their nodes past ``r`` and one destination each.
 
-    ``sbuf`` (levels, |D|) holds the destination groups (a child's group is a sub-range of its
-    parent's, on the next level, so pending frames never collide); a frame's prefix (shorter
-    than ``need``) is kept in ``spath`` with it.
+    ``hop`` and ``dest`` as in :func:`_all_leaves`; ``leaves`` (:class:`Leaves`) holds ``n_leaf``
+    leaves of ``n_item`` nodes so far. In ``bufs`` (:class:`ForkBuffers`), ``groups`` (levels, |D|)
+    holds the destination groups (a child's group is a sub-range of its parent's, on the next level,
+    so pending frames never collide); a frame's prefix (shorter than ``need``) is kept in
+    ``prefixes`` with it. Returns ``(n_leaf, n_item)``, ``n_item = -1`` when the nodes do not fit.
     """
+    leaf_ptr, leaf_nodes, leaf_dest = leaves
+    sbuf, pbuf, stack, spath = bufs
     d = hop.shape[1]
     for j in range(d):
         sbuf[0, j] = j
@@ -140,10 +164,8 @@ def _all_leaves(hop, dest, root, need):
     leaf_nodes = np.empty(cap_item, np.int32)
     leaf_dest = np.empty(cap_leaf, np.int64)
     levels = max(need, 1) + 1
-    sbuf = np.empty((levels, d), np.int64)
-    pbuf = np.empty(n, np.int64)
-    stack = np.empty((d * levels + 1, 5), np.int64)
-    spath = np.empty((d * levels + 1, max(need, 1) + 1), np.int64)
+    bufs = ForkBuffers(np.empty((levels, d), np.int64), np.empty(n, np.int64), np.empty((d * levels + 1, 5), np.int64),
+                       np.empty((d * levels + 1, max(need, 1) + 1), np.int64))
     n_leaf = 0
     n_item = 0
     first = np.full(n, -1, np.int64)
@@ -153,8 +175,8 @@ def _all_leaves(hop, dest, root, need):
             continue
         first[r] = n_leaf
         while True:  # a root whose leaves do not fit is redone with twice the room
-            got_leaf, got_item = _fork_leaves(r, hop, dest, need, leaf_ptr, leaf_nodes, leaf_dest, n_leaf, n_item,
-                                              sbuf, pbuf, stack, spath)
+            got_leaf, got_item = _fork_leaves(r, hop, dest, need, Leaves(leaf_ptr, leaf_nodes, leaf_dest), n_leaf,
+                                              n_item, bufs)
             if got_item >= 0:
                 break
             bigger = np.empty(leaf_nodes.shape[0] * 2, np.int32)
