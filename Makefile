@@ -9,7 +9,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-.PHONY: install browser demo test docs manhattan bench
+.PHONY: install browser demo test test-fast docs manhattan bench
 install: $(STAMP)
 
 demo: $(STAMP)  ## the embedded default scenario (synthetic city), run directory in runs/default
@@ -29,6 +29,9 @@ browser:  ## Debian's Chromium for the browser tests of the report and animation
 test: $(STAMP) browser  ## the type checker on src/, then the whole test suite (real-data tests skip when ../shared/data is absent)
 	$(PY) -m mypy src
 	$(PY) -m pytest -q -ra
+
+test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no type checker, no browser install), under 2 minutes warm
+	$(PY) -m pytest -q -m "not slow"
 
 docs: $(STAMP)  ## the API reference (HTML from the docstrings, pdoc) in docs/api/; fails on any pdoc warning
 	$(PY) docs/build_api.py docs/api

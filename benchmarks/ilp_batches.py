@@ -23,7 +23,7 @@ from _machine import cpu_name
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 STEPS = ("candidates_s", "rv_s", "rr_s", "rtv_s", "ilp_s", "apply_s")
 

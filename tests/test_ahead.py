@@ -27,7 +27,7 @@ RUN = """
 import json, sys
 from starsplus._jitcache import compile_notice
 from starsplus.config import load_config
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 cfg, base = load_config(None, sys.argv[2:])
 with compile_notice(print):
     metrics, out = run_scenario(cfg, base, sys.argv[1], log=print)
@@ -45,13 +45,21 @@ def _fork(body) -> int:
     return pid
 
 
-def test_wait_kills_a_child_that_runs_past_the_timeout():
-    pid = _fork(lambda: time.sleep(60))
-    t0 = time.monotonic()
-    ahead.CompileAhead(pid).wait(timeout_s=0.2)
-    assert time.monotonic() - t0 < 5
+def test_wait_kills_a_child_that_runs_past_the_timeout(tmp_path):
+    ended = tmp_path / "ended"  # written by the child only if it lives to the end of its nap
+
+    def body():
+        time.sleep(60)
+        ended.write_text("slept")
+
+    pid = _fork(body)
+    child = ahead.CompileAhead(pid)
+    child.wait(timeout_s=0.2)
+    assert child.pid is None
     with pytest.raises(ChildProcessError):  # reaped: no zombie left
         os.waitpid(pid, os.WNOHANG)
+    # reaped, so it can write nothing any more: killed mid-nap, not waited for (no clock involved)
+    assert not ended.exists()
 
 
 def test_leaving_the_block_kills_a_child_never_waited_for():
@@ -96,10 +104,10 @@ def test_wait_for_a_stage_returns_while_the_child_works_on():
 
     pid = _fork(body)
     os.close(write_fd)
-    t0 = time.monotonic()
     with ahead.CompileAhead(pid, read_fd) as child:
         child.wait("advance")
-        assert time.monotonic() - t0 < 5 and child.pid == pid  # still at work on the later stages
+        assert child.pid == pid  # not ended by the wait (a timeout would have killed and reaped it)
+        assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # and still at work on the later stages
         child.wait("advance")  # done already: no wait
         child.wait("finish", timeout_s=0.2)  # never comes: the child is killed and reaped
         assert child.pid is None
@@ -128,6 +136,7 @@ def _run(tmp: Path, name: str, **env: str) -> tuple[str, dict]:
     return proc.stdout, metrics
 
 
+@pytest.mark.slow
 def test_a_cold_first_run_compiles_in_two_processes_and_gives_the_same_results(tmp_path):
     cold, m_cold = _run(tmp_path, "cold")
     assert "of them in a second process" in cold

@@ -24,7 +24,7 @@ from starsplus.analysis.report.series import FOR_HIRE, FOR_SHARE, HOLD, OFFLINE
 from starsplus.config import load_config, parse_config
 from starsplus.errors import StarsError
 from starsplus.rundir.schema import REQUEST_COLUMNS, VEHICLE_COLUMNS
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 READY = "document.body.dataset.ready === '1'"
 EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
@@ -245,6 +245,7 @@ def pages(synthetic, tmp_path_factory) -> dict[bool, Path]:
     return {b: write_animation(synthetic, out / f"basemap-{b}.html", start_s=600, basemap=b) for b in (True, False)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("basemap", [True, False], ids=["basemap", "no-basemap"])
 def test_page_loads_plays_and_seeks_without_errors(pages, synthetic, basemap):
     needs_browser()
@@ -278,6 +279,7 @@ def test_page_loads_plays_and_seeks_without_errors(pages, synthetic, basemap):
         assert errors == []
 
 
+@pytest.mark.slow
 def test_screenshot_shows_the_map_and_vehicles(pages, tmp_path):
     needs_browser()
     from PIL import Image
@@ -295,6 +297,7 @@ def test_screenshot_shows_the_map_and_vehicles(pages, tmp_path):
 
 # ---- the real Manhattan network ----
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_real_manhattan_animation(shared_data, tmp_path):
     require(shared_data, "network/manhattan_wallar/points.csv.gz")

@@ -123,6 +123,7 @@ def test_builtin_grids_name_builtin_scenarios():
 # --------------------------------------------------------------------------------- simulate and save
 
 
+@pytest.mark.slow
 def test_save_writes_what_the_cli_writes(small, tmp_path):
     r = cli("run", *[x for k, v in SMALL.items() for x in ("--set", f"{k}={v}")], "--out", str(tmp_path / "cli"),
             "--no-progress", "--json", cwd=tmp_path)
@@ -236,6 +237,7 @@ size = 15
 """
 
 
+@pytest.mark.slow
 def test_experiment_returns_its_table(tmp_path):
     (tmp_path / "tiny.toml").write_text(TINY)
     grid = tmp_path / "grid.toml"
@@ -261,6 +263,7 @@ def test_experiment_returns_its_table(tmp_path):
     pd.testing.assert_frame_equal(again, table)
 
 
+@pytest.mark.slow
 def test_cli_resolves_builtin_scenario_names(tmp_path):
     r = cli("oracle", "default", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -273,14 +276,15 @@ def test_cli_resolves_builtin_scenario_names(tmp_path):
 # ------------------------------------------------------------------------------ README and installed
 
 
-def readme_example() -> str:
+def readme_example(heading: str = "Python API") -> str:
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("\n## Python API\n"):]
+    section = text[text.index(f"\n## {heading}\n"):]
     match = re.search(r"```python\n(.*?)```", section, re.DOTALL)
-    assert match, "no ```python block after '## Python API' in README.md"
+    assert match, f"no ```python block after '## {heading}' in README.md"
     return match.group(1)
 
 
+@pytest.mark.slow
 def test_readme_example_runs_as_written(tmp_path):
     script = tmp_path / "example.py"
     script.write_text(readme_example())
@@ -289,6 +293,20 @@ def test_readme_example_runs_as_written(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert re.search(r"service rate: \d+\.\d %", r.stdout) and "read back" in r.stdout, r.stdout
     assert "\x1b" not in r.stderr  # no terminal codes (a bar) when not on a terminal
+
+
+@pytest.mark.slow
+def test_readme_custom_dispatcher_runs_as_written(tmp_path):
+    """The dispatcher written in plain Python in the README: passed to simulate, audited."""
+    script = tmp_path / "mine.py"
+    script.write_text(readme_example("Your own dispatcher"))
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=900,
+                       check=False)
+    assert r.returncode == 0, r.stdout + r.stderr
+    mine, stars = map(float, re.findall(r"(\d+\.\d) %", r.stdout))
+    assert 0 < mine < stars, r.stdout  # it serves, and no pooling serves fewer than STaRS+
+    info = json.loads((tmp_path / "runs" / "nearest-idle" / "run.json").read_text())
+    assert info["dispatcher"] == "__main__.NearestIdle"
 
 
 INSTALLED_CHECK = """
@@ -309,6 +327,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_works_installed_from_a_wheel(tmp_path):
     """Build the wheel, install it elsewhere, and use the built-in scenarios and grids from outside
     the repository (what a plain `pip install` gives; about 10 s)."""

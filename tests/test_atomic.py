@@ -25,7 +25,7 @@ from starsplus.errors import StarsError
 from starsplus.rundir import atomic
 from starsplus.rundir.digest import run_digests
 from starsplus.rundir.read import RunDir
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 LIGHT = ["demand.n_requests=300", "fleet.size=40", "demand.duration_s=1800"]
@@ -35,6 +35,7 @@ KILLED = """
 import sys, time
 from starsplus.config import load_config
 from starsplus.rundir import write
+from starsplus.run.scenario import run_scenario
 real, n = write._write, [0]
 def slow(df, path):
     real(df, path)
@@ -44,7 +45,7 @@ def slow(df, path):
         time.sleep(600)
 write._write = slow
 cfg, base = load_config(None, sys.argv[2:])
-write.run_scenario(cfg, base, sys.argv[1])
+run_scenario(cfg, base, sys.argv[1])
 """
 
 
@@ -74,6 +75,7 @@ def test_run_json_lists_every_file_and_nothing_is_left_beside(earlier):
     RunDir(earlier)  # complete: accepted
 
 
+@pytest.mark.slow
 def test_a_run_killed_while_writing_leaves_the_earlier_run_untouched(earlier, tmp_path):
     target = _copy(earlier, tmp_path)
     before = run_digests(target)
@@ -102,11 +104,13 @@ def test_a_run_killed_while_writing_leaves_the_earlier_run_untouched(earlier, tm
 
 
 def test_a_failed_write_leaves_nothing_behind(earlier, tmp_path, monkeypatch):
+    from starsplus.run.tables import run_tables
     from starsplus.rundir import write
+    from starsplus.sim.pipeline import simulate_scenario
 
     target = _copy(earlier, tmp_path)
     before = run_digests(target)
-    tables = write.run_tables(write.simulate_scenario(*load_config(None, LIGHT)))
+    tables = run_tables(simulate_scenario(*load_config(None, LIGHT)))
 
     def boom(df, path):
         raise OSError(28, "No space left on device")

@@ -32,7 +32,7 @@ from starsplus.errors import StarsError
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     from starsplus.config import load_config
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     cfg, base = load_config(None, ["demand.n_requests=3000", "fleet.size=60", "demand.duration_s=3600"])
     _, out = run_scenario(cfg, base, tmp_path_factory.mktemp("audit") / "run")
@@ -64,6 +64,7 @@ def _served_pooled(stops: pd.DataFrame, req: pd.DataFrame) -> int:
     return int(served["request_id"].iloc[len(served) // 2])
 
 
+@pytest.mark.slow
 def test_real_run_passes(run_dir):
     report = audit_run(run_dir)
     assert [c.name for c in report.checks] == list(CHECK_NAMES)

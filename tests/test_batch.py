@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.batch import MATCHINGS, match
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 
 def _brute(req, veh, cost):
@@ -95,6 +95,7 @@ def test_batch_runs_are_valid(tmp_path, strategy, walk):
     assert set(req["reject_reason"].dropna()) <= {"no_vehicle_in_range", "no_feasible_insertion", "not_matched"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("walk", [0, 300])
 def test_carry_over_retries_unmatched_requests(tmp_path, walk):
     """Carried requests are retried in later batches: valid, and all accounted for.
@@ -118,6 +119,7 @@ def test_carry_over_retries_unmatched_requests(tmp_path, walk):
     assert (served["pickup_time"] <= served["request_time"] + cfg.constraints.max_wait_s + 1e-6).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["ustars+", "wstars+"])
 def test_a_batch_decided_one_interval_late(tmp_path, strategy):
     # dispatch.batch_decision = "next-interval": a request waits for the end of the interval after its own

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from starsplus.config import load_config
-from starsplus.rundir.write import checkpoint_of, run_scenario
+from starsplus.run.scenario import checkpoint_of, run_scenario
 
 BASE = ["demand.n_requests=900", "fleet.size=25", "demand.duration_s=1800", "output.checkpoint_s=1e-9"]
 SAME = ["requests.parquet", "stops.parquet", "vehicles.parquet", "metrics.json"]
@@ -39,9 +39,11 @@ def _kill_at(tick: int):
 
 @pytest.mark.parametrize("extra", [
     pytest.param([], id="greedy"),
-    pytest.param(['dispatch.strategy="wstars+"', "constraints.max_walk_m=200"], id="wstars+-carry-over-rpmp"),
-    pytest.param(['rebalance.strategy="stars"'], id="random-rebalancer"),
-    pytest.param(['dispatch.strategy="ilp"', 'rebalance.strategy="lp"', "demand.n_requests=250"], id="ilp"),
+    pytest.param(['dispatch.strategy="wstars+"', "constraints.max_walk_m=200"], id="wstars+-carry-over-rpmp",
+                 marks=pytest.mark.slow),
+    pytest.param(['rebalance.strategy="stars"'], id="random-rebalancer", marks=pytest.mark.slow),
+    pytest.param(['dispatch.strategy="ilp"', 'rebalance.strategy="lp"', "demand.n_requests=250"], id="ilp",
+                 marks=pytest.mark.slow),
 ])
 def test_a_run_killed_resumes_to_the_same_run_directory(tmp_path: Path, extra: list[str]):
     cfg, base = load_config(None, BASE + extra)
@@ -61,6 +63,7 @@ def test_a_run_killed_resumes_to_the_same_run_directory(tmp_path: Path, extra: l
     assert not checkpoint_of(resumed).exists()
 
 
+@pytest.mark.slow
 def test_a_checkpoint_of_another_run_is_not_resumed(tmp_path: Path):
     cfg, base = load_config(None, BASE)
     out = tmp_path / "run"

@@ -4,6 +4,7 @@ use, the demand by region beside the paper's borough table, the paper's split fi
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 from test_experiments import SCENARIO
 from test_regions import EAST, WEST, feature, geojson
 
@@ -12,6 +13,7 @@ from starsplus.analysis.experiments import run_experiment
 from starsplus.analysis.grid import toml_value
 
 
+@pytest.mark.slow
 def test_fleet_use_boroughs_and_split_figures(tmp_path):
     # "Manhattan" the west half, "Queens" the east: the split's names
     regions = geojson(tmp_path / "r.geojson", [feature("Manhattan", {"type": "Polygon", "coordinates": [WEST]}),

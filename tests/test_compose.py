@@ -130,6 +130,7 @@ def test_config_needs_the_compose_table_and_no_scale(tmp_path):
         cfg('format = "tlc"\n[demand.compose]\nrecords = "r.csv"')
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_nyc_day_is_a_composite_day_of_the_paper_size_and_shares(shared_data):
     from starsplus.sim.pipeline import input_files, load_inputs
@@ -170,12 +171,13 @@ def test_the_written_day_reads_back_as_a_request_table(tmp_path):
     assert prov["label"] == LABEL and prov["requests"] == len(req)
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_a_window_of_nyc_day_runs_on_the_city_graph_and_passes_the_audit(shared_data, tmp_path, module_cache):
     """End to end on the real pieces: the city graph's cover cache (built here, in a private cache
     folder), twenty minutes of the composite day, RPMP, the audit; run.json says it is composed."""
     from starsplus.audit.runner import audit_run
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     require(shared_data, "network/dimacs_ny/USA-road-d.NY.gr.gz")
     cfg, base = load_config("nyc_day", ["demand.start=08:00", "demand.end=08:20", "fleet.size=800",

@@ -66,7 +66,7 @@ def test_unknown_key_in_a_file_names_file_and_key(tmp_path):
     ("fleet.size=-3", "fleet.size", "-3"),
     ("fleet.capacity=2.5", "fleet.capacity", "2.5"),
     ("constraints.max_wait_s=fast", "constraints.max_wait_s", "'fast'"),
-    ("rebalance.strategy=sometimes", "rebalance.strategy", "'sometimes'"),
+    ("rebalance.trigger=sometimes", "rebalance.trigger", "'sometimes'"),  # strategy names: tests/test_registry.py
     ("dispatch.pruning=maybe", "dispatch.pruning", "'maybe'"),
 ])
 def test_wrong_value_names_key_and_value(override, key, shown):
@@ -156,6 +156,7 @@ def cli(*args: str, cwd: Path | None = None, env_extra: dict | None = None, time
                           text=True, cwd=cwd, env=env, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_run_help_lists_options_and_config_keys(tmp_path):
     r = cli("run", "--help", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -168,6 +169,7 @@ def test_run_help_lists_options_and_config_keys(tmp_path):
     assert top.returncode == 0 and "run" in top.stdout and "audit" in top.stdout
 
 
+@pytest.mark.slow
 def test_run_help_names_the_config_sections(tmp_path):
     r = cli("run", "--help", cwd=tmp_path)
     for section in ("[network]", "[demand]", "[fleet]", "[constraints]", "[dispatch]", "[rebalance]", "[output]"):
@@ -181,6 +183,7 @@ BAD_CONFIGS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(BAD_CONFIGS))
 def test_bad_config_exits_2_with_one_line(tmp_path, case):
     old, new, expect = BAD_CONFIGS[case]
@@ -194,6 +197,7 @@ def test_bad_config_exits_2_with_one_line(tmp_path, case):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, expect", [
     (["run", "missing.toml"], "config file not found"),
     (["run", "--set", "fleet.size=abc"], "fleet.size"),
@@ -218,6 +222,7 @@ def cli_run(tmp_path_factory):
     return r, out, tmp
 
 
+@pytest.mark.slow
 def test_run_prints_the_metrics_table(cli_run):
     r, out, _ = cli_run
     assert r.returncode == 0, r.stderr
@@ -232,6 +237,7 @@ def test_run_prints_the_metrics_table(cli_run):
         assert (out / name).is_file()
 
 
+@pytest.mark.slow
 def test_run_json_and_seed(cli_run):
     _, out, tmp = cli_run
     r = cli("run", *SMALL, "--seed", "0", "--out", str(tmp / "again"), "--no-progress", "--json", cwd=tmp)
@@ -242,6 +248,7 @@ def test_run_json_and_seed(cli_run):
     assert (tmp / "again" / "stops.parquet").read_bytes() == (out / "stops.parquet").read_bytes()
 
 
+@pytest.mark.slow
 def test_audit_of_a_run_directory(cli_run):
     import starsplus.audit.runner  # noqa: F401  (an import error must fail, not skip)
     r, out, tmp = cli_run
@@ -279,6 +286,7 @@ def test_the_insertion_search_formerly_named_paper_is_two_stage():
         load_config(None, ['dispatch.insertion="both"'])
 
 
+@pytest.mark.slow
 def test_demand_compose_refuses_a_scenario_that_is_not_composite(tmp_path):
     r = cli("demand", "compose", "default", "--out", str(tmp_path / "day.csv"), cwd=tmp_path)
     assert r.returncode == 2 and "not 'composite': nothing to compose" in r.stderr

@@ -56,7 +56,7 @@ from starsplus.oracle.matrix import (
 )
 from starsplus.oracle.query import next_hop, path_length, shortest_path, travel_times
 from starsplus.oracle.select import make_oracle
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 from starsplus.sim.pipeline import load_inputs
 from starsplus.types import Network
 
@@ -271,12 +271,14 @@ def check_scenario(sc, direction: str = "destination") -> None:
     check_paths(net, c, ref, pairs)
 
 
+@pytest.mark.slow
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_every_pair_is_exact_on_random_multigraphs(sc):
     check_scenario(sc)
 
 
+@pytest.mark.slow
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(min_n=12, max_n=48, min_len=(2, 4), kinds=("labels", "few")))
 def test_every_pair_is_exact_on_random_multigraphs_that_fork(sc):
@@ -284,6 +286,7 @@ def test_every_pair_is_exact_on_random_multigraphs_that_fork(sc):
     check_scenario(sc)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios(min_n=2, max_n=40, min_len=(1, 4)))
 def test_source_partition_cache_is_exact_on_random_multigraphs(sc):
@@ -539,6 +542,7 @@ def test_simulation_on_the_cover_oracle_passes_the_audit(tmp_path, extra):
     assert (tmp_path / "cache" / "cover").is_dir()
 
 
+@pytest.mark.slow
 def test_ilp_simulation_on_the_cover_oracle_passes_the_audit(tmp_path):
     metrics, _ = _run(tmp_path, ['dispatch.strategy="ilp"'], "ilp", n_requests=300, fleet=10, duration=1800)
     assert 0 < metrics["service_rate_pct"] <= 100
@@ -547,6 +551,7 @@ def test_ilp_simulation_on_the_cover_oracle_passes_the_audit(tmp_path):
 # ---------------------------------------------------------------------------------------- real Manhattan
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_real_manhattan_cover_is_exact_and_smaller(shared_data, tmp_path):
     require(shared_data, "network/manhattan_wallar/points.csv.gz")

@@ -23,6 +23,8 @@ from starsplus.oracle.select import make_oracle
 
 distributed = pytest.importorskip("distributed")
 
+pytestmark = pytest.mark.slow  # a LocalCluster of 2 worker processes (seconds to start and stop)
+
 SIZE, MIN_LEN = 15, 2
 
 

@@ -17,6 +17,8 @@ import warnings
 from pathlib import Path
 from typing import TypeGuard
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "starsplus"
 
@@ -103,6 +105,7 @@ def test_the_checker_sees_what_it_should(tmp_path):
     assert missing_docstrings(pkg) == ["pkg/m.py:1 (module)", "pkg/m.py:2 f", "pkg/m.py:11 C.m"]
 
 
+@pytest.mark.slow
 def test_api_reference_builds_without_warnings(tmp_path):
     """``docs/build_api.py`` (what ``make docs`` runs) renders every module and pdoc warns of nothing."""
     proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build_api.py"), str(tmp_path)],

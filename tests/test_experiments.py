@@ -71,6 +71,7 @@ def test_builtin_grids_and_errors(tmp_path: Path):
         load_grid(str(tmp_path / "bad.toml"))
 
 
+@pytest.mark.slow
 def test_grid_on_a_dask_local_cluster(tmp_path: Path):
     distributed = pytest.importorskip("distributed")
     (tmp_path / "tiny.toml").write_text(SCENARIO)

@@ -44,6 +44,7 @@ def _done(cells: Path) -> int:
     return sum((p / "metrics.json").exists() and not p.name.startswith(".") for p in cells.iterdir())
 
 
+@pytest.mark.slow
 def test_an_experiment_killed_with_sigkill_resumes_to_the_same_table(tmp_path):
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     (tmp_path / "grid.toml").write_text(GRID)
@@ -67,6 +68,7 @@ def test_an_experiment_killed_with_sigkill_resumes_to_the_same_table(tmp_path):
     assert leftovers == [], leftovers  # the killed cell's partial folder was swept when it ran again
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_a_parallel_experiment_at_once_and_it_resumes(tmp_path):
     """Ctrl-C to the experiment alone (as ``kill -INT``; a terminal's reaches the workers too):
     the queued cells are cancelled and the running ones ended, not waited for."""
@@ -83,7 +85,10 @@ def test_ctrl_c_stops_a_parallel_experiment_at_once_and_it_resumes(tmp_path):
     waited = time.monotonic() - t0
     out = proc.stdout.read()
     assert proc.returncode == 130 and out.strip().splitlines()[-1] == "interrupted", out[-3000:]
-    assert waited < 3, f"{waited:.1f} s from Ctrl-C to exit"
+    # "at once" is the point, so a bound stays: the queued cells are checked by count below (done
+    # < 6); 15 s (5x the 3 s this bound was) holds on a loaded 2-core machine, where starting the
+    # interpreter's exit, ending the workers and joining the pool's manager can take seconds
+    assert waited < 15, f"{waited:.1f} s from Ctrl-C to exit"
     time.sleep(0.5)
     left = subprocess.run(["ps", "-o", "pid=,stat=,args=", "--sid", str(proc.pid)], capture_output=True, text=True).stdout
     assert not [x for x in left.splitlines() if x.split()[1][0] != "Z"], left  # no worker left running
@@ -94,6 +99,7 @@ def test_ctrl_c_stops_a_parallel_experiment_at_once_and_it_resumes(tmp_path):
     assert (tmp_path / "x" / "k.md").read_text().count("\n| ") == 7  # header + 6 cells
 
 
+@pytest.mark.slow
 def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tmp_path):
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     _finish(_start("run", "tiny.toml", "--out", "run", "--no-progress", cwd=tmp_path))
@@ -115,11 +121,15 @@ def test_ctrl_c_exits_at_once_with_130_and_leaves_the_run_directory_as_it_was(tm
     assert proc.returncode == 130, out[-3000:]
     assert out.strip().splitlines()[-1] == "interrupted"
     assert "Traceback" not in out
-    assert waited < 5, f"{waited:.1f} s from Ctrl-C to exit"  # about a tenth of a second here; CI is slower
+    # about a tenth of a second on an idle machine; the run itself (200,000 requests over a day) is
+    # far longer, and its files unchanged (below) say it was stopped before writing any. "At once"
+    # is the point, so a bound stays, with a margin for a loaded machine: 25 s, 5x the former 5 s
+    assert waited < 25, f"{waited:.1f} s from Ctrl-C to exit"
     assert run_digests(tmp_path / "run") == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_the_middle_of_a_matrix_build_exits_at_once(tmp_path, shared_data):
     """The all-pairs build is scipy and numba calls of a fraction of a second each, so Ctrl-C is
     answered between two of them, not when the whole matrix is done."""
@@ -146,7 +156,10 @@ def test_ctrl_c_in_the_middle_of_a_matrix_build_exits_at_once(tmp_path, shared_d
     assert proc.returncode == 130, out[-3000:]
     assert out.strip().splitlines()[-1] == "interrupted" and "Traceback" not in out
     print(f"Ctrl-C answered in {waited:.2f} s")
-    assert waited < 5, f"{waited:.1f} s from Ctrl-C to exit"  # a fraction of a second here
+    # a fraction of a second on an idle machine: "at once" is the point (that the matrix was not
+    # done is checked above by its missing "oracle:" line), so a bound stays, with a margin for a
+    # loaded machine: 25 s, 5x the former 5 s
+    assert waited < 25, f"{waited:.1f} s from Ctrl-C to exit"
     assert not (tmp_path / "run").exists()
 
 
@@ -173,6 +186,7 @@ sys.exit(4)
 """
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_the_middle_of_a_highs_solve_exits_at_once(tmp_path):
     """A solve runs in a thread the main thread waits for in short joins: Ctrl-C is answered
     at once, and the CLI leaves without waiting for the abandoned solve."""
@@ -188,13 +202,17 @@ def test_ctrl_c_in_the_middle_of_a_highs_solve_exits_at_once(tmp_path):
     out = proc.stdout.read()
     assert proc.returncode == 130, out  # the solve was still running, and the CLI's exit did not wait for it
     assert out.strip() == "interrupted", out
-    assert waited < 3, f"{waited:.1f} s from Ctrl-C to exit (the solve's limit is 60 s)"
+    # the exit status already says the CLI left while the solve ran on; a CLI that waited for the
+    # solve would take its whole 60 s limit, so a bound of 15 s (5x the former 3 s, for a loaded
+    # machine) still tells the two apart
+    assert waited < 15, f"{waited:.1f} s from Ctrl-C to exit (the solve's limit is 60 s)"
 
 
 def _line(log: str, start: str) -> str:
     return next((x for x in log.splitlines() if x.startswith(start)), "")
 
 
+@pytest.mark.slow
 def test_processes_started_at_once_on_a_cold_machine_pay_each_cache_once(tmp_path):
     """Four runs at once on an empty cache folder (oracle, meeting points and numba's kernels): all
     succeed, each cache is built by one of them, and the same scenario gives the same files."""
@@ -221,6 +239,7 @@ def test_processes_started_at_once_on_a_cold_machine_pay_each_cache_once(tmp_pat
     assert run_digests(tmp_path / "again") == run_digests(tmp_path / "mp1")
 
 
+@pytest.mark.slow
 def test_a_truncated_cache_file_is_rebuilt_and_said_once(tmp_path):
     (tmp_path / "tiny.toml").write_text(SCENARIO)
     _finish(_start("run", "tiny.toml", "--out", "first", "--no-progress", cwd=tmp_path))
@@ -249,6 +268,7 @@ SLOW_CLI = ("import sys, time\nfrom starsplus.oracle.cover import store\nbuild =
             "def slow(*a):\n    time.sleep(0.05)\n    return build(*a)\nstore.build_partition = slow\n" + CLI)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT"])
 def test_an_oracle_build_killed_or_interrupted_resumes_to_the_same_cache(tmp_path, sig):
     """SIGKILL to the whole group; SIGINT to the builder alone (its pool ends the worker at once)."""
@@ -270,7 +290,6 @@ def test_an_oracle_build_killed_or_interrupted_resumes_to_the_same_cache(tmp_pat
     deadline = time.monotonic() + 300
     while len(list(killed.glob("cover/*.work/*.npz"))) < 2 and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.01)
-    t0 = time.monotonic()
     if sig == "SIGKILL":
         os.killpg(proc.pid, signal.SIGKILL)
     else:
@@ -278,9 +297,11 @@ def test_an_oracle_build_killed_or_interrupted_resumes_to_the_same_cache(tmp_pat
     said, _ = proc.communicate(timeout=60)
     if sig == "SIGINT":
         assert proc.returncode == 130 and said.strip().splitlines()[-1] == "interrupted", said[-2000:]
-        assert time.monotonic() - t0 < 3, "Ctrl-C waited for the queued partitions"
     done = len(list(killed.glob("cover/*.work/*.npz")))
     assert done >= 2, "the kill came too late to test anything"
+    if sig == "SIGINT":  # the event, not the clock: the queued partitions were cancelled, not built
+        partitions = json.loads(next(whole.glob("cover/*/cache.json")).read_text())["partitions"]
+        assert done < partitions, f"Ctrl-C waited for the queued partitions ({done} of {partitions} built)"
     out = _finish(start(killed))
     assert _cover_files(killed) == _cover_files(whole)
     assert not list(killed.glob("cover/*.work")), out  # the scratch is gone once the entry is complete

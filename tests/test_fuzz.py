@@ -396,6 +396,7 @@ _RUN_SETTINGS = {
 }
 
 
+@pytest.mark.slow
 @settings(max_examples=max(10, FUZZ.max_examples // 3), deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(changes=st.dictionaries(st.sampled_from(sorted(_RUN_SETTINGS)), st.none(), min_size=1, max_size=6),
@@ -406,7 +407,7 @@ def test_fuzzed_configs_run_whole_and_pass_the_audit(tmp_path_factory, changes, 
     import json
 
     from starsplus.audit.runner import audit_run
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     sets = [f"{k}={json.dumps(data.draw(_RUN_SETTINGS[k], label=k))}" for k in sorted(changes)]
     if not any(s.startswith("demand.n_requests=") for s in sets):

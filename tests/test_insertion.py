@@ -247,6 +247,7 @@ def check_agreement(f, rq, r, time_to, t_now, max_extra, c1, c2, paper=0):
     return ki, kj
 
 
+@pytest.mark.slow
 @given(sc=scenarios())
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_kernel_matches_reference_and_plans_are_feasible(sc):

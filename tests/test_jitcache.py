@@ -106,6 +106,7 @@ def _old_folders(base: Path, n: int) -> list[Path]:
     return folders
 
 
+@pytest.mark.slow
 def test_processes_started_at_once_share_one_consistent_cache(tmp_path):
     root = tmp_path / "cache"
     old = _old_folders(root / "numba", _jitcache.KEEP + 3)
@@ -145,6 +146,7 @@ def test_numba_cache_dir_is_respected_and_keyed_by_the_sources(tmp_path):
     assert Path(_value(out, "dir")).parent == tmp_path / "nb" / "starsplus"
 
 
+@pytest.mark.slow
 def test_unwritable_cache_root_still_runs(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("no folder can be made under a file, even by root")

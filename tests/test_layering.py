@@ -21,7 +21,9 @@ RANKS = {
     # the foundation: plain data and settings every stage uses
     "geo": 1, "types": 1, "config": 1, "datadir": 1, "diskcache": 1, "_jitcache": 1, "_pool": 1, "_sort": 1, "_version": 1,
     # the stages of one run, in the order data flows through them
-    "inputs": 2, "oracle": 3, "model": 4, "dispatch": 5, "sim": 6, "rundir": 7, "analysis": 8,
+    # rundir (the run directory's contract: write, read, schema, metrics) imports nothing of the
+    # simulator; run (config -> simulation -> run directory) stands above both
+    "inputs": 2, "oracle": 3, "rundir": 3, "model": 4, "dispatch": 5, "sim": 6, "run": 7, "analysis": 8,
     # the thin layers on top
     "api": 9, "cli": 10, "__main__": 11,
 }

@@ -67,7 +67,7 @@ from starsplus.model.fleet import (
 from starsplus.model.layouts import DELIVERED, ONBOARD, REJECTED
 from starsplus.oracle.matrix import compute_matrices
 from starsplus.oracle.walking import meeting_points, walking_graph
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 from starsplus.types import Network
 
 INF = math.inf
@@ -228,6 +228,7 @@ def walk_graphs(draw):
     return n, [(u, v, 1.0, float(w)) for u, v, w in edges]
 
 
+@pytest.mark.slow
 @given(g=walk_graphs(), max_walk=st.one_of(st.just(0.0), st.integers(0, 100).map(float),
                                            st.integers(60, 400).map(float), st.just(1e6)))
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -304,6 +305,7 @@ def test_meeting_points_of_a_network_without_edges():
 # 2. the Wallar Manhattan graph
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_manhattan_meeting_points_at_400_m(shared_data):
     from starsplus.inputs.network import load_network
@@ -317,7 +319,6 @@ def test_manhattan_meeting_points_at_400_m(shared_data):
     took = time.perf_counter() - t0
     print(f"\nManhattan ({net.n_nodes} nodes): {mp.mean_size:.2f} meeting points per node within 400 m "
           f"(paper: 29), computed in {took:.3f} s")
-    assert 27.0 <= mp.mean_size <= 29.0
     n = net.n_nodes
     sizes = np.diff(mp.indptr)
     assert (sizes >= 1).all()
@@ -329,18 +330,26 @@ def test_manhattan_meeting_points_at_400_m(shared_data):
     bwd = np.lexsort((rows, mp.nodes))
     assert np.array_equal(rows[fwd], mp.nodes[bwd]) and np.array_equal(mp.nodes[fwd], rows[bwd])
     np.testing.assert_allclose(mp.dist_m[fwd], mp.dist_m[bwd], rtol=0, atol=1e-6)
-    # a sample of rows against scipy
-    sample = np.random.default_rng(0).choice(n, 40, replace=False)
-    wp, wi, wl = walking_graph(net)
+    # every row against scipy's Dijkstra (limited to 400 m) on the undirected driving graph, built
+    # here independently of walking_graph: the shortest of each pair's edges, either way, kept
     from scipy.sparse import csr_matrix
 
-    g = csr_matrix((wl, wi, wp), shape=(n, n))
-    dist = dijkstra(g, directed=True, indices=sample, limit=400.0 + 1e-6)
-    for k, v in enumerate(sample):
-        nodes, dm = mp.of(v)
-        within = np.flatnonzero(dist[k] <= 400.0)
-        assert sorted(nodes.tolist()) == sorted(within.tolist())
-        np.testing.assert_allclose(dm, dist[k, nodes], rtol=0, atol=1e-6)
+    u, v = np.minimum(net.edge_sources, net.indices), np.maximum(net.edge_sources, net.indices)
+    shortest = pd.DataFrame({"u": u, "v": v, "m": net.length_m}).groupby(["u", "v"], as_index=False)["m"].min()
+    g = csr_matrix((shortest["m"].to_numpy(), (shortest["u"].to_numpy(), shortest["v"].to_numpy())), shape=(n, n))
+    assert g.nnz == len(shortest)  # no pair summed twice
+    scipy_sizes = np.zeros(n, np.int64)
+    for lo in range(0, n, 512):
+        rows_ = np.arange(lo, min(n, lo + 512))
+        dist = dijkstra(g, directed=False, indices=rows_, limit=400.0 + 1e-6)
+        for k, node in enumerate(rows_):
+            nodes, dm = mp.of(node)
+            within = np.flatnonzero(dist[k] <= 400.0)
+            scipy_sizes[node] = within.size
+            assert sorted(nodes.tolist()) == within.tolist(), node  # exactly the same set
+            np.testing.assert_allclose(dm, dist[k, nodes], rtol=0, atol=1e-6)
+    # so the mean size is scipy's too (the paper's is 29)
+    assert mp.mean_size == scipy_sizes.mean()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -423,6 +432,7 @@ def check_bounds(f, time_to, mp, o, d, t_now, lp, c1, c2, cost):
         event("an idle vehicle's cost bound within 30 s of its cost")
 
 
+@pytest.mark.slow
 @given(sc=mp_scenarios())
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_mp_kernel_matches_reference(sc):
@@ -745,6 +755,7 @@ def test_synthetic_rpmp_serves_at_least_as_many_as_rp(synth_runs):
 # 8. end to end, the real Manhattan evening
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_real_manhattan_rpmp_evening(shared_data, tmp_path):
     require(shared_data, "network/manhattan_wallar/points.csv.gz")

@@ -427,14 +427,17 @@ def test_real_osm4426_has_no_coordinates(shared_data):
         load_network(p)
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_real_dimacs_ny(shared_data):
     gr = require(shared_data, "network/dimacs_ny/USA-road-d.NY.gr.gz")
     require(shared_data, "network/dimacs_ny/USA-road-d.NY.co.gz")
     net = load_network(gr)  # its load time is a benchmark (benchmarks/bench_sssp.py), not a test
     assert net.n_nodes == 264346 and net.dropped_nodes == 0
-    assert net.n_edges <= 733846 and net.n_edges == 730100
-    assert net.info["duplicates_removed"] == 3746
+    assert net.info["duplicates_removed"] == 3746 and net.info["self_loops_removed"] == 0
+    # every arc of the file (733,846 on its "p sp" line) is an edge but the parallel ones (the fastest
+    # of each pair is kept); no node is dropped, so no edge with it
+    assert net.n_edges == 733846 - net.info["duplicates_removed"] == 730100
     assert np.median(net.length_m) == pytest.approx(95, abs=5)
     assert 40.29 < net.lat.min() and net.lat.max() < 41.31 and -74.51 < net.lon.min()
     check_csr(net)

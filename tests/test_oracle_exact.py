@@ -34,7 +34,7 @@ from starsplus.oracle.cover.partition import groups
 from starsplus.oracle.matrix import compute_matrices
 from starsplus.oracle.query import next_hop, travel_times
 from starsplus.rundir.digest import ORACLE_SETTINGS, run_digests
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 from starsplus.types import TIME_QUANTUM_S, Network, quantize_times
 
 pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaIRAssumptionWarning")
@@ -83,6 +83,7 @@ def graphs(draw):
     return net, labels, draw(st.integers(1, 3))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(graphs())
 def test_both_oracles_agree_exactly_on_random_graphs(g):
@@ -119,6 +120,7 @@ def test_runs_are_the_same_on_either_oracle(tmp_path, extra):
                                "network.cache_partition_size=60", *extra])
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_real_sunday_is_the_same_on_either_oracle(shared_data, tmp_path):
     require(shared_data, "network/manhattan_wallar/points.csv.gz")

@@ -55,6 +55,7 @@ def report(tmp_path_factory):
     return tmp / "out", md
 
 
+@pytest.mark.slow
 def test_the_report_has_every_section_in_three_forms(report):
     out, md = report
     assert md == out / "mini.md"

@@ -7,15 +7,22 @@ of :class:`~starsplus.dispatch.protocol.DispatcherBase` where a dispatcher keeps
 
 from __future__ import annotations
 
+import json
+from types import SimpleNamespace
+
+import numpy as np
 import pytest
 
 from starsplus.config import load_config
+from starsplus.dispatch.batch import BatchDispatcher
 from starsplus.dispatch.protocol import Dispatcher
 from starsplus.dispatch.registry import DISPATCHERS, make_dispatcher
 from starsplus.inputs.synthetic import manhattan_grid
+from starsplus.model.layouts import RequestStatus
 from starsplus.oracle.cover.store import CoverOracle
 from starsplus.oracle.protocol import Oracle
 from starsplus.oracle.select import make_oracle
+from starsplus.sim.pipeline import simulate_scenario
 from starsplus.sim.rebalance import REBALANCERS, Rebalancer, make_rebalancer
 
 
@@ -40,7 +47,49 @@ def test_every_dispatcher_is_a_dispatcher(strategy):
     d = make_dispatcher(cfg)
     assert isinstance(d, Dispatcher)
     assert list(d.batches) == [] and list(d.iterations) == []  # nothing recorded before the first batch
-    assert callable(d.close)
+    # nothing is held back before the first batch: close settles nothing (the pending stay pending)
+    status = np.array([RequestStatus.PENDING, RequestStatus.ASSIGNED, RequestStatus.PENDING, RequestStatus.REJECTED],
+                      dtype=np.int8)
+    sim = SimpleNamespace(rq=SimpleNamespace(status=status.copy()))
+    d.close(sim)  # type: ignore[arg-type]
+    assert sim.rq.status.tolist() == status.tolist()
+
+
+class _Watched(BatchDispatcher):
+    """WSTaRS+, with the requests' statuses recorded just before and after ``close``."""
+
+    def close(self, sim):
+        self.before = sim.rq.status.copy()
+        super().close(sim)
+        self.after = sim.rq.status.copy()
+
+
+@pytest.mark.parametrize("late", [False, True])
+def test_close_settles_what_a_batch_dispatcher_held_back(tmp_path, late):
+    """At the end of the day a batch dispatcher has requests in hand: carried over to a next batch
+    (``batch_carry_over``), or the last interval's, decided one interval late (``next-interval``).
+    ``close`` decides every one of them and rejects no other."""
+    # carry-over: a fleet too small for the demand, so the last batches leave requests to carry
+    how = ['dispatch.batch_decision="next-interval"', "dispatch.batch_carry_over=false", "fleet.size=40"] if late \
+        else ["dispatch.batch_carry_over=true", "fleet.size=8"]
+    cfg, base = load_config(None, ["demand.n_requests=300", "demand.duration_s=1800",
+                                   'dispatch.strategy="wstars+"', *how,
+                                   f"network.cache_dir={json.dumps(str(tmp_path))}"])
+    d = _Watched(cfg, weighted=True)
+    simulate_scenario(cfg, base, dispatcher=d)
+    held_back = d.before == RequestStatus.PENDING
+    assert held_back.any(), "nothing was held back at the end of the day: nothing to test"
+    assert not (d.after == RequestStatus.PENDING).any()  # every one decided
+    before, after = d.before[~held_back], d.after[~held_back]
+    if late:
+        # the late batch is matched like any other (some of it served) on the vehicles brought up
+        # to its decision time, so the others' riders may be picked up or dropped off meanwhile
+        assert (d.after[held_back] == RequestStatus.ASSIGNED).any()
+        assert ((after == before) | ((before >= RequestStatus.ASSIGNED) & (after > before)
+                                     & (after <= RequestStatus.DELIVERED))).all()
+    else:  # a carried request had no batch left to try: rejected (with the reason of its last try)
+        assert (d.after[held_back] == RequestStatus.REJECTED).all()
+        assert (after == before).all()  # nothing else is touched
 
 
 def test_records_are_not_shared_between_dispatchers():

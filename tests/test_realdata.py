@@ -13,11 +13,11 @@ from conftest import require
 
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 
 EXAMPLE = "manhattan_sunday"  # a built-in scenario (src/starsplus/scenarios/)
 
-pytestmark = pytest.mark.realdata
+pytestmark = [pytest.mark.realdata, pytest.mark.slow]  # whole runs on the real day
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +66,13 @@ def test_real_manhattan_rebalancers_differ(shared_data, tmp_path):
     none, stars = m["none"], m["stars+"]
     assert rebalance_stops["none"] == 0 and none["vmt_rebalance_mi"] == 0
     assert rebalance_stops["stars+"] > 0 and stars["vmt_rebalance_mi"] > 0
-    # the morning peak with a small fleet: moving idle vehicles towards demand serves clearly more
-    # riders (80.96 % vs 85.54 % today: the paper's rebalancer moves only the vehicles that got idle
-    # in the interval) at the price of more miles
-    assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"] + 3
+    # the morning peak with a small fleet: moving idle vehicles towards demand serves more riders at
+    # the price of more miles. The bound is the paper's Table 'rebalancing' (docs/benchmarks.md):
+    # STaRS+'s rebalancer serves more than none, in RP (65.91 % against 37.00 %) and RPMP (81.79 %
+    # against 57.05 %), at more VMT (RP: 260.04 against 156.31 mi). The size of the gain is not a
+    # bound here: the paper's is of a whole scaled day, this is one hour (80.96 % against 85.54 %
+    # when written), so no margin tuned to today's figures
+    assert stars["n_served"] > none["n_served"] and stars["service_rate_pct"] > none["service_rate_pct"]
     assert stars["vmt_mi"] > none["vmt_mi"]
 
 

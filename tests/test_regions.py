@@ -111,6 +111,7 @@ size = 12
 """
 
 
+@pytest.mark.slow
 def test_report_and_experiment_split_by_region(halves, tmp_path):
     from starsplus.analysis.experiments import run_experiment
     from starsplus.analysis.report.html import write_report

@@ -193,6 +193,7 @@ LANDMARKS = {"Central Park": (-73.9665, 40.7812), "JFK Airport": (-73.7781, 40.6
              "Pelham Bay Park": (-73.8080, 40.8650)}
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_taxi_zones_as_regions_by_borough_and_by_zone(shared_data):
     path = require(shared_data, "zones/taxi_zones.zip")
@@ -213,6 +214,7 @@ def test_taxi_zones_as_regions_by_borough_and_by_zone(shared_data):
     assert len(read_named_polygons(path, "OBJECTID")) == 263  # (LocationID repeats 56 and 103: 260)
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_nyc_borough_geojson_by_its_fields(shared_data):
     path = require(shared_data, "boundaries/borough.geojson.gz")
@@ -262,13 +264,14 @@ def test_clip_the_synthetic_city_to_a_shapefile_region(tmp_path):
 @pytest.fixture(scope="module")
 def synthetic_run(tmp_path_factory) -> Path:
     from starsplus.config import load_config
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     cfg, base = load_config(None, ["demand.n_requests=300", "fleet.size=15", "demand.duration_s=900"])
     _, out = run_scenario(cfg, base, tmp_path_factory.mktemp("synthetic") / "run")
     return out
 
 
+@pytest.mark.slow
 def test_report_of_a_synthetic_run_by_region_without_nyc_data(synthetic_run, tmp_path, monkeypatch):
     from starsplus.analysis.report.html import write_comparison, write_report
 

@@ -77,7 +77,7 @@ def test_requests_per_period_counts_every_request():
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     from starsplus.config import load_config
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     base_tmp = tmp_path_factory.mktemp("report")
     out = {}
@@ -107,6 +107,7 @@ def _images(page: str) -> list[str]:
     return re.findall(r'<img alt="([a-z_]+)" src="data:image/png;base64,', page)
 
 
+@pytest.mark.slow
 def test_report_is_self_contained_and_deterministic(runs, tmp_path):
     path = write_report(runs["rpmp"], tmp_path / "a.html")
     page = path.read_text()
@@ -121,6 +122,7 @@ def test_report_is_self_contained_and_deterministic(runs, tmp_path):
     assert again.read_bytes() == path.read_bytes()
 
 
+@pytest.mark.slow
 def test_a_report_replaces_its_chart_folder_whole_or_not_at_all(runs, tmp_path, monkeypatch):
     from starsplus.analysis.report import html as H
 
@@ -156,6 +158,7 @@ def test_rp_report_has_no_walk_maps(runs):
     assert "map_walks" not in _images(page)
 
 
+@pytest.mark.slow
 def test_comparison_marks_differences(runs, tmp_path):
     path = write_comparison([runs["rp"], runs["rpmp"]], tmp_path / "cmp" / "c.html")
     page = path.read_text()
@@ -168,6 +171,7 @@ def test_comparison_marks_differences(runs, tmp_path):
     assert {k for k, *_ in METRICS} >= {"service_rate_pct", "t_wait_s", "vmt_mi"}
 
 
+@pytest.mark.slow
 def test_cli_report_and_compare(runs, tmp_path):
     cli = CliRunner()
     res = cli.invoke(app, ["report", str(runs["rp"]), "--out", str(tmp_path / "r.html")])
@@ -197,6 +201,7 @@ def test_bad_run_directory_is_a_clear_error(runs, tmp_path):
 # in a real browser (Debian's headless Chromium)
 
 
+@pytest.mark.slow
 def test_report_renders_in_chromium(runs, tmp_path):
     from starsplus.analysis.report import browser
 
@@ -214,10 +219,11 @@ def test_report_renders_in_chromium(runs, tmp_path):
 # a real Manhattan run
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_report_of_a_real_manhattan_run(shared_data, tmp_path):
     from starsplus.config import load_config
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     cfg, base = load_config("manhattan_sunday",
                             ["demand.start=08:00", "demand.end=08:30", "fleet.size=300",

@@ -14,7 +14,7 @@ import pytest
 from starsplus.config import load_config, parse_config
 from starsplus.errors import StarsError
 from starsplus.oracle.matrix import compute_matrices
-from starsplus.rundir.write import run_scenario
+from starsplus.run.scenario import run_scenario
 from starsplus.sim.pipeline import load_inputs
 
 SMALL = ["demand.n_requests=2000", "fleet.size=40", "demand.duration_s=3600"]

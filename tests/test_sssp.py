@@ -4,6 +4,7 @@ and however many sources are searched together."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
@@ -57,6 +58,7 @@ def graphs(draw):
     return n, edges, sources, draw(st.one_of(st.none(), st.floats(0.01, 1000.0)))
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(graphs())
 def test_exact_on_random_graphs_for_any_bucket_width_and_sources(g):

@@ -38,6 +38,7 @@ def finished(tmp_path_factory, module_cache) -> tuple[object, Path]:
     return table, out
 
 
+@pytest.mark.slow
 def test_the_grid_runs_without_data_and_tabulates(finished):
     table, out = finished
     assert len(table) == 4
@@ -56,6 +57,7 @@ def test_the_grid_runs_without_data_and_tabulates(finished):
     assert (out / "synthetic_service_rate_pct.png").is_file()
 
 
+@pytest.mark.slow
 def test_reports_and_region_tables_of_the_grid(finished, tmp_path):
     from starsplus.analysis.report.html import write_report
 

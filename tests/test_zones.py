@@ -155,6 +155,7 @@ def test_zones_match_an_independent_pyproj_transform(zones, shared_data):
     assert np.abs(wgs[np.lexsort(wgs.T[::-1])] - ll[key]).max() < 2e-5
 
 
+@pytest.mark.slow
 def test_manhattan_nodes_fall_in_manhattan_zones_and_the_cache_is_exact(zones, shared_data, tmp_path):
     net = load_network(require(shared_data, "network/manhattan_wallar"), "wallar")
     manhattan = [p for z in zones if z["borough"] == "Manhattan" for p in z["polygons"]]

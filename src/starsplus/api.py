@@ -54,19 +54,24 @@ from starsplus.config import (
     set_key,
 )
 from starsplus.datadir import resolve_path
+from starsplus.dispatch.protocol import Dispatcher
+from starsplus.dispatch.registry import register_dispatcher
 from starsplus.errors import StarsError
+from starsplus.run.tables import run_tables
 from starsplus.rundir.read import RunDir
 from starsplus.rundir.schema import read_table
-from starsplus.rundir.write import WALK_TABLES, RunTables, run_tables, write_tables
+from starsplus.rundir.write import WALK_TABLES, RunTables, write_tables
 from starsplus.sim.pipeline import load_network_of, oracle_of, simulate_scenario
+from starsplus.sim.rebalance import Rebalancer, register_rebalancer
 from starsplus.types import Network, Requests
 
 if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use
     from starsplus.oracle.cover.store import CoverOracle
     from starsplus.oracle.matrix import MatrixOracle
 
-__all__ = ["Result", "RunDir", "Scenario", "StarsError", "animate", "audit", "build_oracle", "builtin_grids",
-           "builtin_scenarios", "compare", "experiment", "load", "load_demand", "load_network", "report", "simulate"]
+__all__ = ["Dispatcher", "Rebalancer", "Result", "RunDir", "Scenario", "StarsError", "animate", "audit", "build_oracle",
+           "builtin_grids", "builtin_scenarios", "compare", "experiment", "load", "load_demand", "load_network",
+           "register_dispatcher", "register_rebalancer", "report", "simulate"]
 
 #: ``{"section.key": value}`` (Python values) or ``["section.key=value", ...]`` (parsed as ``--set`` is)
 Overrides = Mapping[str, Any] | Iterable[str] | None
@@ -346,7 +351,10 @@ class Result(RunTables):
 
 
 def simulate(scenario: Scenario | ScenarioConfig | str | os.PathLike | None = None, *,
-             progress: ProgressArg = "auto", log: Callable[[str], None] | None = None) -> Result:
+             progress: ProgressArg = "auto", log: Callable[[str], None] | None = None,
+             network: Network | None = None, requests: Requests | None = None,
+             oracle: MatrixOracle | CoverOracle | None = None, dispatcher: Dispatcher | None = None,
+             rebalancer: Rebalancer | None = None) -> Result:
     """Simulate a scenario in memory.
 
     Parameters
@@ -357,6 +365,13 @@ def simulate(scenario: Scenario | ScenarioConfig | str | os.PathLike | None = No
         See the module docstring.
     log : callable, optional
         Called with one line of text per step (network, demand, oracle, meeting points).
+    network, requests, oracle : optional
+        Parts already built (:func:`load_network`, :func:`load_demand`, :func:`build_oracle`),
+        used instead of building them from the scenario: an oracle built once serves a sweep.
+    dispatcher, rebalancer : optional
+        Objects following :class:`~starsplus.dispatch.protocol.Dispatcher` /
+        :class:`~starsplus.sim.rebalance.Rebalancer` (e.g. one written in Python in a notebook),
+        run instead of the ones the scenario names; ``run.json`` names their classes.
 
     Returns
     -------
@@ -365,7 +380,8 @@ def simulate(scenario: Scenario | ScenarioConfig | str | os.PathLike | None = No
     """
     sc = _as_scenario(scenario)
     with _reporter(progress, "simulating", sim_clock=True) as on_progress:
-        run = simulate_scenario(sc.config, sc.base, on_progress, log)
+        run = simulate_scenario(sc.config, sc.base, on_progress, log, network=network, requests=requests,
+                                oracle=oracle, dispatcher=dispatcher, rebalancer=rebalancer)
     tables = run_tables(run)
     del run  # the oracle and the simulation state can be large; the tables are what is kept
     return Result(**{f.name: getattr(tables, f.name) for f in fields(RunTables)}, config=sc.config)

@@ -147,7 +147,7 @@ def check(
     """Load the network and the demand and say what they hold, without simulating; exit 2 on a problem."""
     from starsplus import api
     from starsplus.datadir import resolve_path
-    from starsplus.rundir.check import check_inputs
+    from starsplus.run.check import check_inputs
 
     scenario = api.Scenario.load(config, list(set_ or []), data_dir=data_dir)
     target = out if out is not None else resolve_path(scenario.config.output.dir, base=Path.cwd())
@@ -172,14 +172,16 @@ def list_(
     from typing import Any, get_args
 
     from starsplus.analysis.grid import builtin_grids
-    from starsplus.config import DemandConfig, DispatchConfig, NetworkConfig, RebalanceConfig, builtin_scenarios
+    from starsplus.config import DemandConfig, NetworkConfig, builtin_scenarios
+    from starsplus.dispatch.registry import DISPATCHERS
     from starsplus.errors import did_you_mean
+    from starsplus.sim.rebalance import REBALANCERS
 
     def choices(model: Any, key: str) -> list[str]:
         return [str(a) for a in get_args(model.model_fields[key].annotation)]
 
     groups = {"scenarios": sorted(builtin_scenarios()), "grids": sorted(builtin_grids()),
-              "dispatchers": choices(DispatchConfig, "strategy"), "rebalancers": choices(RebalanceConfig, "strategy"),
+              "dispatchers": list(DISPATCHERS), "rebalancers": list(REBALANCERS),
               "formats": [f"network: {', '.join(choices(NetworkConfig, 'format'))}",
                           f"demand: {', '.join(choices(DemandConfig, 'format'))}"]}
     if what is not None and what not in groups:

@@ -227,9 +227,10 @@ class ConstraintsConfig(_Section):
 class DispatchConfig(_Section):
     """``[dispatch]``: which dispatcher and its cost weights."""
 
-    strategy: Literal["stars+", "ustars+", "wstars+", "ilp"] = Field(
-        "stars+", description="greedy STaRS+, batch USTaRS+ (most matches) / WSTaRS+ (least cost) per interval, "
-                              "or the ILP baseline (RV/RTV graphs + assignment ILP, see [ilp])")
+    strategy: str = Field(
+        "stars+", description="a registered dispatcher (`starsplus list dispatchers`): stars+ (greedy STaRS+), "
+                              "ustars+ / wstars+ (batch: most matches / least cost per interval), ilp (the ILP "
+                              "baseline: RV/RTV graphs + assignment ILP, see [ilp]), or one a package registers")
     cost_drive: float = Field(1.0, ge=0, description="c1: weight of the added driving time")
     cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
     max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
@@ -317,8 +318,8 @@ class IlpConfig(_Section):
 class RebalanceConfig(_Section):
     """``[rebalance]``: the rebalancer, run every ``interval_s`` (the paper's Δ)."""
 
-    strategy: Literal["none", "stars", "stars+", "lp", "stars-all-idle", "stars+-all-idle"] = Field(
-        "stars+", description="none; the paper's STaRS (a vehicle that got idle goes to a random node) or STaRS+ "
+    strategy: str = Field(
+        "stars+", description="a registered rebalancer (`starsplus list rebalancers`): none; the paper's STaRS (a vehicle that got idle goes to a random node) or STaRS+ "
                               "(to the closest origin of the last interval's unserved requests); lp (the ILP "
                               "baseline's rebalancing LP: all idle vehicles to unserved origins, least time); "
                               "stars-all-idle / stars+-all-idle: every idle vehicle, every interval (earlier versions)")

@@ -77,7 +77,7 @@ def _run_cell(base: str, overrides: list[str], out_dir: str) -> dict:
     """One cell: run it, then audit it (a cell that fails its audit fails the experiment). A cell
     interrupted after its first checkpoint resumes from it when the experiment runs again."""
     from starsplus.audit.runner import audit_run
-    from starsplus.rundir.write import run_scenario
+    from starsplus.run.scenario import run_scenario
 
     cfg, folder = load_config(base, overrides)
     if cfg.output.checkpoint_s is None:  # a cell killed after this long resumes where it was
@@ -122,7 +122,7 @@ def _copy_run(src: Path, dst: Path) -> None:
 def _clear_cell(cell: Path) -> None:
     """Remove what an interrupted cell left (its ``.done`` sibling, its partial run directory) except
     the checkpoint of its run, from which the cell resumes."""
-    from starsplus.rundir.write import checkpoint_of
+    from starsplus.run.scenario import checkpoint_of
 
     done = cell.with_name(cell.name + ".done")
     if done.exists():

@@ -1,5 +1,5 @@
 """What a scenario's inputs hold, in a few lines: the first lines of ``starsplus run`` and of
-``starsplus check`` (:mod:`starsplus.rundir.check`).
+``starsplus check`` (:mod:`starsplus.run.check`).
 
 :func:`network_lines` and :func:`demand_lines` describe a loaded network and demand (sizes, the
 strongly connected share, coordinate ranges and system, which edge times are used and how many

@@ -1,7 +1,8 @@
 """One run, in memory: config -> network -> oracle -> demand -> simulate.
 
-:func:`simulate_scenario` returns the final state and what ``run.json`` holds; making the tables
-and writing the run directory is :mod:`starsplus.rundir.write`'s job (the sim layer writes no files).
+:func:`simulate_scenario` returns the final state and what ``run.json`` holds; the tables are made
+by :mod:`starsplus.run.tables` and written by :mod:`starsplus.rundir.write` (the sim layer writes
+no files).
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ from starsplus.oracle.matrix import MatrixOracle
 from starsplus.oracle.select import make_oracle
 from starsplus.oracle.walking import estimate_entries, meeting_points
 from starsplus.oracle.walknet import WalkNetwork, link_walk_network
+from starsplus.dispatch.protocol import Dispatcher
+from starsplus.dispatch.registry import DISPATCHERS
 from starsplus.sim.checkpoint import Checkpoint, run_key
+from starsplus.sim.rebalance import REBALANCERS, Rebalancer
 from starsplus.sim.inputcheck import demand_lines, dropped_warning, network_lines
 from starsplus.sim.limits import check_run_fits
 from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
@@ -183,10 +187,11 @@ def _composite_day(cfg: ScenarioConfig, net: Network, paths: dict[str, Path], fi
     return window(req, cfg.demand.start, cfg.demand.end)
 
 
-def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, list[Path]]:
-    """The network and the requests of a scenario, with the input files used."""
+def load_inputs(cfg: ScenarioConfig, base: Path, net: Network | None = None) -> tuple[Network, Requests, list[Path]]:
+    """The network and the requests of a scenario, with the input files used (``net``: the network
+    already loaded; its files are then not listed)."""
     files: list[Path] = []
-    net = load_network_of(cfg, base, files)
+    net = load_network_of(cfg, base, files) if net is None else net
     dc = cfg.demand
     if dc.format == "synthetic":
         if dc.start is not None or dc.end is not None:  # ignoring them would be silently wrong
@@ -207,6 +212,16 @@ def load_inputs(cfg: ScenarioConfig, base: Path) -> tuple[Network, Requests, lis
                        radius_m=dc.scale_radius_m, net=net)
     req.cleaning["same_od_within_300s_pct"] = same_od_share(req, 300.0)
     return net, req, files
+
+
+def check_strategies(cfg: ScenarioConfig, dispatcher: Dispatcher | None = None,
+                     rebalancer: Rebalancer | None = None) -> None:
+    """The config's dispatcher and rebalancer names resolve (unless instances are given); a
+    :class:`StarsError` with the closest name otherwise."""
+    if dispatcher is None:
+        DISPATCHERS[cfg.dispatch.strategy]
+    if rebalancer is None:
+        REBALANCERS[cfg.rebalance.strategy]
 
 
 def horizon_seconds(cfg: ScenarioConfig, req: Requests) -> float:
@@ -306,7 +321,10 @@ class ScenarioRun:
 
 
 def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, int, float], None] | None = None,
-                      log: Callable[[str], None] | None = None, checkpoint_path: Path | None = None) -> ScenarioRun:
+                      log: Callable[[str], None] | None = None, checkpoint_path: Path | None = None, *,
+                      network: Network | None = None, requests: Requests | None = None,
+                      oracle: MatrixOracle | CoverOracle | None = None, dispatcher: Dispatcher | None = None,
+                      rebalancer: Rebalancer | None = None) -> ScenarioRun:
     """Load a scenario's inputs, build its oracle and simulate it, in memory.
 
     Parameters
@@ -322,6 +340,12 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     checkpoint_path : Path, optional
         With ``output.checkpoint_s`` set: the file the simulation's state is saved to and resumed
         from (:mod:`starsplus.sim.checkpoint`).
+    network, requests, oracle : optional
+        Parts built already (e.g. by :class:`starsplus.api.Scenario`), used instead of building
+        them from the config: an oracle built once serves a whole sweep. ``requests`` and
+        ``oracle`` must belong to ``network`` (the config's network when it is not given).
+    dispatcher, rebalancer : optional
+        Instances of the Protocols to run instead of the ones the config names.
 
     Returns
     -------
@@ -330,7 +354,15 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     """
     say = log or (lambda _msg: None)
     t0 = time.perf_counter()
-    net, req, files = load_inputs(cfg, base)
+    check_strategies(cfg, dispatcher, rebalancer)  # a misspelt name: before anything is loaded
+    if requests is not None:
+        net = network if network is not None else load_network_of(cfg, base)
+        req, files = requests, list[Path]()
+    else:
+        net, req, files = load_inputs(cfg, base, network)
+    if oracle is not None and oracle.n_nodes != net.n_nodes:
+        raise StarsError(f"the oracle given is for a network of {oracle.n_nodes:,} nodes, the scenario's has "
+                         f"{net.n_nodes:,}", source="oracle")
     t_load = time.perf_counter()
     for line in network_lines(net):
         say(line)
@@ -350,7 +382,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     mp_entries = estimate_entries(net, cfg.constraints.max_walk_m, walk) if walking else 0
     check_run_fits(cfg, net.n_nodes, len(req), mp_entries)  # and before anything large is allocated
     nc = cfg.network
-    oracle = oracle_of(cfg, base, net)
+    oracle = oracle_of(cfg, base, net) if oracle is None else oracle
     t_oracle = time.perf_counter()
     kind = "full matrix" if isinstance(oracle, MatrixOracle) else f"cover cache (L = {nc.cache_min_len})"
     say(f"oracle: {kind}, {oracle.nbytes / 1e6:,.0f} MB, " + ("from cache" if oracle.cache_hit else
@@ -365,7 +397,7 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
     if checkpoint_path is not None and cfg.output.checkpoint_s:
         checkpoint = Checkpoint(Path(checkpoint_path), cfg.output.checkpoint_s,
                                 run_key(cfg.model_dump(mode="json"), hashes))
-    sim = simulate(cfg, net, oracle, req, progress, mp, checkpoint)
+    sim = simulate(cfg, net, oracle, req, progress, mp, checkpoint, dispatcher, rebalancer)
     if checkpoint is not None and checkpoint.resumed_at is not None:
         say(f"resumed from {checkpoint_path} at interval {checkpoint.resumed_at:,}")
     run_info = {
@@ -392,6 +424,9 @@ def simulate_scenario(cfg: ScenarioConfig, base: Path, progress: Callable[[int, 
                            "search": cfg.dispatch.meeting_points},
         "timings_s": {"load": t_load - t0, "oracle": t_oracle - t_load, **sim.timings},
     }
+    for part, given in (("dispatcher", dispatcher), ("rebalancer", rebalancer)):
+        if given is not None:  # an object passed in, not the config's name: say which
+            run_info[part] = f"{type(given).__module__}.{type(given).__qualname__}"
     if walk is not None:
         run_info["walk_network"] = {"name": walk.net.name, "nodes": walk.net.n_nodes, "edges": walk.net.n_edges,
                                     "linked_nodes": walk.linked, "max_link_m": walk.max_link_m, "info": walk.net.info}

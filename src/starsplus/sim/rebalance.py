@@ -51,6 +51,7 @@ from starsplus._jitcache import njit
 from starsplus._sort import lex_order
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.protocol import SimState
+from starsplus.dispatch.registry import Registry
 from starsplus.model.fleet import K_DROPOFF, K_IDLE, K_ROAM, assign_roam
 from starsplus.model.layouts import RequestStatus
 from starsplus.oracle.query import tt
@@ -364,10 +365,17 @@ class LpRebalancer(NoRebalancer):
         self.moved += int(send_pairs(sim.fleet, idle[vi].astype(np.int32), points[ri], t_now))
 
 
-#: Each strategy (``rebalance.strategy``) by name: its constructor ``(cfg, n_nodes, seed)``.
-REBALANCERS: dict[str, Callable[[ScenarioConfig, int, int], Rebalancer]] = {
-    "none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer, "lp": LpRebalancer,
-    "stars-all-idle": RandomAllIdleRebalancer, "stars+-all-idle": UnservedAllIdleRebalancer}
+#: Each strategy (``rebalance.strategy``) by name: its constructor ``(cfg, n_nodes, seed)``; extended
+#: by :func:`register_rebalancer` and the entry points of ``starsplus.rebalancers``.
+REBALANCERS: Registry[Callable[[ScenarioConfig, int, int], Rebalancer]] = Registry(
+    "starsplus.rebalancers", "rebalance.strategy",
+    {"none": NoRebalancer, "stars": RandomRebalancer, "stars+": UnservedRebalancer, "lp": LpRebalancer,
+     "stars-all-idle": RandomAllIdleRebalancer, "stars+-all-idle": UnservedAllIdleRebalancer})
+
+
+def register_rebalancer(name: str, factory: Callable[[ScenarioConfig, int, int], Rebalancer]) -> None:
+    """Make ``rebalance.strategy = name`` build ``factory(cfg, n_nodes, seed)``."""
+    REBALANCERS[name] = factory
 
 
 def make_rebalancer(cfg: ScenarioConfig, n_nodes: int, seed: int) -> Rebalancer:

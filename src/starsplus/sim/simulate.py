@@ -22,6 +22,7 @@ import numpy as np
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Grid, build_grid, grid_geometry
 from starsplus.dispatch.insertion import SEARCHES
+from starsplus.dispatch.protocol import Dispatcher
 from starsplus.dispatch.registry import make_dispatcher
 from starsplus.errors import StarsError
 from starsplus.model.fleet import (
@@ -53,7 +54,7 @@ from starsplus.oracle.protocol import NextHops, Oracle, TravelTimes
 from starsplus.oracle.walking import MeetingPoints, meeting_points
 from starsplus.sim.ahead import compile_ahead
 from starsplus.sim.checkpoint import Checkpoint
-from starsplus.sim.rebalance import make_rebalancer
+from starsplus.sim.rebalance import Rebalancer, make_rebalancer
 from starsplus.types import Network, Requests, max_speed_mps
 
 
@@ -114,9 +115,12 @@ def _grid(node_x: np.ndarray, node_y: np.ndarray, loc: np.ndarray, geom: np.ndar
 
 def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Requests,
              progress: Callable[[int, int, float], None] | None = None,
-             mp: MeetingPoints | None = None, checkpoint: Checkpoint | None = None) -> Simulation:
+             mp: MeetingPoints | None = None, checkpoint: Checkpoint | None = None,
+             dispatcher: Dispatcher | None = None, rebalancer: Rebalancer | None = None) -> Simulation:
     """Run the scenario; returns the final state (see :mod:`starsplus.rundir.write` for the files).
 
+    ``dispatcher`` / ``rebalancer``: instances of the Protocols (:class:`~starsplus.dispatch.protocol.Dispatcher`,
+    :class:`~starsplus.sim.rebalance.Rebalancer`) to run instead of the ones the config names.
     ``mp``: the meeting-point sets for ``constraints.max_walk_m`` (computed when not given).
     ``checkpoint``: save the loop's state there every so often, and resume from it when it holds
     this run's (:mod:`starsplus.sim.checkpoint`); the result is the same either way.
@@ -153,8 +157,8 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     empty = Grid(np.zeros(int(geom[3]) * int(geom[4]) + 1, np.int64), np.zeros(0, np.int32), geom)
     sim = Simulation(fleet, rq, time_to, next_hop_to, node_x, node_y, empty,
                      params, np.zeros(N_STATS, np.int64), np.empty(cfg.fleet.size, np.int32), initial, mp)
-    dispatcher = make_dispatcher(cfg)
-    rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed)
+    dispatcher = make_dispatcher(cfg) if dispatcher is None else dispatcher
+    rebalancer = make_rebalancer(cfg, net.n_nodes, cfg.seed) if rebalancer is None else rebalancer
     decision = rq.time + c.compute_delay_s
     t_last = float(decision[-1]) if n_req else 0.0
     n_ticks = int(t_last // dt) + 1
@@ -174,7 +178,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
         rq = sim.rq
         dispatcher, rebalancer, shifts, shift_rng = loop["dispatcher"], loop["rebalancer"], loop["shifts"], loop["rng"]
         k0, (t_dispatch, t_advance, t_rebalance) = loop["k"], loop["spent_s"]
-    greedy = cfg.dispatch.strategy == "stars+"
+    greedy = bool(getattr(dispatcher, "compiles_ahead", False))  # its kernels have a known signature
     with compile_ahead(sim, rebalancer, net, dt, greedy) as ahead:  # a first run: a second process compiles too
         if saved is None:
             sim.grid = _grid(node_x, node_y, initial, geom)
