@@ -96,6 +96,16 @@ def _top_n(req_idx: np.ndarray, veh: np.ndarray, cost: np.ndarray, n: int) -> np
     return keep
 
 
+
+#: what stands for the oracle in :func:`flat_roads` (never read)
+_NO_ORACLE = np.zeros((0, 0), np.float32)
+
+
+def flat_roads(roads: Roads) -> Roads:
+    """``roads`` without its oracle, for the parallel kernels, which take the oracle apart: a
+    parallel loop takes no NamedTuple nested in another (the cover cache is one)."""
+    return Roads(_NO_ORACLE, _NO_ORACLE, roads.node_x, roads.node_y)
+
 class IlpDispatcher(BatchDispatcher):
     """RV graph -> RTV graph -> assignment ILP, per batch."""
 
@@ -125,7 +135,8 @@ class IlpDispatcher(BatchDispatcher):
         latest = rq.latest_pickup.copy()
         latest[reqs] = rq.time[reqs] + (rq.latest_pickup[reqs] - rq.time[reqs]) * flex
         cost = np.empty(cands.vehicle.size)
-        rv_costs(plans, reqs, cands, requests._replace(latest_pickup=latest), roads, self._points,
+        rv_costs(plans, reqs, cands, requests._replace(latest_pickup=latest), flat_roads(roads), roads.time_to,
+                 self._points,
                  rules._replace(t_total=rules.t_total * flex), self.insertion, 1, cost)
         keep = _top_n(req_idx, cands.vehicle, cost, self.ilp.rv_vehicles)
         req_idx = req_idx[keep]
@@ -263,7 +274,8 @@ class IlpDispatcher(BatchDispatcher):
         if cfg.rv_prefilter and max_set > 1:
             cands, req_idx = self._prefilter(sim, reqs, cands, req_idx, plans, requests, roads, rules)
         cost = np.empty(cands.vehicle.size)
-        rv_costs(plans, reqs, cands, requests, roads, points, rules, self.insertion, max_set, cost)
+        rv_costs(plans, reqs, cands, requests, flat_roads(roads), roads.time_to, points, rules, self.insertion, max_set,
+                 cost)
         keep = _top_n(req_idx, cands.vehicle, cost, cfg.rv_vehicles)
         rv_req, rv_veh, rv_cost = req_idx[keep], cands.vehicle[keep].astype(np.int64), cost[keep]
         t_rv = time.perf_counter()
@@ -275,7 +287,7 @@ class IlpDispatcher(BatchDispatcher):
         rr_graph = np.zeros((reqs.size, reqs.size), dtype=np.bool_)
         if self.max_trip > 1 and reqs.size > 1:
             need = shared_vehicle_pairs(rv, reqs.size)
-            rr_edges(reqs, requests, roads, points, rules, reach, int(f.cap.max()), max_set, f.s_node.shape[1], need,
+            rr_edges(reqs, requests, flat_roads(roads), roads.time_to, points, rules, reach, int(f.cap.max()), max_set, f.s_node.shape[1], need,
                      rr_graph)
         t_rr = time.perf_counter()
         # RTV graph
@@ -283,7 +295,8 @@ class IlpDispatcher(BatchDispatcher):
         rtv = RtvTrips(np.zeros((vehicles.size, slab), np.int64), np.zeros((vehicles.size, slab)),
                        np.zeros(vehicles.size, np.int64), np.zeros(vehicles.size, np.bool_))
         if vehicles.size:
-            rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search, rtv)
+            rtv_trips(plans, rv, rr_graph, reqs, requests, flat_roads(roads), roads.time_to, points, rules, search,
+                      rtv)
         mask = np.arange(slab)[None, :] < rtv.n[:, None]
         keys, added = rtv.key[mask], rtv.cost[mask]
         edge_vehicle = np.repeat(np.arange(vehicles.size), rtv.n)

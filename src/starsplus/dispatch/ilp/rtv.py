@@ -47,7 +47,10 @@ MAX_TRIP = 4  # requests per trip the packed keys hold
 # assignment each (``a = bundle.a``) where they start, never by unpacking it (``a, b = bundle``, or
 # ``a, b = bundle.a, bundle.b`` of different types): in a ``parallel=True`` kernel numba (0.68) makes
 # the arrays of such a tuple copies, so what the loop writes to them is lost (and the reads cost a
-# copy). The kernels they call are compiled apart and unpack as usual.
+# copy). The kernels they call are compiled apart and unpack as usual. The oracle arrives apart
+# (``time_to``), and ``roads`` holds no oracle there (:func:`starsplus.dispatch.ilp.dispatcher.flat_roads`):
+# the cover cache is itself a NamedTuple, and a parallel loop takes no NamedTuple nested in another
+# nor one a getattr made (numba's parfor lowering).
 
 
 @njit(cache=True)
@@ -156,7 +159,7 @@ def _chain_step(partial, r, requests, points, time_to, rules, ws, single, keep):
 
 
 @njit(parallel=True, cache=True)
-def rv_costs(plans, reqs, candidates, requests, roads, points, rules, insertion, max_set, out_cost):
+def rv_costs(plans, reqs, candidates, requests, roads, time_to, points, rules, insertion, max_set, out_cost):
     """The RV graph's costs: the added route time of ``travel(v, {r})`` for every candidate pair.
 
     Parameters
@@ -175,6 +178,9 @@ def rv_costs(plans, reqs, candidates, requests, roads, points, rules, insertion,
         points free), per request.
     roads : Roads
         ``time_to`` (the oracle) is read.
+    time_to : TravelTimes
+        The oracle's travel times (the matrix or the cover cache), apart from ``roads``: a parallel
+        loop takes no NamedTuple nested in another (``roads.time_to`` is not read).
     points : Points
         The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
     rules : TravelRules
@@ -188,7 +194,6 @@ def rv_costs(plans, reqs, candidates, requests, roads, points, rules, insertion,
     """
     cand_ptr = candidates.ptr  # one by one: see _NO_UNPACKING
     cand_veh = candidates.vehicle
-    time_to = roads.time_to
     max_stops = plans.s_node.shape[1]
     for i in prange(reqs.shape[0]):
         ws = workspace(max_stops, 1, max_set)
@@ -231,7 +236,7 @@ def shared_vehicle_pairs(rv, n):
 
 
 @njit(parallel=True, cache=True)
-def rr_edges(reqs, requests, roads, points, rules, reach, cap_hyp, max_set, max_stops, need, rr_graph):
+def rr_edges(reqs, requests, roads, time_to, points, rules, reach, cap_hyp, max_set, max_stops, need, rr_graph):
     """The RR graph: ``rr_graph[i, j]``, an empty vehicle at either origin can serve batch requests ``i`` and ``j``.
 
     Only the pairs with ``need[i, j]`` (:func:`shared_vehicle_pairs`) are decided; the others stay
@@ -248,6 +253,9 @@ def rr_edges(reqs, requests, roads, points, rules, reach, cap_hyp, max_set, max_
         ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s).
     roads : Roads
         ``time_to`` (the oracle), ``node_x``, ``node_y`` (m) are read.
+    time_to : TravelTimes
+        The oracle's travel times (the matrix or the cover cache), apart from ``roads``: a parallel
+        loop takes no NamedTuple nested in another (``roads.time_to`` is not read).
     points : Points
         The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
     rules : TravelRules
@@ -270,7 +278,6 @@ def rr_edges(reqs, requests, roads, points, rules, reach, cap_hyp, max_set, max_
     rq_fixed = requests.fixed_ready
     mp_indptr = points.indptr
     mp_nodes = points.nodes
-    time_to = roads.time_to
     node_x = roads.node_x
     node_y = roads.node_y
     t_dec = rules.t_dec
@@ -332,7 +339,7 @@ def _has(keys, lo, hi, key):
 
 
 @njit(parallel=True, cache=True)
-def rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search, out):
+def rtv_trips(plans, rv, rr_graph, reqs, requests, roads, time_to, points, rules, search, out):
     """The RTV graph: the feasible trips of each vehicle, into per-vehicle slabs of ``out``.
 
     Parameters
@@ -351,6 +358,9 @@ def rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search,
         ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s), ``fixed_ready`` (s).
     roads : Roads
         ``time_to`` (the oracle) is read.
+    time_to : TravelTimes
+        The oracle's travel times (the matrix or the cover cache), apart from ``roads``: a parallel
+        loop takes no NamedTuple nested in another (``roads.time_to`` is not read).
     points : Points
         The meeting-point sets (``indptr``, ``nodes``, ``dist`` in m).
     rules : TravelRules
@@ -368,7 +378,6 @@ def rtv_trips(plans, rv, rr_graph, reqs, requests, roads, points, rules, search,
     rv_cost = rv.cost
     cap = plans.cap
     rq_pas = requests.pas
-    time_to = roads.time_to
     insertion = search.insertion
     max_set = search.max_set
     max_trip = search.max_trip
