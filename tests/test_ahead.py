@@ -1,4 +1,4 @@
-"""The first run's second compiling process (:mod:`starsplus.sim.ahead`) and the compile notice.
+"""The first run's second compiling process (:mod:`starsplus._compile.ahead`) and the compile notice.
 
 The child must never change results, never outlive the run, and be skipped on warm runs; the
 subprocess test runs one cold first run (about half a minute on 2 cores) and a warm one, and
@@ -17,15 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from starsplus import _jitcache
-from starsplus.sim import ahead
+from starsplus._compile import ahead, cache
 
 ROOT = Path(__file__).resolve().parents[1]
 LIGHT = ["demand.n_requests=300", "fleet.size=40", "demand.duration_s=1800"]
 
 RUN = """
 import json, sys
-from starsplus._jitcache import compile_notice
+from starsplus._compile.cache import compile_notice
 from starsplus.config import load_config
 from starsplus.run.scenario import run_scenario
 cfg, base = load_config(None, sys.argv[2:])
@@ -33,6 +32,10 @@ with compile_notice(print):
     metrics, out = run_scenario(cfg, base, sys.argv[1], log=print)
 print("metrics", json.dumps(metrics, sort_keys=True))
 """
+
+
+def ahead_stages() -> list[str]:
+    return ["rebalance", "advance", "finish", "legs"]
 
 
 def _fork(body) -> int:
@@ -53,7 +56,7 @@ def test_wait_kills_a_child_that_runs_past_the_timeout(tmp_path):
         ended.write_text("slept")
 
     pid = _fork(body)
-    child = ahead.CompileAhead(pid)
+    child = ahead.CompileAhead(ahead_stages(), pid)
     child.wait(timeout_s=0.2)
     assert child.pid is None
     with pytest.raises(ChildProcessError):  # reaped: no zombie left
@@ -64,7 +67,7 @@ def test_wait_kills_a_child_that_runs_past_the_timeout(tmp_path):
 
 def test_leaving_the_block_kills_a_child_never_waited_for():
     pid = _fork(lambda: time.sleep(60))
-    with ahead.CompileAhead(pid):
+    with ahead.CompileAhead(ahead_stages(), pid):
         pass
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)
@@ -75,7 +78,7 @@ def test_wait_reads_the_childs_report_into_the_notice():
     pid = _fork(lambda: os.write(write_fd, b"stage rebalance\nstage advance\nstage finish\nstage legs\ncompiled 5 1.250\n"))
     os.close(write_fd)
     said: list[str] = []
-    with _jitcache.compile_notice(said.append, every_s=0.0):
+    with cache.compile_notice(said.append, every_s=0.0):
         from numba import njit as plain_njit
 
         @plain_njit
@@ -87,7 +90,7 @@ def test_wait_reads_the_childs_report_into_the_notice():
             return inner(x) * 2
 
         assert outer(1) == 4
-        ahead.CompileAhead(pid, read_fd).wait()
+        ahead.CompileAhead(ahead_stages(), pid, read_fd).wait()
     assert said[0].startswith("compiling the simulation kernels")
     assert any(line.startswith("  ... compiling inner") for line in said)  # progress names the kernel
     assert said[-1].startswith("compiled 6 kernels in ") and "5 of them in a second process" in said[-1]
@@ -104,7 +107,7 @@ def test_wait_for_a_stage_returns_while_the_child_works_on():
 
     pid = _fork(body)
     os.close(write_fd)
-    with ahead.CompileAhead(pid, read_fd) as child:
+    with ahead.CompileAhead(ahead_stages(), pid, read_fd) as child:
         child.wait("advance")
         assert child.pid == pid  # not ended by the wait (a timeout would have killed and reaped it)
         assert os.waitpid(pid, os.WNOHANG) == (0, 0)  # and still at work on the later stages
@@ -115,12 +118,46 @@ def test_wait_for_a_stage_returns_while_the_child_works_on():
         os.waitpid(pid, os.WNOHANG)
 
 
-def test_no_child_when_turned_off_or_cached(monkeypatch):
+def test_no_child_when_turned_off_or_not_needed(monkeypatch):
+    stages = [(name, lambda: None) for name in ahead_stages()]
     monkeypatch.setenv("STARSPLUS_COMPILE_AHEAD", "0")
-    assert ahead.compile_ahead(None, None, None, 0.0).pid is None  # type: ignore[arg-type]
+    assert ahead.compile_ahead(stages).pid is None
     monkeypatch.delenv("STARSPLUS_COMPILE_AHEAD")
-    monkeypatch.setattr(ahead, "_cached", lambda kernel: True)
-    assert ahead.compile_ahead(None, None, None, 0.0).pid is None  # type: ignore[arg-type]
+    assert ahead.compile_ahead(stages, needed=False).pid is None
+
+
+def test_the_child_runs_the_stages_in_order_and_reports_each(tmp_path):
+    log = tmp_path / "log"
+
+    def stage(name):
+        return name, lambda: log.open("a").write(name + "\n")
+
+    with ahead.compile_ahead([stage("one"), stage("two")]) as child:
+        assert child.pid is not None
+        child.wait("one")
+        assert log.read_text().startswith("one\n")
+        child.wait()
+    assert log.read_text() == "one\ntwo\n"
+    with pytest.raises(ValueError, match="unknown compile-ahead stage 'three'"):
+        ahead.CompileAhead(["one", "two"]).wait("three")
+
+
+def test_a_failing_stage_ends_the_child_quietly_and_the_rest_is_not_waited_for():
+    def fail():
+        raise RuntimeError("boom")
+
+    with ahead.compile_ahead([("one", fail), ("two", lambda: None)]) as child:
+        child.wait("two")  # the child ended without reporting it: no hang, no error
+        assert child.pid is None
+
+
+def test_the_greedy_dispatchers_warmup_names_its_late_kernels(monkeypatch):
+    from starsplus.config import load_config
+    from starsplus.dispatch import greedy
+
+    d = greedy.GreedyDispatcher(load_config(None)[0])
+    monkeypatch.setattr(greedy, "is_cached", lambda kernel: True)
+    assert d.warmup(None) is None  # type: ignore[arg-type]  # nothing left to compile: no job, no child
 
 
 def _run(tmp: Path, name: str, **env: str) -> tuple[str, dict]:

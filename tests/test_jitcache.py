@@ -15,13 +15,13 @@ from pathlib import Path
 
 import pytest
 
-from starsplus import _jitcache
+from starsplus._compile import cache as _jitcache
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "starsplus"
 
 KERNEL = """
 import numpy as np
-from starsplus._jitcache import kernel_cache_dir
+from starsplus._compile.cache import kernel_cache_dir
 from starsplus.oracle.walking import _heap_push
 hk, hv = np.full(4, 9.0), np.zeros(4, np.int64)
 print("size", _heap_push(hk, hv, 0, 1.5, 3), hk[0], hv[0])
@@ -60,22 +60,22 @@ def test_import_has_no_side_effects(tmp_path):
     assert not (tmp_path / "cache").exists()
 
 
-def test_every_kernel_module_takes_njit_from_jitcache():
+def test_every_kernel_module_takes_njit_from_the_compile_package():
     """A module with cached kernels must register the locator before its decorators run."""
     bad = []
     for path in sorted(SRC.rglob("*.py")):
-        if path.name == "_jitcache.py":
+        if path.parent.name == "_compile":
             continue
         tree = ast.parse(path.read_text())
         cached = any(isinstance(d, ast.Call) and any(k.arg == "cache" for k in d.keywords)
                      for node in ast.walk(tree) if isinstance(node, ast.FunctionDef) for d in node.decorator_list)
-        ours = any(isinstance(n, ast.ImportFrom) and n.module == "starsplus._jitcache"
+        ours = any(isinstance(n, ast.ImportFrom) and n.module == "starsplus._compile.cache"
                    and any(a.name in ("njit", "njit_borrowing") for a in n.names) for n in ast.walk(tree))
         numbas = any(isinstance(n, ast.ImportFrom) and n.module == "numba" and any(a.name in ("njit", "jit") for a in n.names)
                      for n in ast.walk(tree))
         if (cached and not ours) or numbas:
             bad.append(str(path.relative_to(SRC)))
-    assert not bad, f"import njit from starsplus._jitcache, not numba: {bad}"
+    assert not bad, f"import njit from starsplus._compile.cache, not numba: {bad}"
 
 
 def test_sources_digest_follows_every_edit(tmp_path):
@@ -141,7 +141,7 @@ def test_processes_started_at_once_share_one_consistent_cache(tmp_path):
 
 
 def test_numba_cache_dir_is_respected_and_keyed_by_the_sources(tmp_path):
-    code = "from starsplus._jitcache import kernel_cache_dir; print('dir', kernel_cache_dir())"
+    code = "from starsplus._compile.cache import kernel_cache_dir; print('dir', kernel_cache_dir())"
     out = _finish(_start(code, _env(tmp_path / "cache", NUMBA_CACHE_DIR=str(tmp_path / "nb"))))
     assert Path(_value(out, "dir")).parent == tmp_path / "nb" / "starsplus"
 
@@ -158,7 +158,7 @@ def test_unwritable_cache_root_still_runs(tmp_path):
 def test_compile_notice_speaks_only_when_numba_compiles():
     from numba import njit as plain_njit
 
-    from starsplus._jitcache import compile_notice
+    from starsplus._compile.cache import compile_notice
 
     @plain_njit
     def twice(x):

@@ -19,7 +19,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "starsplus"
 RANKS = {
     "errors": 0,
     # the foundation: plain data and settings every stage uses
-    "geo": 1, "types": 1, "config": 1, "datadir": 1, "diskcache": 1, "_jitcache": 1, "_pool": 1, "_sort": 1, "_version": 1,
+    "geo": 1, "types": 1, "config": 1, "datadir": 1, "diskcache": 1, "_compile": 1, "_pool": 1, "_sort": 1, "_version": 1,
     # the stages of one run, in the order data flows through them
     # rundir (the run directory's contract: write, read, schema, metrics) imports nothing of the
     # simulator; run (config -> simulation -> run directory) stands above both
@@ -126,6 +126,23 @@ def test_no_import_cycle(graph):
         if colour.get(m, 0) == 0:
             visit(m)
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_one_job_per_folder(graph):
+    """sim/ is the loop; the rebalancers stand beside the dispatchers; SimState with its
+    implementation; the compile-ahead machinery is one private package that knows no kernel."""
+    sim = {m.rsplit(".", 1)[1] for m in graph if m.startswith("starsplus.sim.")}
+    assert sim <= {"simulate", "checkpoint", "limits", "pipeline", "inputcheck"}, sim
+    assert "starsplus.dispatch.rebalance" in graph
+    from starsplus.dispatch import protocol, state
+
+    assert protocol.SimState is state.SimState and state.Simulation.__module__ == state.SimState.__module__
+    compile_ = {m for m in graph if m.startswith("starsplus._compile")}
+    assert compile_ == {"starsplus._compile", "starsplus._compile.cache", "starsplus._compile.ahead"}
+    for m in compile_:  # what to compile comes from the callers (the loop, a dispatcher's warmup)
+        assert graph[m] <= compile_ | {"starsplus.diskcache"}, (m, graph[m])
+    forks = {m for m, deps in graph.items() if "starsplus._compile.ahead" in deps} - compile_
+    assert forks <= {"starsplus.sim.simulate"} | {m for m in graph if m.startswith("starsplus.dispatch.")}, forks
 
 
 def test_package_inits_import_nothing():

@@ -23,7 +23,7 @@ from starsplus.oracle.cover.store import CoverOracle
 from starsplus.oracle.protocol import Oracle
 from starsplus.oracle.select import make_oracle
 from starsplus.sim.pipeline import simulate_scenario
-from starsplus.sim.rebalance import REBALANCERS, Rebalancer, make_rebalancer
+from starsplus.dispatch.rebalance import REBALANCERS, Rebalancer, make_rebalancer
 
 
 @pytest.mark.parametrize("kind, direction", [("matrix", "destination"), ("cache", "destination"),

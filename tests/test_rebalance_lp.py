@@ -1,4 +1,4 @@
-"""The rebalancing LP (starsplus.sim.rebalance.rebalance_lp, HiGHS) against scipy's
+"""The rebalancing LP (starsplus.dispatch.rebalance.rebalance_lp, HiGHS) against scipy's
 linear_sum_assignment: the same optimal total always, the same pairs where the optimum is unique."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
-from starsplus.sim.rebalance import rebalance_lp
+from starsplus.dispatch.rebalance import rebalance_lp
 
 #: a second-best assignment closer than this (seconds) to the optimum counts as a tie
 TIE_S = 1e-3

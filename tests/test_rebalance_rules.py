@@ -17,7 +17,7 @@ from starsplus._sort import lex_order
 from starsplus.config import load_config
 from starsplus.model.fleet import K_DROPOFF, K_ROAM, log_row, new_fleet
 from starsplus.model.layouts import RequestStatus
-from starsplus.sim.rebalance import got_idle, make_rebalancer
+from starsplus.dispatch.rebalance import got_idle, make_rebalancer
 
 N = 5
 TIME_TO = (60.0 * np.abs(np.arange(N)[:, None] - np.arange(N)[None, :])).astype(np.float32)

@@ -13,7 +13,7 @@ from starsplus.config import builtin_scenarios, load_config
 from starsplus.dispatch.greedy import GreedyDispatcher
 from starsplus.dispatch.registry import DISPATCHERS, Registry, register_dispatcher
 from starsplus.errors import StarsError
-from starsplus.sim.rebalance import REBALANCERS, NoRebalancer
+from starsplus.dispatch.rebalance import REBALANCERS, NoRebalancer
 
 SMALL = {"fleet.size": 12, "demand.n_requests": 150, "demand.duration_s": 900}
 

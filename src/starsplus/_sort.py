@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 
 
 @njit(cache=True)

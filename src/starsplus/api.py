@@ -62,7 +62,7 @@ from starsplus.rundir.read import RunDir
 from starsplus.rundir.schema import read_table
 from starsplus.rundir.write import WALK_TABLES, RunTables, write_tables
 from starsplus.sim.pipeline import load_network_of, oracle_of, simulate_scenario
-from starsplus.sim.rebalance import Rebalancer, register_rebalancer
+from starsplus.dispatch.rebalance import Rebalancer, register_rebalancer
 from starsplus.types import Network, Requests
 
 if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use
@@ -370,7 +370,7 @@ def simulate(scenario: Scenario | ScenarioConfig | str | os.PathLike | None = No
         used instead of building them from the scenario: an oracle built once serves a sweep.
     dispatcher, rebalancer : optional
         Objects following :class:`~starsplus.dispatch.protocol.Dispatcher` /
-        :class:`~starsplus.sim.rebalance.Rebalancer` (e.g. one written in Python in a notebook),
+        :class:`~starsplus.dispatch.rebalance.Rebalancer` (e.g. one written in Python in a notebook),
         run instead of the ones the scenario names; ``run.json`` names their classes.
 
     Returns

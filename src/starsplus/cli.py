@@ -108,7 +108,7 @@ def run(
     if seed is not None:
         overrides.append(f"seed={seed}")
     scenario = api.Scenario.load(config, overrides, data_dir=data_dir)
-    from starsplus._jitcache import compile_notice
+    from starsplus._compile.cache import compile_notice
     from starsplus.datadir import resolve_path
     from starsplus.rundir.atomic import refuse_foreign
 
@@ -175,7 +175,7 @@ def list_(
     from starsplus.config import DemandConfig, NetworkConfig, builtin_scenarios
     from starsplus.dispatch.registry import DISPATCHERS
     from starsplus.errors import did_you_mean
-    from starsplus.sim.rebalance import REBALANCERS
+    from starsplus.dispatch.rebalance import REBALANCERS
 
     def choices(model: Any, key: str) -> list[str]:
         return [str(a) for a in get_args(model.model_fields[key].annotation)]

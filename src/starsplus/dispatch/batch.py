@@ -34,13 +34,15 @@ vehicles as they are then, and rejected with the reason of its last try once the
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
+from starsplus._compile.ahead import is_cached
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
 from starsplus.dispatch.greedy import (
@@ -49,6 +51,7 @@ from starsplus.dispatch.greedy import (
     R_NO_RANGE,
     Options,
     apply_insertion,
+    compile_apply_insertion,
     reject,
 )
 from starsplus.dispatch.insertion import Buffers, Riders, stops_of
@@ -309,6 +312,10 @@ class BatchDispatcher(DispatcherBase):
         self.decided: tuple[int, int] | None = (0, 0) if self.late else None
         self._held_range = (0, 0)
         self._t_next = 0.0  # late: the start of the interval after the last one dispatched
+
+    def warmup(self, sim: SimState) -> Callable[[], object] | None:
+        """The assignment's kernel, compiled by signature in a second process on a first run."""
+        return None if is_cached(apply_insertion) else (lambda: compile_apply_insertion(sim))
 
     def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
         """One batch: this interval's requests ``lo .. hi-1`` (``next-interval``: the last interval's) and

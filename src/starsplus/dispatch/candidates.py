@@ -16,9 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.dispatch.insertion import BOUND_SLACK_S
-from starsplus.dispatch.meeting import Points
 from starsplus.model.fleet import K_ROAM, advance
 from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
 from starsplus.oracle.query import tt
@@ -203,13 +202,3 @@ def vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, latest_p, out
             advance(f, rq, time_to, next_hop_to, I64(v), t_now)  # only when something happened since
             stats[ST_UPDATED] += 1
     return kept
-
-
-@njit_borrowing(cache=True)
-def find_candidates(f, rq, time_to, next_hop_to, g_start, g_items, geom, node_x, node_y, o, t_now,
-                    latest_p, t_grid, vmax, walk_m, out, stats, prune, mp_indptr, mp_nodes):
-    """:func:`vehicles_in_reach` with its arrays one by one, the form :mod:`starsplus.dispatch.ilp` calls;
-    it bundles them (the meeting points without their distances, which the search does not read)."""
-    return vehicles_in_reach(f, rq, Roads(time_to, next_hop_to, node_x, node_y), Grid(g_start, g_items, geom),
-                             Points(mp_indptr, mp_nodes, None), Reach(prune, t_grid, vmax, walk_m), o, t_now, latest_p,
-                             out, stats)

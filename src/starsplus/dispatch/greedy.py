@@ -10,11 +10,13 @@ vehicle id, so runs are deterministic. A request nobody can serve is rejected at
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
+from starsplus._compile.ahead import is_cached
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
 from starsplus.dispatch.insertion import (
@@ -120,7 +122,7 @@ def _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d):
 
 def pair_insertion_types(f, rq, time_to, cand: np.ndarray) -> tuple:
     """The numba types of :func:`_pair_insertion`'s call of ``insert_pairs`` in :func:`greedy_window`,
-    so that a second process can compile it ahead, by signature (:mod:`starsplus.sim.ahead`). Kept
+    so that a second process can compile it ahead, by signature (:meth:`GreedyDispatcher.warmup`). Kept
     in step with the call by a test (the cache holds one ``insert_pairs`` after a first run)."""
     from numba import typeof, types
 
@@ -128,6 +130,15 @@ def pair_insertion_types(f, rq, time_to, cand: np.ndarray) -> tuple:
     return (typeof(fleet_stops(f)), typeof(Riders(rq.board_time, rq.direct)), typeof(Rules(0.0, 0.0, 0.0, 0)),
             typeof(time_to), typeof(Plan(0, 0, 0.0, 0.0, 0.0)), typeof(Buffers(m2, m2)), types.int64,
             types.float64, typeof(rq.pas).dtype)
+
+
+def compile_apply_insertion(sim: SimState) -> None:
+    """Compile :func:`apply_insertion` for ``sim``'s arrays, by signature (nothing is run): a warmup job."""
+    from numba import typeof, types
+
+    if not is_cached(apply_insertion):
+        i64 = types.int64
+        apply_insertion.compile((typeof(sim.fleet), typeof(sim.rq), i64, i64, i64, i64, types.float64))
 
 
 @njit_borrowing(cache=True)
@@ -327,12 +338,24 @@ class GreedyDispatcher(DispatcherBase):
     """The paper's STaRS+ (one request at a time, cheapest insertion)."""
 
     name = "stars+"
-    #: a first run compiles its kernels in a second process too (:mod:`starsplus.sim.ahead`)
-    compiles_ahead = True
 
     def __init__(self, cfg: ScenarioConfig) -> None:
         self.prune = bool(cfg.dispatch.pruning)
         self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
+
+    def warmup(self, sim: SimState) -> Callable[[], object] | None:
+        """The insertion kernel its first run reaches after about 7 s of compiling, and the
+        assignment's, compiled by signature in a second process (:mod:`starsplus._compile.ahead`)."""
+        if is_cached(insert_pairs) and is_cached(apply_insertion):
+            return None
+        types = pair_insertion_types(sim.fleet, sim.rq, sim.time_to, sim.cand)
+
+        def job() -> None:  # in the order the parent reaches them
+            if not is_cached(insert_pairs):
+                insert_pairs.compile(types)
+            compile_apply_insertion(sim)
+
+        return job
 
     def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
         """Requests ``lo .. hi-1`` one at a time, in order, each given its cheapest feasible insertion

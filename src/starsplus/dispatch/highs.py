@@ -1,7 +1,7 @@
 """HiGHS (through highspy) set up once for the optimisation models of the simulator.
 
 Two models use it: the ILP baseline's assignment ILP (:mod:`starsplus.dispatch.ilp.assign`) and the
-rebalancing LP (:func:`starsplus.sim.rebalance.rebalance_lp`). Both get a solver that prints
+rebalancing LP (:func:`starsplus.dispatch.rebalance.rebalance_lp`). Both get a solver that prints
 nothing, runs with a fixed seed, and a model passed in one column-wise sparse ``HighsLp``.
 """
 

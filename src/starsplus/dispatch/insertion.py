@@ -65,7 +65,7 @@ The kernels take their arrays in a few named bundles (NamedTuples, which numba p
 :class:`Rules` (the request-independent scalars), :class:`Plan` (a vehicle's timetable),
 :class:`Trip` (one request's pickup and dropoff) and :class:`Buffers` (the scratch space). Each
 kernel unpacks them once, where it starts. The kernels called per candidate are compiled without
-reference counting (:func:`starsplus._jitcache.njit_borrowing`), so neither passing a bundle nor
+reference counting (:func:`starsplus._compile.cache.njit_borrowing`), so neither passing a bundle nor
 reading its fields costs them the atomic incref/decref pairs that a NamedTuple's attribute access
 costs in a kernel with it (``docs/benchmarks.md``).
 """
@@ -76,7 +76,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.dispatch.insertion import (
     SCRATCH_ROWS,
     Buffers,

@@ -1,8 +1,8 @@
 """The dispatcher interface: what the simulation loop asks of every dispatcher, and what it hands them.
 
-* :class:`SimState`: the simulation state a dispatcher (or a rebalancer) reads and updates in place.
-  :class:`starsplus.sim.simulate.Simulation` satisfies it; it is a protocol here because the
-  simulation loop sits above the dispatchers in the flow.
+* :class:`SimState`: the simulation state a dispatcher (or a rebalancer) reads and updates in place
+  (:mod:`starsplus.dispatch.state`, with :class:`~starsplus.dispatch.state.Simulation`, the state
+  the loop keeps, which satisfies it).
 * :class:`Dispatcher`: ``dispatch_window`` for each rebalancing interval, ``close`` at the end of
   the day, and the per-batch records ``batches`` and times ``iterations`` the run reports.
 * :class:`DispatcherBase`: the optional parts with their defaults (nothing to settle, no records),
@@ -13,53 +13,10 @@ The dispatchers by name are in :mod:`starsplus.dispatch.registry`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
-import numpy as np
-
-from starsplus.dispatch.candidates import Grid
-from starsplus.model.fleet import Fleet, RequestState
-from starsplus.oracle.protocol import NextHops, TravelTimes
-from starsplus.oracle.walking import MeetingPoints
-
-
-class SimState(Protocol):
-    """The simulation state dispatchers and rebalancers receive (arrays updated in place).
-
-    Attributes
-    ----------
-    fleet : Fleet
-        The vehicles (struct of arrays, :mod:`starsplus.model.fleet`).
-    rq : RequestState
-        The requests' state (status, assigned vehicle, times).
-    time_to, next_hop_to : TravelTimes, NextHops
-        The oracle's kernel views.
-    node_x, node_y : np.ndarray
-        Projected node coordinates, metres (float64, ``(n_nodes,)``).
-    grid : Grid
-        The vehicles bucketed by grid cell (rebuilt after every interval).
-    params : np.ndarray
-        Scenario scalars, float64, layout :data:`starsplus.model.layouts.PARAM_NAMES`.
-    stats : np.ndarray
-        Dispatch counters, int64, layout :data:`starsplus.model.layouts.STAT_NAMES`.
-    cand : np.ndarray
-        Scratch space for candidate vehicle ids, int32 ``(fleet size,)``.
-    meeting_points : MeetingPoints
-        The meeting-point sets of every node.
-    """
-
-    fleet: Fleet
-    rq: RequestState
-    time_to: TravelTimes
-    next_hop_to: NextHops
-    node_x: np.ndarray
-    node_y: np.ndarray
-    grid: Grid
-    params: np.ndarray
-    stats: np.ndarray
-    cand: np.ndarray
-    meeting_points: MeetingPoints
+from starsplus.dispatch.state import SimState
 
 
 @runtime_checkable
@@ -108,3 +65,17 @@ class DispatcherBase:
 
     def close(self, sim: SimState) -> None:
         """Nothing is held back: nothing to settle."""
+
+    def warmup(self, sim: SimState) -> Callable[[], object] | None:
+        """What a second process may compile for this dispatcher while the first compiles as it goes.
+
+        Called once, before the first interval, on a run whose kernels are not all in numba's cache
+        yet: the job returned runs in a forked child (:mod:`starsplus._compile.ahead`), first, on
+        its copy of ``sim``; it should compile, by signature, the kernels this dispatcher reaches
+        last. Optional (the loop calls it only where it exists); None: nothing to compile ahead
+        (the default, and a dispatcher whose kernels are cached).
+        """
+        return None
+
+
+__all__ = ["Dispatcher", "DispatcherBase", "SimState"]

@@ -85,7 +85,9 @@ class Registry(MutableMapping[str, F], Generic[F]):
 
 
 def _ilp(cfg: ScenarioConfig) -> Dispatcher:
-    from starsplus.dispatch.ilp.dispatcher import IlpDispatcher  # imported on use: it pulls in HiGHS
+    from starsplus.dispatch.ilp.dispatcher import (
+        IlpDispatcher,  # imported on use: it pulls in HiGHS
+    )
 
     return IlpDispatcher(cfg)
 

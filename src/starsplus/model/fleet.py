@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.model.layouts import (
     C_INVALID_TRANSITIONS,
     C_LOG_OVERFLOW,

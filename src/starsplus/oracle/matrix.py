@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.sparse.csgraph import dijkstra
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.errors import StarsError
 from starsplus.oracle.query import shortest_path

@@ -15,7 +15,7 @@ from numba import types
 from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import overload
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.oracle.cover.cache import cover_lookup, cover_next_hop
 
 # numba's pedantic IR check flags the loop variables of the cover lookup once it is inlined into

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus._sort import lex_order
 from starsplus.diskcache import entry, get_or_build, make_key
 from starsplus.oracle.walknet import WalkNetwork, combined_graph

@@ -20,7 +20,7 @@ from starsplus.oracle.walknet import walk_tables
 from starsplus.rundir.metrics import compute_metrics
 from starsplus.rundir.write import RunTables, run_json_text
 from starsplus.sim.pipeline import ScenarioRun
-from starsplus.sim.simulate import Simulation
+from starsplus.dispatch.state import Simulation
 from starsplus.types import REJECT_REASON_NAMES, STOP_KIND_NAMES, Network, Requests
 
 __all__ = ["request_table", "run_tables", "stop_table", "vehicle_table"]

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-#: the objects of a :class:`~starsplus.sim.simulate.Simulation` a checkpoint leaves out (read-only)
+#: the objects of a :class:`~starsplus.dispatch.state.Simulation` a checkpoint leaves out (read-only)
 EXTERNAL = ("time_to", "next_hop_to", "node_x", "node_y", "meeting_points")
 
 

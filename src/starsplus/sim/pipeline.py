@@ -34,10 +34,11 @@ from starsplus.oracle.walknet import WalkNetwork, link_walk_network
 from starsplus.dispatch.protocol import Dispatcher
 from starsplus.dispatch.registry import DISPATCHERS
 from starsplus.sim.checkpoint import Checkpoint, run_key
-from starsplus.sim.rebalance import REBALANCERS, Rebalancer
+from starsplus.dispatch.rebalance import REBALANCERS, Rebalancer
 from starsplus.sim.inputcheck import demand_lines, dropped_warning, network_lines
 from starsplus.sim.limits import check_run_fits
-from starsplus.sim.simulate import Simulation, check_fleet_fits, simulate
+from starsplus.dispatch.state import Simulation
+from starsplus.sim.simulate import check_fleet_fits, simulate
 from starsplus.types import Network, Requests
 
 if TYPE_CHECKING:  # for the hints only: the cover cache's modules load on use

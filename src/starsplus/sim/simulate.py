@@ -5,7 +5,7 @@ whose decision time (request time + C_run) falls in the interval to the dispatch
 vehicle up to ``(k+1)Δ``; run the rebalancer on what was left unserved; rebuild the candidate
 grid. After the last request every vehicle finishes its stop list. The loop itself knows no
 strategy: dispatchers and rebalancers are plug-ins behind two protocols
-(:class:`starsplus.dispatch.protocol.Dispatcher`, :class:`starsplus.sim.rebalance.Rebalancer`), and
+(:class:`starsplus.dispatch.protocol.Dispatcher`, :class:`starsplus.dispatch.rebalance.Rebalancer`), and
 the oracle is any :class:`starsplus.oracle.protocol.Oracle`.
 """
 
@@ -14,26 +14,28 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from starsplus._compile.ahead import CompileAhead, compile_ahead, is_cached
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Grid, build_grid, grid_geometry
 from starsplus.dispatch.insertion import SEARCHES
 from starsplus.dispatch.protocol import Dispatcher
+from starsplus.dispatch.rebalance import Rebalancer, make_rebalancer
 from starsplus.dispatch.registry import make_dispatcher
+from starsplus.dispatch.state import Simulation
 from starsplus.errors import StarsError
 from starsplus.model.fleet import (
-    Fleet,
-    RequestState,
     advance_all,
     assign_deactivate,
     ensure_log_space,
     finish,
+    leg_lengths,
+    log_order,
     new_fleet,
     new_requests,
+    vehicle_legs,
 )
 from starsplus.model.layouts import (
     C_INVALID_TRANSITIONS,
@@ -50,34 +52,10 @@ from starsplus.model.layouts import (
     P_WALK,
     P_WALK_SPEED,
 )
-from starsplus.oracle.protocol import NextHops, Oracle, TravelTimes
+from starsplus.oracle.protocol import Oracle
 from starsplus.oracle.walking import MeetingPoints, meeting_points
-from starsplus.sim.ahead import compile_ahead
 from starsplus.sim.checkpoint import Checkpoint
-from starsplus.sim.rebalance import Rebalancer, make_rebalancer
 from starsplus.types import Network, Requests, max_speed_mps
-
-
-@dataclass
-class Simulation:
-    """Everything the kernels need, in one place (what dispatchers and rebalancers receive: it
-    satisfies :class:`starsplus.dispatch.protocol.SimState`)."""
-
-    fleet: Fleet
-    rq: RequestState
-    time_to: TravelTimes
-    next_hop_to: NextHops
-    node_x: np.ndarray
-    node_y: np.ndarray
-    grid: Grid
-    params: np.ndarray
-    stats: np.ndarray
-    cand: np.ndarray
-    initial_node: np.ndarray
-    meeting_points: MeetingPoints
-    timings: dict[str, Any] = field(default_factory=dict)
-    rebalanced: int = 0
-    batch_log: list[dict[str, Any]] = field(default_factory=list)  # per-batch records of dispatchers that keep them (ILP)
 
 
 def max_speed_bound(net: Network) -> float:
@@ -113,6 +91,36 @@ def _grid(node_x: np.ndarray, node_y: np.ndarray, loc: np.ndarray, geom: np.ndar
     return Grid(start, items, geom)
 
 
+def _compile_ahead(sim: Simulation, dispatcher: Dispatcher, rebalancer: Rebalancer, net: Network,
+                   t_first: float) -> CompileAhead:
+    """On a first run, a second process compiles what the loop calls later (:mod:`starsplus._compile.ahead`).
+
+    First what the dispatcher's ``warmup`` hook names (kernels it reaches late, compiled by
+    signature), then, on the child's copy of the state: the rebalancer's kernels, the fleet update
+    (after the rebalancer, so that the parent's dispatcher, which compiles ``advance`` early, has
+    most likely put it in the cache by then), the last vehicles' runs and the vehicle table's
+    distances. The loop waits for ``"advance"`` after the first dispatch, ``"finish"`` at the end.
+    """
+    warmup = getattr(dispatcher, "warmup", None)  # optional: dispatchers without it compile as they go
+    first = warmup(sim) if warmup is not None else None
+    f, rq = sim.fleet, sim.rq
+
+    def rebalance() -> None:
+        start, items = build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
+        sim.grid = sim.grid._replace(start=start, items=items)  # the parent builds its own after the fork
+        # a few requests of the first interval count as unserved, so the rebalancer has targets
+        rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))
+
+    def update() -> None:
+        advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
+        build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
+
+    stages = [("dispatcher", first or (lambda: None)), ("rebalance", rebalance), ("advance", update),
+              ("finish", lambda: finish(f, rq, sim.time_to, sim.next_hop_to)),
+              ("legs", lambda: vehicle_legs(f, sim.next_hop_to, net.indptr, net.indices, net.length_m, log_order(f)))]
+    return compile_ahead(stages, needed=first is not None or not (is_cached(advance_all) and is_cached(leg_lengths)))
+
+
 def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Requests,
              progress: Callable[[int, int, float], None] | None = None,
              mp: MeetingPoints | None = None, checkpoint: Checkpoint | None = None,
@@ -120,7 +128,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
     """Run the scenario; returns the final state (see :mod:`starsplus.rundir.write` for the files).
 
     ``dispatcher`` / ``rebalancer``: instances of the Protocols (:class:`~starsplus.dispatch.protocol.Dispatcher`,
-    :class:`~starsplus.sim.rebalance.Rebalancer`) to run instead of the ones the config names.
+    :class:`~starsplus.dispatch.rebalance.Rebalancer`) to run instead of the ones the config names.
     ``mp``: the meeting-point sets for ``constraints.max_walk_m`` (computed when not given).
     ``checkpoint``: save the loop's state there every so often, and resume from it when it holds
     this run's (:mod:`starsplus.sim.checkpoint`); the result is the same either way.
@@ -178,8 +186,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
         rq = sim.rq
         dispatcher, rebalancer, shifts, shift_rng = loop["dispatcher"], loop["rebalancer"], loop["shifts"], loop["rng"]
         k0, (t_dispatch, t_advance, t_rebalance) = loop["k"], loop["spent_s"]
-    greedy = bool(getattr(dispatcher, "compiles_ahead", False))  # its kernels have a known signature
-    with compile_ahead(sim, rebalancer, net, dt, greedy) as ahead:  # a first run: a second process compiles too
+    with _compile_ahead(sim, dispatcher, rebalancer, net, dt) as ahead:  # a first run: a second process compiles too
         if saved is None:
             sim.grid = _grid(node_x, node_y, initial, geom)
         for k in range(k0, n_ticks):

@@ -43,7 +43,7 @@ the greedy led by the LP's values. An edge of reduced cost ``d`` is in no soluti
 ``LP + d``: a result within the window of the LP bound is the optimum.
 
 The paper's rebalancing step, a transportation LP also solved with HiGHS, is
-:func:`starsplus.sim.rebalance.rebalance_lp`; both use the HiGHS set-up of
+:func:`starsplus.dispatch.rebalance.rebalance_lp`; both use the HiGHS set-up of
 :mod:`starsplus.dispatch.highs`.
 """
 
@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import highspy
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.dispatch import highs
 from starsplus.dispatch.ilp.relaxation import edge_columns, lp_by_columns
 

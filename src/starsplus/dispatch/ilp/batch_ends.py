@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.dispatch.candidates import vehicles_in_reach
 from starsplus.dispatch.greedy import R_CAPACITY, R_NO_RANGE
 from starsplus.dispatch.ilp.rtv import MAX_TRIP, unpack

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.model.fleet import (
     K_DROPOFF,
     K_IDLE,

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.dispatch.ilp.bundles import TripRoutes
 from starsplus.dispatch.ilp.travel import (
     trip_feasible,

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit, njit_borrowing
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.dispatch.ilp.bundles import Route, RouteStart, StopTable, Workspace
 from starsplus.dispatch.insertion import stops_of
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop

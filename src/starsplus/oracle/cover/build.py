@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus.oracle.cover.sssp import (
     SOURCES_PER_SEARCH,
     scratch,

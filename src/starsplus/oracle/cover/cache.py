@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 
 
 class CoverArrays(NamedTuple):

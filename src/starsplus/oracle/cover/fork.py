@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 
 
 class Leaves(NamedTuple):

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 
 OK, OUT_OF_ENTRIES, ALIASED = 0, 1, 2  #: what :func:`bucket_trees` returns
 SOURCES_PER_SEARCH = 32  #: ``k`` of the build: 2.9 ms per tree on DIMACS NY (16: 3.4 ms, 64: slower)

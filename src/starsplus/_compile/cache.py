@@ -17,7 +17,7 @@ used ones and its lock can be taken exclusively, i.e. when no process is using i
 
 The folder is chosen by a numba cache locator (:class:`PackageLocator`) that this module puts
 first in numba's list when it is imported. Every module of the package that defines
-``@njit(cache=True)`` kernels imports ``njit`` from here (``from starsplus._jitcache import njit``,
+``@njit(cache=True)`` kernels imports ``njit`` from here (``from starsplus._compile.cache import njit``,
 which is numba's own ``njit``), so the locator is in place before its decorators run; ``import
 starsplus`` does nothing. The digest is computed once per process, when the first cached kernel is
 decorated. Files outside the package keep numba's usual locators.
@@ -58,7 +58,7 @@ from starsplus.diskcache import cache_root, make_key
 __all__ = ["PackageLocator", "compile_notice", "helper_compiled", "kernel_cache_dir", "njit", "njit_borrowing",
            "sources_digest"]
 
-_ROOT = Path(__file__).resolve().parent
+_ROOT = Path(__file__).resolve().parents[1]  # the package (this module is in starsplus/_compile)
 _FORMAT = "numba-sources-v1"
 KEEP = 8  #: folders of other sources kept (the most recently used), besides those in use
 _IN_USE: list[int] = []  # the shared locks this process holds (the kernel releases them at exit)
@@ -211,7 +211,7 @@ def _register() -> None:
 _register()
 
 
-_HELPER = {"n": 0, "spent": 0.0}  # compilations reported by helper processes (starsplus.sim.ahead)
+_HELPER = {"n": 0, "spent": 0.0}  # compilations reported by helper processes (starsplus._compile.ahead)
 
 
 def helper_compiled(n: int, spent_s: float) -> None:
@@ -228,7 +228,7 @@ def compile_notice(say: Callable[[str], None], every_s: float = 4.0) -> Iterator
     compilation prints one line at once, so the pause that follows is explained; while compiling
     goes on, a line at most every ``every_s`` seconds names the kernel being compiled and the time so
     far; the end of the block prints how many kernels were compiled (here and in a helper process,
-    :mod:`starsplus.sim.ahead`) and how long it took.
+    :mod:`starsplus._compile.ahead`) and how long it took.
     """
     from numba.core import event
 

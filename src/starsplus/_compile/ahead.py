@@ -1,24 +1,23 @@
-"""Compile the kernels of the rest of a run in a second process while this one compiles the dispatcher's.
+"""Compile the kernels a run calls later in a second process while this one compiles those it calls first.
 
 On the first run of a version numba compiles each kernel on its first call, one after the other, so
 a new user waits for all of them (about 20 s for the default scenario). The dispatcher's kernels
 are the longest chain and come first; the others (bringing the fleet up to date, the rebalancer,
 the candidate grid, the last vehicles' runs, the distances of the vehicle table) do not depend on
 them. When those kernels are not in the on-disk cache yet, :func:`compile_ahead` forks a child
-that calls each of them once on its copy-on-write copy of the state, which compiles them into the
-shared cache (numba writes its cache files by atomic rename); the parent compiles the dispatcher
-meanwhile and loads the rest from the cache. The child reports each stage (:data:`STAGES`) on a
-pipe as it is done, so the parent waits only for the kernels it is about to call: the rebalancer's
-and the fleet update's after the first interval's dispatch, the last vehicles' runs and the
-vehicle table's at the end, which the child compiles while the parent simulates. On two cores this
-takes their compile time off the first run.
+that runs the caller's *stages* in order: each calls some kernels once on the child's
+copy-on-write copy of the state, or compiles them by signature, which puts them into the shared
+cache (numba writes its cache files by atomic rename); the parent compiles the dispatcher
+meanwhile and loads the rest from the cache. The child reports each stage on a pipe as it is done,
+so the parent waits only for the kernels it is about to call. On two cores this takes their
+compile time off the first run.
 
-The child first compiles, by signature (``Dispatcher.compile``, nothing is run), the two dispatcher
-kernels the parent reaches last: STaRS+'s ``insert_pairs`` (reached after about 7 s of compiling,
-the child needs about 6 s, so the child is forked before the initial vehicle grid is built, and
-:func:`starsplus.dispatch.greedy.pair_insertion_types` gives the types of the dispatcher's call)
-and ``apply_insertion``. When the parent gets there first it compiles the kernel itself: the same
-result, only slower.
+This module knows no kernel: the simulation loop (:func:`starsplus.sim.simulate.simulate`) passes
+its stages, and a dispatcher adds its own first through its ``warmup`` hook
+(:meth:`starsplus.dispatch.protocol.DispatcherBase.warmup`): STaRS+ compiles by signature the
+insertion kernel its parent reaches after about 7 s of compiling (the child needs about 6 s, so it
+is forked before the initial vehicle grid is built). When the parent gets to a kernel first it
+compiles it itself: the same result, only slower.
 
 The child writes nothing but cache files and ends with :func:`os._exit`; its output goes to
 ``/dev/null`` and any error in it is ignored (the parent then compiles those kernels itself, as it
@@ -35,40 +34,23 @@ import signal
 import sys
 import time
 import warnings
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
 
-from numba import typeof, types
 from numba.core import event
 from numba.core.compiler_lock import global_compiler_lock
 
-from starsplus._jitcache import helper_compiled
-from starsplus.dispatch.candidates import build_grid
-from starsplus.dispatch.greedy import apply_insertion, pair_insertion_types
-from starsplus.dispatch.insertion import insert_pairs
-from starsplus.model.fleet import (
-    advance_all,
-    finish,
-    leg_lengths,
-    log_order,
-    vehicle_legs,
-)
+from starsplus._compile.cache import helper_compiled
 
-if TYPE_CHECKING:
-    from starsplus.dispatch.protocol import SimState
-    from starsplus.sim.rebalance import Rebalancer
-    from starsplus.types import Network
+__all__ = ["CompileAhead", "Stage", "compile_ahead", "is_cached"]
 
 #: How long the parent waits for the child (seconds) before it kills it and compiles by itself.
 WAIT_S = 120.0
-#: What the child compiles, in this order, each reported on the pipe once done: the rebalancer's
-#: kernels, the fleet update (``advance_all``: after the rebalancer, so that the parent's dispatcher,
-#: which compiles ``advance`` early, has most likely put it in the cache by then), the last vehicles'
-#: runs (``finish``) and the vehicle table's distances.
-STAGES = ("rebalance", "advance", "finish", "legs")
+#: One stage of the child's work: a name the parent waits for, and what the child runs.
+Stage = tuple[str, Callable[[], object]]
 _IN_CHILD = False
 
 
-def _cached(kernel: object) -> bool:
+def is_cached(kernel: object) -> bool:
     """True when numba has an on-disk cache index for ``kernel`` (or no cache to speak of)."""
     cache = getattr(kernel, "_cache", None)
     index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
@@ -78,24 +60,25 @@ def _cached(kernel: object) -> bool:
 class CompileAhead:
     """The child compiling ahead (``pid`` None when there is none); :meth:`wait` before using its kernels.
 
-    The child reports each stage it is done with (:data:`STAGES`, in that order) on a pipe, so the
+    The child reports each stage it is done with (:attr:`stages`, in that order) on a pipe, so the
     parent waits only for the kernels it is about to call and runs on while the child compiles
     those of the run's end.
     """
 
-    def __init__(self, pid: int | None = None, report_fd: int | None = None) -> None:
+    def __init__(self, stages: Sequence[str] = (), pid: int | None = None, report_fd: int | None = None) -> None:
+        self.stages = tuple(stages)
         self.pid, self.report_fd = pid, report_fd
         self._done: set[str] = set()
         self._buf = b""
 
     def wait(self, stage: str | None = None, timeout_s: float = WAIT_S) -> None:
-        """Wait until the child is done with ``stage`` (one of :data:`STAGES`; None: until it ends).
+        """Wait until the child is done with ``stage`` (one of :attr:`stages`; None: until it ends).
 
         Then that stage's kernels, and the earlier stages', are in the cache. A child still at work
         after ``timeout_s`` seconds is killed (the parent then compiles what is left by itself).
         """
-        if stage is not None and stage not in STAGES:  # a misspelt stage would wait for the whole child
-            raise ValueError(f"unknown compile-ahead stage {stage!r}; expected one of {STAGES}")
+        if stage is not None and stage not in self.stages:  # a misspelt stage would wait for the whole child
+            raise ValueError(f"unknown compile-ahead stage {stage!r}; expected one of {self.stages}")
         if self.pid is None or stage in self._done:
             return
         deadline = time.monotonic() + timeout_s
@@ -157,34 +140,27 @@ def _kill(pid: int) -> None:
         pass
 
 
-def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float,
-                  greedy: bool = False) -> CompileAhead:
-    """Fork a child that compiles the fleet, rebalancer, grid and vehicle-table kernels (module docstring).
+def compile_ahead(stages: Sequence[Stage], needed: bool = True) -> CompileAhead:
+    """Fork a child that runs ``stages`` in order, compiling their kernels into the cache (module docstring).
 
     Parameters
     ----------
-    sim : SimState
-        The state before the first interval (the child works on its copy).
-    rebalancer : Rebalancer
-        The run's rebalancer (its kernels are compiled by one call on the copy).
-    net : Network
-        The network (its edges, for the vehicle table's distances).
-    t_first : float
-        End of the first interval (seconds): the time the child brings its copy up to.
-    greedy : bool
-        The run dispatches with STaRS+ greedy: the child first compiles the insertion kernel that
-        the parent's dispatcher reaches after about 7 s of compiling (by its signature, not a call).
+    stages : sequence of (str, callable)
+        Each stage's name (what :meth:`CompileAhead.wait` takes) and what the child runs for it: calls
+        of kernels on the child's copy of the state, or compilations by signature. An error ends
+        the child quietly (the parent compiles what is left).
+    needed : bool
+        False when every kernel of the stages is cached already: no child then.
 
     Returns
     -------
     CompileAhead
-        Use it as a context manager around the run; call ``wait("advance")`` before the first fleet
-        update and rebalancing, ``wait("finish")`` before the last vehicles' runs and ``wait()``
-        before leaving the context (which kills a child still at work).
+        Use it as a context manager around the run; call ``wait(name)`` before calling a stage's
+        kernels and ``wait()`` before leaving the context (which kills a child still at work).
     """
-    if (_IN_CHILD or not hasattr(os, "fork") or os.environ.get("STARSPLUS_COMPILE_AHEAD", "1") == "0"
-            or (_cached(advance_all) and _cached(leg_lengths) and (not greedy or _cached(insert_pairs)))):
-        return CompileAhead()
+    names = [name for name, _ in stages]
+    if _IN_CHILD or not needed or not hasattr(os, "fork") or os.environ.get("STARSPLUS_COMPILE_AHEAD", "1") == "0":
+        return CompileAhead(names)
     read_fd, write_fd = os.pipe()
     try:
         # numba's compiler lock, held across the fork, guarantees no other thread is compiling
@@ -195,16 +171,15 @@ def compile_ahead(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: 
     except OSError:
         os.close(read_fd)
         os.close(write_fd)
-        return CompileAhead()
+        return CompileAhead(names)
     if pid == 0:
         os.close(read_fd)
-        _child(sim, rebalancer, net, t_first, greedy, write_fd)  # never returns
+        _child(stages, write_fd)  # never returns
     os.close(write_fd)
-    return CompileAhead(pid, read_fd)
+    return CompileAhead(names, pid, read_fd)
 
 
-def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, greedy: bool,
-           report_fd: int) -> None:
+def _child(stages: Sequence[Stage], report_fd: int) -> None:
     global _IN_CHILD
     _IN_CHILD = True
     try:
@@ -217,26 +192,10 @@ def _child(sim: SimState, rebalancer: Rebalancer, net: Network, t_first: float, 
         counter = _Counter()
         event.register("numba:compile", counter)
         t0 = time.perf_counter()
-        f, rq = sim.fleet, sim.rq
-        # first what the parent's dispatcher reaches late (by signature: compiled, not run), in the
-        # order it reaches them; then the rest, on the copy of the state
-        if greedy and not _cached(insert_pairs):
-            insert_pairs.compile(pair_insertion_types(f, rq, sim.time_to, sim.cand))
-        if not _cached(apply_insertion):
-            i64 = types.int64
-            apply_insertion.compile((typeof(f), typeof(rq), i64, i64, i64, i64, types.float64))
-        start, items = build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
-        sim.grid = sim.grid._replace(start=start, items=items)  # the parent builds its own after the fork
-        # a few requests of the first interval count as unserved, so the rebalancer has targets
-        rebalancer.rebalance(sim, t_first, 0, min(rq.time.shape[0], 16))
-        os.write(report_fd, b"stage rebalance\n")
-        advance_all(f, rq, sim.time_to, sim.next_hop_to, t_first)
-        build_grid(sim.node_x, sim.node_y, f.loc, sim.grid.geom)
-        os.write(report_fd, b"stage advance\n")
-        finish(f, rq, sim.time_to, sim.next_hop_to)
-        os.write(report_fd, b"stage finish\n")
-        vehicle_legs(f, sim.next_hop_to, net.indptr, net.indices, net.length_m, log_order(f))
-        os.write(report_fd, f"stage legs\ncompiled {counter.n} {time.perf_counter() - t0:.3f}\n".encode())
+        for name, run in stages:
+            run()
+            os.write(report_fd, f"stage {name}\n".encode())
+        os.write(report_fd, f"compiled {counter.n} {time.perf_counter() - t0:.3f}\n".encode())
     except BaseException:  # noqa: BLE001,S110 (a failed child changes nothing: the parent compiles)
         pass
     finally:

@@ -47,7 +47,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from starsplus._jitcache import njit
+from starsplus._compile.cache import njit
 from starsplus._sort import lex_order
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.protocol import SimState
