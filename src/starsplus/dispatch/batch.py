@@ -188,7 +188,34 @@ def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options,
 
 @njit(cache=True)
 def apply_matches(f, rq, time_to, out_i, out_f, chosen, t_dec, params, stats):
-    """Insert the chosen pairs (at most one per vehicle)."""
+    """Insert the chosen pairs (at most one per vehicle).
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; each chosen vehicle gets its request's pickup and dropoff
+        (:func:`~starsplus.dispatch.greedy.apply_insertion`).
+    rq : RequestState
+        Each chosen request gets its points, walks (m), ``ready``, ``direct`` and
+        ``latest_dropoff`` (s), and is assigned.
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`): the rider's direct time
+        between the chosen points.
+    out_i : int64 array (rows, 6)
+        The pairs of :func:`batch_pairs` (``Found.ids``): per row request, vehicle,
+        ``i``, ``j``, ``m_p``, ``m_d``.
+    out_f : float64 array (rows, 3)
+        ``Found.costs``: per row cost, ``walk_p`` (m), ``walk_d`` (m).
+    chosen : int64 array
+        The rows to insert (:func:`match`): at most one per request and per vehicle.
+    t_dec : float, s
+        Decision time: the riders start walking, the vehicles turn.
+    params : float64 array
+        The scenario's scalars (``P_*``): ``P_WALK_SPEED`` (m/s) and ``P_MAX_TOTAL``
+        (s, T_total) are read.
+    stats : int64 array
+        The dispatch counters (``ST_*``); ``ST_SERVED`` is added to.
+    """
     walk_speed, t_total = params[P_WALK_SPEED], params[P_MAX_TOTAL]
     for k in chosen:
         r, v, i, j, m_p, m_d = out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5]

@@ -95,7 +95,30 @@ class Options(NamedTuple):
 
 @njit_borrowing(cache=True)
 def apply_insertion(f, rq, v, i, j, r, t_now):
-    """Insert request ``r``'s pickup at ``i`` and dropoff at ``j`` (original positions) into ``v``."""
+    """Insert request ``r``'s pickup at ``i`` and dropoff at ``j`` (original positions) into ``v``.
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; vehicle ``v``'s stop list gets the two stops. A rebalancing trip is
+        dropped and, as when ``i == 0``, the vehicle turns at ``loc``
+        (:func:`~starsplus.model.fleet.depart`).
+    rq : RequestState
+        Request ``r``'s ``pas``, ``pickup_node``, ``dropoff_node``, ``ready``,
+        ``latest_pickup`` and ``latest_dropoff`` (s) are read (the caller has set them
+        for the chosen points); its ``status`` and ``vehicle`` are set.
+    v : int
+        The vehicle.
+    i, j : int
+        The pickup and dropoff positions, ``i <= j``, in the stop list without a
+        rebalancing trip, as the insertion search returns them: P before original
+        stop ``i``, D before original stop ``j``.
+    r : int
+        The request.
+    t_now : float, s
+        Decision time: an idle vehicle (or one on a rebalancing trip) leaves ``loc``
+        no earlier.
+    """
     if f.n_stops[v] > 0 and f.s_kind[v, 0] == K_ROAM:
         depart(f, I64(v), t_now)  # the rebalancing trip is overridden where the vehicle is now
         pop_stop(f, I64(v))

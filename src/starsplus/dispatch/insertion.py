@@ -176,7 +176,25 @@ def cost_bound(ready_plus_ride, t0, drive_old, hold_old, c1, c2):
     """A lower bound on the cost of any insertion whose dropoff cannot come before
     ``ready_plus_ride`` (s): the new plan ends no earlier (D after P, times only grow), so at least
     that much later than the old one, which ends at ``t0 + drive_old + hold_old``; of that delay,
-    holds absorb at most ``hold_old``. Less :data:`BOUND_SLACK_S`, so a skip on it is exact."""
+    holds absorb at most ``hold_old``. Less :data:`BOUND_SLACK_S`, so a skip on it is exact.
+
+    Parameters
+    ----------
+    ready_plus_ride : float, s
+        A lower bound on the new dropoff's arrival (the rider's ready time at the
+        pickup plus the direct ride, or a bound on both).
+    t0 : float, s
+        When the vehicle can leave ``loc`` (``Plan.t0``).
+    drive_old, hold_old : float, s
+        The current plan's total driving and holding (``Plan.drive``, ``Plan.hold``).
+    c1, c2 : float
+        Weights of added driving time and added holding time.
+
+    Returns
+    -------
+    float
+        The bound, in cost units (``c1`` and ``c2`` per second).
+    """
     end = t0 + drive_old + hold_old
     return min(c1, c2) * (ready_plus_ride - end - BOUND_SLACK_S) - max(c2 - c1, 0.0) * hold_old
 
@@ -286,6 +304,42 @@ def timetable(loc_all, t_loc_all, n_stops, onboard_all, s_node_all, s_kind_all, 
     and holding. Fills scratch rows (indexed, never sliced: a view costs refcounting): 0 arrival,
     1 departure, 2 load after the stop, 3 and 4 cumulative driving and holding. The kernels call
     it through :func:`plan_of`.
+
+    Parameters
+    ----------
+    loc_all : int32 array (V,)
+        The node each vehicle is at or committed to reach next (``Stops.loc``).
+    t_loc_all : float64 array (V,), s
+        When it is (or was) at ``loc``.
+    n_stops : int32 array (V,)
+        The stops of each plan.
+    onboard_all : int32 array (V,)
+        Passengers on board.
+    s_node_all : int32 array (V, S)
+        The stops' nodes; ``S``, the stop slots, makes a plan with fewer than two free
+        slots full.
+    s_kind_all : int8 array (V, S)
+        The stops' kinds (``K_*``); a first ``K_ROAM`` stop does not count.
+    s_pass_all : int32 array (V, S)
+        Passengers, +boarding / -alighting.
+    s_earliest_all : float64 array (V, S), s
+        Earliest departure from each stop.
+    v : int
+        The vehicle.
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`).
+    t_now : float, s
+        Decision time: a vehicle without stops that count leaves ``loc`` no earlier.
+    scratch : float64 array (SCRATCH_ROWS, S + 1)
+        Receives rows 0 to 4 for the stops ``k < n``: arrival and departure (s), load,
+        cumulative driving and holding (s).
+
+    Returns
+    -------
+    (n, t0, drive, hold) : (int, float, float, float)
+        The stops that count (``-1`` when the list is full: ``scratch`` is not
+        written), when the vehicle can leave ``loc`` (s), the plan's total driving and
+        holding (s).
     """
     n = n_stops[v]
     if n > 0 and s_kind_all[v, 0] == K_ROAM:

@@ -62,6 +62,32 @@ def search_buffers(max_stops, mp_indptr, exhaustive, walk_speed, max_extra, c1, 
 
     ``paper``: the insertion search's code (:data:`starsplus.dispatch.insertion.SEARCHES`), ``params[P_INSERTION]``. Returns ``(scratch, pairs,
     args)`` with the request-independent entries of ``args`` filled.
+
+    Parameters
+    ----------
+    max_stops : int
+        Stop slots per vehicle (``S``, ``f.s_node.shape[1]``).
+    mp_indptr : int64 array (n + 1,)
+        The meeting-point sets' CSR index (``Points.indptr``): the largest set sizes
+        ``pairs``.
+    exhaustive : bool
+        Every (pickup point, dropoff point) pair: ``pairs`` has ``max |M|**2`` rows,
+        else ``max |M|``.
+    walk_speed : float, m/s
+        The riders' walking speed.
+    max_extra : float, s
+        T_extra, the in-vehicle delay limit (inf: none).
+    c1, c2 : float
+        Weights of added driving time and added holding time.
+    paper : int or float
+        The insertion search (:data:`starsplus.dispatch.insertion.SEARCHES`).
+
+    Returns
+    -------
+    (scratch, pairs, args) : (float64 array, float64 array, float64 array)
+        The timetable's rows ``(SCRATCH_ROWS, max_stops + 1)``, the pairs of one
+        vehicle ``(rows, 7)`` and the request's scalars ``(N_ARGS,)`` (``A_*``;
+        ``best_so_far`` inf, ``ride_lb`` -inf), as :func:`meeting_insertion` takes them.
     """
     scratch = np.empty((SCRATCH_ROWS, max_stops + 1))
     max_set = np.int64(0)

@@ -104,6 +104,28 @@ def send_to_closest(f, time_to, vehicles, points, consume, t_now):
 
     With ``consume`` a point taken is removed from the set. A vehicle already at its point stays
     (and takes it). Returns how many vehicles started a rebalancing trip.
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; a vehicle sent gets a rebalancing stop
+        (:func:`~starsplus.model.fleet.assign_roam`).
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`).
+    vehicles : int32 array
+        The idle vehicles to send, in order (:func:`got_idle`: in the order they got
+        idle).
+    points : int32 array
+        The rebalancing set's nodes (:func:`unserved_origins`).
+    consume : bool
+        A point taken is removed (``rebalance.consume_points``).
+    t_now : float, s
+        When the vehicles leave (the interval's end).
+
+    Returns
+    -------
+    int
+        How many vehicles started a rebalancing trip.
     """
     used = np.zeros(points.shape[0], dtype=np.bool_)
     left = points.shape[0]

@@ -202,7 +202,29 @@ def _set_state(f, v, stop_input):
 
 @njit_borrowing(cache=True)
 def log_row(f, v, node, kind, req, pas, t_arr, t_dep):
-    """Append a row to the stop log and make it the vehicle's latest."""
+    """Append a row to the stop log and make it the vehicle's latest.
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; the row ``counters[C_LOG_ROWS]`` of the ``log_*`` arrays is written,
+        ``last_log[v]`` and the row count are set. When the log is full nothing is
+        written and ``counters[C_LOG_OVERFLOW]`` counts the row.
+    v : int
+        The vehicle.
+    node : int
+        The node reached.
+    kind : int
+        The stop's kind (``K_*``, :class:`~starsplus.types.StopKind`).
+    req : int
+        The request, -1 for none.
+    pas : int
+        Passengers, +boarding / -alighting (0 for none).
+    t_arr : float, s
+        Arrival at ``node``.
+    t_dep : float, s
+        Departure from ``node``; NaN until the vehicle leaves (set then).
+    """
     k = f.counters[C_LOG_ROWS]
     if k >= f.log_veh.shape[0]:
         f.counters[C_LOG_OVERFLOW] += 1  # never silently write past the log; the simulation raises on this
@@ -278,6 +300,23 @@ def advance(f, rq, time_to, next_hop_to, v, t):
 
     Each reached stop is logged at arrival; its departure is logged when the vehicle leaves
     (boarding time for a pickup, end of the offline window for a deactivate stop).
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; vehicle ``v``'s ``loc``, ``t_loc`` (s), stop list, ``onboard``,
+        ``state``, ``arrived`` and ``active`` change, and the stops it reaches are
+        logged (:func:`log_row`).
+    rq : RequestState
+        The riders served: ``board_time`` and ``drop_time`` (s) and ``status`` are set.
+    time_to : oracle
+        The travel times (:func:`starsplus.oracle.query.tt`).
+    next_hop_to : oracle
+        The next hops, from the same oracle (:func:`starsplus.oracle.query.next_hop`).
+    v : int
+        The vehicle.
+    t : float, s
+        The time to bring it up to (``inf``: to the end of its stop list).
     """
     n = f.n_stops[v]
     if n == 0 or f.t_loc[v] > t:
@@ -402,6 +441,39 @@ def leg_lengths(next_hop_to, indptr, indices, length_m, veh, node, kind, pas, ar
 
     Rows must be grouped by vehicle in driving order. Each leg between consecutive rows is a
     shortest path (the simulator logs a waypoint wherever a vehicle changed course).
+
+    Parameters
+    ----------
+    next_hop_to : oracle
+        The next hops (:func:`starsplus.oracle.query.next_hop`), for the legs' paths.
+    indptr : int64 array (n + 1,)
+        The network's CSR index: the out-edges of ``u`` are
+        ``indices[indptr[u]:indptr[u + 1]]``.
+    indices : int32 array (m,)
+        The edges' heads.
+    length_m : float64 array (m,)
+        The edges' lengths (m).
+    veh : int32 array (L,)
+        Per log row (:func:`log_order`'s order) the vehicle (``log_veh``).
+    node : int32 array (L,)
+        The node (``log_node``).
+    kind : int8 array (L,)
+        The stop's kind (``K_*``, ``log_kind``).
+    pas : int32 array (L,)
+        Passengers, +boarding / -alighting (``log_pass``).
+    arr : float64 array (L,), s
+        Arrival (``log_arr``).
+    dep : float64 array (L,), s
+        Departure (``log_dep``), NaN where the vehicle has not left.
+    n_vehicles : int
+        ``V``, the rows of the result.
+
+    Returns
+    -------
+    float64 array (n_vehicles, 5)
+        Per vehicle: distance driven (m), distance with riders on board (m),
+        passenger distance (passenger-metres), distance driven empty to a
+        rebalancing stop (m) and hold at pickups (s).
     """
     out = np.zeros((n_vehicles, 5))
     onboard = 0

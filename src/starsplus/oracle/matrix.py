@@ -117,6 +117,22 @@ def canonical_next_hops(indptr, indices, weight, time_to, out, t_lo, t_hi):
     The rule both oracles follow (:func:`starsplus.oracle.cover.cache.cover_next_hop` is the same
     loop on the cache), so with exact path times (:data:`starsplus.types.TIME_QUANTUM_S`) they give
     the same paths, and a run is the same on either. ``out[t, t] = t``.
+
+    Parameters
+    ----------
+    indptr : int64 array (n + 1,)
+        The network's CSR index: the out-edges of ``s`` are
+        ``indices[indptr[s]:indptr[s + 1]]``.
+    indices : int32 array (m,)
+        The edges' heads.
+    weight : float64 array (m,)
+        The edges' travel times (s, ``Network.travel_time_s``).
+    time_to : float32 array (n, n)
+        ``time_to[t, w]``, the shortest travel time (s) from ``w`` to ``t``.
+    out : int16 or int32 array (n, n)
+        Receives the next hops of the rows ``t_lo .. t_hi - 1`` (:func:`hop_dtype`).
+    t_lo, t_hi : int
+        The targets to do, ``t_lo <= t < t_hi``.
     """
     n = time_to.shape[0]
     for t in range(t_lo, t_hi):

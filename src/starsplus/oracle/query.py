@@ -94,7 +94,28 @@ def shortest_path(next_hop_to, s, t) -> np.ndarray:
 
 @njit(cache=True)
 def path_length(next_hop_to, indptr, indices, length_m, s, t) -> float:
-    """Length in metres of the shortest-time path ``s -> t`` (sum of its edge lengths)."""
+    """Length in metres of the shortest-time path ``s -> t`` (sum of its edge lengths).
+
+    Parameters
+    ----------
+    next_hop_to : oracle
+        The next hops: the matrix (``next_hop_to[t, s]``) or the cover cache's arrays
+        (:func:`next_hop`).
+    indptr : int64 array (n + 1,)
+        The network's CSR index: the out-edges of ``u`` are
+        ``indices[indptr[u]:indptr[u + 1]]``.
+    indices : int32 array (m,)
+        The edges' heads.
+    length_m : float64 array (m,)
+        The edges' lengths (m); of parallel edges the shortest counts.
+    s, t : int
+        The source and target nodes.
+
+    Returns
+    -------
+    float
+        The path's length (m), 0 when ``s == t``.
+    """
     total = 0.0
     u = s
     while u != t:

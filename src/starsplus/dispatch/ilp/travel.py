@@ -222,6 +222,44 @@ def build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, 
     duration of the vehicle's current plan (the baseline of the trip's added cost) and whether the
     vehicle's stops keep their order; ``m = -1`` when the vehicle's list holds stops the ILP does
     not reorder (shifts) or the table would not fit.
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``,
+        ``loc``, ``t_loc`` in s, ``n_stops``, ``onboard``, ``arrived``, the ``s_*``
+        arrays ``(V, S)``, ``s_earliest`` and ``s_latest`` in s); a rebalancing trip
+        is left out.
+    v : int
+        The vehicle (row of ``plans``).
+    trip : int64 array
+        The trip's requests (request indices), ``trip[:k]``.
+    k : int
+        How many requests the trip has.
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s),
+        ``fixed_ready`` (s, NaN: the points are free).
+    points : Points
+        The meeting-point sets (:class:`starsplus.dispatch.meeting.Points`: ``indptr``,
+        ``nodes``, ``dist`` in m), read for the requests whose points are free.
+    time_to : TravelTimes
+        The oracle (:func:`starsplus.oracle.query.tt`): the current plan's legs.
+    rules : TravelRules
+        ``t_dec`` (s: the vehicle leaves no earlier when idle; walks start then),
+        ``t_total`` (s) and ``walk_speed`` (m/s) are read.
+    insertion : int
+        0 exhaustive, 1 insertion (the vehicle's stops keep their order), >= 2
+        insertion above that many stops.
+    table : StopTable
+        Receives the stops (``(M,)``, ``latest`` and ``base`` in s) and their candidate
+        points (``point_node``, ``point_ready`` in s, ``point_walk`` in m).
+
+    Returns
+    -------
+    (m, start, plan_s, keep_order) : (int, RouteStart, float, bool)
+        The stops written to ``table`` (``-1``: none, the route cannot be searched),
+        where and when the route starts (``t0`` in s), the duration of the current
+        plan (s) and whether the vehicle's stops keep their order.
     """
     (cap_all, loc_all, t_loc_all, n_stops, onboard_all, arrived_all, s_node, s_kind, s_req, s_pass, s_earliest,
      s_latest) = plans
@@ -346,7 +384,41 @@ def trip_route(plans, v, trip, k, requests, points, time_to, rules, insertion, w
 @njit(cache=True)
 def trip_feasible(plans, v, trip, k, requests, points, time_to, rules, insertion, ws):
     """Whether :func:`trip_route` (same parameters) finds a route: the same search, stopped at its first
-    complete route (the RR graph needs feasibility only; exact, since the search up to there is the same)."""
+    complete route (the RR graph needs feasibility only; exact, since the search up to there is the same).
+
+    Parameters
+    ----------
+    plans : Stops
+        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`, times in
+        s); the RR graph's is a one-vehicle ``Stops``, empty, at a request's origin.
+    v : int
+        The vehicle (row of ``plans``).
+    trip : int64 array
+        The trip's requests (request indices), ``trip[:k]``.
+    k : int
+        How many requests the trip has.
+    requests : Requests
+        ``origin``, ``dest``, ``pas``, ``latest_pickup`` (s), ``time`` (s),
+        ``fixed_ready`` (s, NaN: the points are free; see :func:`build_stops`).
+    points : Points
+        The meeting-point sets (:class:`starsplus.dispatch.meeting.Points`: ``indptr``,
+        ``nodes``, ``dist`` in m).
+    time_to : TravelTimes
+        The oracle (:func:`starsplus.oracle.query.tt`).
+    rules : TravelRules
+        ``t_dec`` (s), ``t_total`` (s), ``walk_speed`` (m/s), ``budget`` (layer
+        expansions).
+    insertion : int
+        0 exhaustive, 1 insertion (the vehicle's stops keep their order), >= 2
+        insertion above that many stops.
+    ws : Workspace
+        Scratch (:func:`workspace`); ``ws.route`` receives the route when one is found.
+
+    Returns
+    -------
+    bool
+        Whether a feasible route was found within ``rules.budget`` expansions.
+    """
     dur, _, _ = _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, True)
     return dur < INF
 
@@ -395,6 +467,40 @@ def write_route(ws, trip, n, k, src, v_src, dst, v_dst, rq_time, t_total, time_t
     ``src`` and ``dst`` may be the same row. A new dropoff is due by request time (``rq_time``, s)
     + ``t_total`` (s) + the direct time between the route's pickup and dropoff points. Returns the
     number of stops (the caller sets ``n_stops``).
+
+    Parameters
+    ----------
+    ws : Workspace
+        The route in ``ws.route`` (stop order and points, from :func:`trip_route`),
+        read through the stop table ``ws.table`` (:func:`build_stops`).
+    trip : int64 array
+        The trip's requests (request indices), ``trip[:k]``.
+    n : int
+        The old stops in the route: the first ``n`` of vehicle ``v_src``'s list (0
+        when a rebalancing trip was dropped).
+    k : int
+        How many requests the trip has.
+    src : Stops
+        Where the old stops are read (row ``v_src``).
+    v_src : int
+        The vehicle (row of ``src``) the route was searched for.
+    dst : Stops
+        Receives the stop list in row ``v_dst``: ``s_node``, ``s_kind``, ``s_req``,
+        ``s_pass``, ``s_earliest`` and ``s_latest`` (s); ``n_stops`` is not set.
+    v_dst : int
+        The row of ``dst`` written.
+    rq_time : float64 array (R,)
+        Request times (s), by request index.
+    t_total : float, s
+        T_total.
+    time_to : TravelTimes
+        The oracle (:func:`starsplus.oracle.query.tt`): the direct time between a new
+        request's pickup and dropoff points.
+
+    Returns
+    -------
+    int
+        The stops written, ``n + 2 * k``.
     """
     table, route, _ = ws
     st_kind, st_pass, _, _, _, _, st_slot, st_latest, _, c_node, c_ready, _ = table
@@ -434,7 +540,33 @@ def write_route(ws, trip, n, k, src, v_src, dst, v_dst, rq_time, t_total, time_t
 def apply_route(f, rq, v, trip, k, rules, ws, time_to):
     """Make the route left in ``ws`` by :func:`trip_route` vehicle ``v``'s stop list (of the
     :class:`~starsplus.model.fleet.Fleet` ``f``), and assign ``trip[:k]`` (in the
-    :class:`~starsplus.model.fleet.RequestState` ``rq``); ``rules.t_dec`` is when the vehicle turns."""
+    :class:`~starsplus.model.fleet.RequestState` ``rq``); ``rules.t_dec`` is when the vehicle turns.
+
+    Parameters
+    ----------
+    f : Fleet
+        The fleet; vehicle ``v``'s stop list and ``n_stops`` are set. A rebalancing
+        trip is dropped and, when the first stop changes, the vehicle turns at ``loc``
+        (:func:`~starsplus.model.fleet.depart`).
+    rq : RequestState
+        Each request of the trip gets its points (``pickup_node``, ``dropoff_node``),
+        walks (``walk_pickup_m``, ``walk_dropoff_m``, m), ``ready``,
+        ``latest_dropoff`` and ``direct`` (s), ``status`` (assigned) and ``vehicle``;
+        ``time`` (s) is read.
+    v : int
+        The vehicle, as in the :func:`trip_route` call that left the route.
+    trip : int64 array
+        The trip's requests (request indices), ``trip[:k]``, as in that call.
+    k : int
+        How many requests the trip has.
+    rules : TravelRules
+        ``t_dec`` (s, when the vehicle turns) and ``t_total`` (s) are read.
+    ws : Workspace
+        The route :func:`trip_route` left (``ws.route``, through ``ws.table``).
+    time_to : TravelTimes
+        The oracle (:func:`starsplus.oracle.query.tt`): the new dropoffs' deadlines and
+        the riders' direct times.
+    """
     t_dec, t_total = rules.t_dec, rules.t_total
     c_node, c_walk = ws.table.point_node, ws.table.point_walk
     order, point = ws.route
