@@ -15,8 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from starsplus._compile.cache import njit, njit_borrowing
 from starsplus._compile.ahead import is_cached
+from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
 from starsplus.dispatch.insertion import (
@@ -41,6 +41,14 @@ from starsplus.dispatch.meeting import (
     meeting_insertion,
     search_buffers,
 )
+from starsplus.dispatch.parked import (
+    fleet_index,
+    in_reach,
+    join,
+    joined_in_reach,
+    parked_cells,
+    probe_of,
+)
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import (
     K_DROPOFF,
@@ -63,10 +71,13 @@ from starsplus.model.layouts import (
     P_WALK,
     P_WALK_SPEED,
     REJECTED,
+    ST_BOUND,
     ST_COST_BOUND,
     ST_EVALUATED,
+    ST_GRID,
     ST_INFEASIBLE,
     ST_NO_RANGE,
+    ST_RADIUS,
     ST_REQUESTS,
     ST_SERVED,
 )
@@ -235,9 +246,38 @@ def _bound_order(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, m
                            Points(mp_indptr, mp_nodes, no_dist), c1)
 
 
+class Ask(NamedTuple):
+    """One request as :func:`_price` reads it."""
+
+    o: int  # the origin node
+    d: int  # the destination node
+    p: int  # riders
+    t_now: float  # s, the decision time
+    lp: float  # s, latest boarding
+
+
+@njit(cache=True, inline="always")
+def _price(stops, riders, rules, time_to, points, bufs, args, walking, singleton, exhaustive, ask, v):
+    """The cheapest insertion of the request ``ask`` into vehicle ``v``, as
+    :func:`~starsplus.dispatch.meeting.meeting_insertion` returns it (``args`` set by the caller)."""
+    o, d, p, t_now, lp = ask
+    if walking is None:
+        # RP (every meeting-point set is the node itself): numba prunes the other branches
+        # at compile time, so an RP run never compiles meeting_insertion
+        return _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
+    if singleton:
+        # no walking at either end: the only pair is (o, d); skip the meeting-point loop
+        return _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
+    return meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, exhaustive)
+
+
 @njit(cache=True)
-def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, cand, options):
+def greedy_window(f, rq, roads, index, points, walking, window, params, stats, cand, options):
     """Dispatch requests ``window.lo .. window.hi - 1`` one by one (the STaRS+ greedy strategy), with meeting points.
+
+    Each request prices the movers in range (:func:`~starsplus.dispatch.candidates.vehicles_in_reach`
+    on ``index.movers``, and the vehicles joined to them), then the parked vehicles nearest first,
+    up to the first grid cell whose bound is above the best cost (:mod:`starsplus.dispatch.parked`).
 
     Parameters
     ----------
@@ -245,8 +285,9 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
     rq : RequestState
     roads : Roads
         The oracle and the nodes' coordinates (:class:`starsplus.dispatch.candidates.Roads`).
-    grid : Grid
-        The vehicles by grid cell, built at ``window.t_grid``.
+    index : FleetIndex
+        The movers and the parked vehicles by grid cell, made at ``window.t_grid``
+        (:func:`starsplus.dispatch.parked.fleet_index`); updated as parked vehicles are assigned.
     points : Points
         The meeting-point sets (:class:`starsplus.dispatch.meeting.Points`).
     walking : None or bool
@@ -266,7 +307,7 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
     """
     lo, hi, t_grid = window
     prune, exhaustive = options
-    time_to = roads.time_to
+    time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
     mp_indptr = points.indptr
     crun, c1, c2, max_extra, vmax, walk = (params[P_CRUN], params[P_C1], params[P_C2], params[P_MAX_EXTRA],
                                            params[P_VMAX], params[P_WALK])
@@ -276,6 +317,8 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
     stops = stops_of(f)
     loc, t_loc, n_stops, s_kind = stops.loc, stops.t_loc, stops.n_stops, stops.s_kind
     cap = stops.cap
+    p_start, p_items, parked_flag, dmin, cells = (index.parked.start, index.parked.items, index.flag, index.dmin,
+                                                  index.cells)
     max_cap = 0
     for v in range(cap.shape[0]):  # a loop, not f.cap.max(): numba's max takes ~1 s to compile on a first run
         if cap[v] > max_cap:
@@ -301,19 +344,24 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
         o = rq.origin[r]
         d = rq.dest[r]
         lp, base_d = lat_p[r], rq.time[r] + t_total
-        cnt = vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, lp, cand, stats)
+        probe = probe_of(node_x, node_y, time_to, points, o, t_now, lp, t_grid, vmax, walk, prune)
+        cnt = vehicles_in_reach(f, rq, roads, index.movers, points, reach, o, t_now, lp, cand, stats)
+        cnt = joined_in_reach(f, rq, roads, points, probe, index, cand, cnt, stats)
         best = np.inf
         bv, bi, bj, bmp, bmd, bwp, bwd = -1, -1, -1, -1, -1, 0.0, 0.0
         args[A_T_NOW] = t_now
         args[A_LATEST_P] = lp
         args[A_DROPOFF_BASE] = base_d
         singleton = mp_indptr[o + 1] - mp_indptr[o] == 1 and mp_indptr[d + 1] - mp_indptr[d] == 1
+        ride_lb = 0.0  # s, a lower bound on the ride of any (pickup point, dropoff point) pair
         if singleton:
             ride = tt(time_to, o, d)
             pairs[0, 0], pairs[0, 1], pairs[0, 2], pairs[0, 3], pairs[0, 4] = o, d, t_now, base_d + ride, ride
+            ride_lb = ride
         if walking is not None and not singleton:
             cnt, ride_lb = _order_by_bound(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, points, c1)
             args[A_RIDE_LB] = ride_lb
+        ask = Ask(o, d, p, t_now, lp)
         for k in range(cnt):
             v = cand[k]
             if walking is not None and not singleton:
@@ -324,21 +372,42 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
             stats[ST_EVALUATED] += 1
             idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
             args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]
-            if walking is None:
-                # RP (every meeting-point set is the node itself): numba prunes the other branches
-                # at compile time, so an RP run never compiles meeting_insertion
-                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p,
-                                                               o, d)
-            elif singleton:
-                # no walking at either end: the only pair is (o, d); skip the meeting-point loop
-                cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p,
-                                                               o, d)
-            else:
-                args[A_BEST] = best
-                cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args,
-                                                                 bufs, exhaustive)
+            args[A_BEST] = best
+            cost, i, j, m_p, m_d, wp, wd = _price(stops, riders, rules, time_to, points, bufs, args, walking,
+                                                  singleton, exhaustive, ask, v)
             if cost < best or (cost == best and bv >= 0 and v < bv):
                 best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
+        # the parked vehicles, nearest cells first, up to the first cell that cannot beat the best
+        in_range = cnt
+        lb_base = ride_lb - probe.reach_o - BOUND_SLACK_S  # s, add tt(loc, o) (or its great-circle bound)
+        n_cells = parked_cells(index, probe)
+        for q in range(n_cells):
+            if c1 * (dmin[q] / vmax + lb_base) > best:
+                break  # every later cell is as far or farther
+            c = cells[q]
+            for k in range(p_start[c], p_start[c + 1]):
+                v = p_items[k]
+                if parked_flag[v] == 0:
+                    continue  # assigned in this interval: priced with the movers
+                stats[ST_GRID] += 1
+                res = in_reach(f, time_to, node_x, node_y, points, probe, v)
+                if res == 0:
+                    continue
+                stats[ST_RADIUS] += 1
+                if res == 1:
+                    continue
+                stats[ST_BOUND] += 1
+                in_range += 1
+                if c1 * (tt(time_to, loc[v], o) + lb_base) > best:
+                    stats[ST_COST_BOUND] += 1
+                    continue
+                stats[ST_EVALUATED] += 1
+                args[A_T_START_LB] = max(t_loc[v], t_now)
+                args[A_BEST] = best
+                cost, i, j, m_p, m_d, wp, wd = _price(stops, riders, rules, time_to, points, bufs, args, walking,
+                                                      singleton, exhaustive, ask, v)
+                if cost < best or (cost == best and bv >= 0 and v < bv):
+                    best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
         if bv >= 0:
             rq.pickup_node[r] = bmp
             rq.dropoff_node[r] = bmd
@@ -348,8 +417,9 @@ def greedy_window(f, rq, roads, grid, points, walking, window, params, stats, ca
             rq.direct[r] = tt(time_to, bmp, bmd)  # the rider's own shortest ride
             rq.latest_dropoff[r] = base_d + rq.direct[r]
             apply_insertion(f, rq, I64(bv), I64(bi), I64(bj), I64(r), t_now)
+            join(index, I64(bv))
             stats[ST_SERVED] += 1
-        elif cnt == 0:
+        elif in_range == 0:
             reject(rq, I64(r), I64(R_NO_RANGE))
             stats[ST_NO_RANGE] += 1
         else:
@@ -387,7 +457,8 @@ class GreedyDispatcher(DispatcherBase):
         mp = sim.meeting_points
         # None: every node's set is the node alone (RP), so greedy_window is compiled without meeting points
         walking = None if mp.nodes.shape[0] == mp.indptr.shape[0] - 1 else True
-        greedy_window(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), sim.grid,
+        greedy_window(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y),
+                      fleet_index(sim, self.prune),
                       Points(mp.indptr, mp.nodes, mp.dist_m), walking, Window(lo, hi, t_grid), sim.params, sim.stats,
                       sim.cand, Options(self.prune, self.exhaustive))
 

@@ -1,0 +1,275 @@
+"""The parked vehicles, indexed by position: candidates that a request visits nearest first and stops at.
+
+Most vehicles of a large fleet are *parked* at any time: active, with an empty stop list, standing
+at their last stop. A parked vehicle ``v`` costs a request at least ``c1 (tt(loc, m_p) + tt(m_p,
+m_d))`` (it drives to a pickup point, then to a dropoff point; holding costs ``c2 >= 0`` more), and
+by the triangle inequality
+
+    tt(loc, m_p) >= tt(loc, o) - max_{m in M_o} tt(m, o) >= |loc - o| / v_max - reach_o
+    tt(m_p, m_d) >= min_{m_p in M_o} tt(m_p, d) - max_{m_d in M_d} tt(m_d, d) = ride_lb
+
+(``v_max``: the largest great-circle speed of any edge; in RP ``reach_o = 0`` and ``ride_lb =
+tt(o, d)``). So the grid cells of the parked vehicles are visited in order of their least distance
+to ``o``, and the search stops at the first cell whose bound is above the best cost found: no
+vehicle beyond it can win, however many there are. Within a cell, a vehicle whose bound (with
+``tt(loc, o)``, which the candidate test reads anyway) is above the best is skipped unpriced. The
+winner is the cheapest insertion, then the lowest vehicle id, whatever the order of the visit,
+so this is exact: the same assignments as pricing every vehicle in range (the five check
+scenarios' outputs are byte-identical, ``docs/benchmarks.md``).
+
+The index is made at the start of every rebalancing interval from the vehicles as they are then
+(:func:`fleet_index`): the parked ones in one grid, the others (*movers*: with stops, on a
+rebalancing trip, or offline) in another, which the candidate search scans as before. A parked
+vehicle that a request of the interval is assigned to becomes a mover: it is *joined* to a short
+list that every later request of the interval scans with the movers, and left out of the parked
+grid. A mover that empties its stop list during the interval stays a mover until the next index.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from starsplus._compile.cache import njit, njit_borrowing
+from starsplus.dispatch.candidates import Grid
+from starsplus.dispatch.insertion import BOUND_SLACK_S
+from starsplus.model.fleet import K_ROAM, advance
+from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
+from starsplus.oracle.query import tt
+
+if TYPE_CHECKING:
+    from starsplus.dispatch.state import SimState
+
+__all__ = ["FleetIndex", "Probe", "fleet_index", "join", "joined_in_reach", "parked_cells", "probe_of"]
+
+
+class FleetIndex(NamedTuple):
+    """The vehicles by position for one rebalancing interval (module docstring)."""
+
+    movers: Grid  # the vehicles that were not parked at the interval's start
+    parked: Grid  # the parked ones (active, no stop), where they stand
+    flag: np.ndarray  # int8 (V,): 1 while vehicle v is parked as ``parked`` says (0 once it is assigned)
+    joined: np.ndarray  # int32 (V,): the vehicles that left ``parked`` in the interval, in order
+    n_joined: np.ndarray  # int64 (1,): how many of ``joined`` are set
+    cells: np.ndarray  # int64 (nx * ny,): scratch, a request's cells in order of distance
+    dmin: np.ndarray  # float64 (nx * ny,): scratch, their least distance to the origin (m)
+
+
+class Probe(NamedTuple):
+    """One request's side of the candidate test, computed once per request (:func:`probe_of`)."""
+
+    o: int  # the origin node
+    t_now: float  # s, the decision time
+    latest_p: float  # s, latest boarding
+    ox: float  # m, the origin's projected coordinates
+    oy: float
+    radius: float  # m, the great-circle radius (``(latest_p - t_grid) v_max + D_w``)
+    prune: bool  # the radius applies (dispatch.pruning)
+    reach_o: float  # s, the longest drive from a point of M_o to o
+
+
+@njit(cache=True)
+def bucket(node_x, node_y, loc, ids, geom):
+    """Bucket the vehicles ``ids`` (ascending) by the cell of their ``loc`` (counting sort).
+
+    Parameters
+    ----------
+    node_x, node_y : float64 arrays (n,)
+        The nodes' projected coordinates, metres.
+    loc : int32 array (V,)
+        Every vehicle's node.
+    ids : int32 array
+        The vehicles to bucket, ascending (they stay ascending within a cell).
+    geom : float64 array (5,)
+        The cell layout (:func:`starsplus.dispatch.candidates.grid_geometry`).
+
+    Returns
+    -------
+    start : int64 array (nx * ny + 1,)
+        CSR index over the cells into ``items``.
+    items : int32 array (len(ids),)
+        The vehicles sorted by cell.
+    """
+    x0, y0, cell = geom[0], geom[1], geom[2]
+    nx, ny = int(geom[3]), int(geom[4])
+    n = ids.shape[0]
+    cell_of = np.empty(n, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for k in range(n):
+        lv = loc[ids[k]]
+        cx = int((node_x[lv] - x0) / cell)
+        cy = int((node_y[lv] - y0) / cell)
+        c = min(max(cy, 0), ny - 1) * nx + min(max(cx, 0), nx - 1)
+        cell_of[k] = c
+        start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(n, dtype=np.int32)
+    for k in range(n):
+        c = cell_of[k]
+        items[fill[c]] = ids[k]
+        fill[c] += 1
+    return start, items
+
+
+def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
+    """The movers' and the parked vehicles' grids of the fleet as it is now (the interval's start).
+
+    Without pruning (``dispatch.pruning = false``) every vehicle is a candidate of every request:
+    no vehicle is parked then, and the movers' grid is the simulation's.
+    """
+    f = sim.fleet
+    geom = sim.grid.geom
+    n_cells = int(geom[3]) * int(geom[4])
+    v = f.loc.shape[0]
+    parked = (f.n_stops == 0) & (f.active == 1) if prune else np.zeros(v, dtype=bool)
+    movers = sim.grid
+    if prune:
+        start, items = bucket(sim.node_x, sim.node_y, f.loc, np.flatnonzero(~parked).astype(np.int32), geom)
+        movers = Grid(start, items, geom)
+    start, items = bucket(sim.node_x, sim.node_y, f.loc, np.flatnonzero(parked).astype(np.int32), geom)
+    standing = Grid(start, items, geom)
+    return FleetIndex(movers, standing, parked.astype(np.int8), np.empty(v, np.int32), np.zeros(1, np.int64),
+                      np.empty(n_cells, np.int64), np.empty(n_cells))
+
+
+@njit_borrowing(cache=True, inline="always")
+def probe_of(node_x, node_y, time_to, points, o, t_now, latest_p, t_grid, vmax, walk_m, prune):
+    """The :class:`Probe` of a request from ``o`` decided at ``t_now`` (s), boarding by ``latest_p`` (s)."""
+    mp_indptr, mp_nodes = points.indptr, points.nodes
+    reach_o = 0.0
+    for k in range(mp_indptr[o], mp_indptr[o + 1]):
+        x = tt(time_to, mp_nodes[k], o)
+        if x > reach_o:
+            reach_o = x
+    radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
+    return Probe(o, t_now, latest_p, node_x[o], node_y[o], radius, prune, reach_o)
+
+
+@njit_borrowing(cache=True, inline="always")
+def in_reach(f, time_to, node_x, node_y, points, probe, v):
+    """The candidate test of :func:`starsplus.dispatch.candidates.vehicles_in_reach` for one vehicle.
+
+    Returns 0 (offline, or outside the great-circle radius), 1 (the oracle's bound: no point of
+    ``M_o`` reachable by ``probe.latest_p``) or 2 (a candidate).
+    """
+    o, t_now, latest_p, ox, oy, radius, prune, reach_o = probe
+    if f.active[v] == 0:
+        return 0
+    lv = f.loc[v]
+    if prune:
+        dx = node_x[lv] - ox
+        dy = node_y[lv] - oy
+        if dx * dx + dy * dy > radius * radius:
+            return 0
+    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
+    t_start = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
+    if t_start + tt(time_to, lv, o) - reach_o > latest_p + BOUND_SLACK_S:
+        return 1
+    for k in range(points.indptr[o], points.indptr[o + 1]):
+        if t_start + tt(time_to, lv, points.nodes[k]) <= latest_p:
+            return 2
+    return 1
+
+
+@njit_borrowing(cache=True)
+def joined_in_reach(f, rq, roads, points, probe, index, out, cnt, stats):
+    """Append to ``out[cnt:]`` the vehicles joined to the movers this interval that pass the candidate
+    test, brought up to ``probe.t_now``; returns the new count.
+
+    Parameters
+    ----------
+    f : Fleet
+    rq : RequestState
+    roads : Roads
+        The oracle and the nodes' coordinates.
+    points : Points
+        The meeting-point sets.
+    probe : Probe
+        The request.
+    index : FleetIndex
+        Its ``joined`` list is read.
+    out : int32 array (V,)
+        The candidates; ``out[:cnt]`` are the movers' already.
+    cnt : int
+        How many are set.
+    stats : int64 array
+        Counters (``ST_*``), added to.
+
+    Returns
+    -------
+    int
+        The number of candidates in ``out``.
+    """
+    time_to, next_hop_to, node_x, node_y = roads
+    joined = index.joined
+    t_now = probe.t_now
+    for k in range(index.n_joined[0]):
+        v = joined[k]
+        stats[ST_GRID] += 1
+        res = in_reach(f, time_to, node_x, node_y, points, probe, v)
+        if res == 0:
+            continue
+        stats[ST_RADIUS] += 1
+        if res == 1:
+            continue
+        stats[ST_BOUND] += 1
+        if f.n_stops[v] > 0 and f.t_loc[v] <= t_now:
+            advance(f, rq, time_to, next_hop_to, I64(v), t_now)
+            stats[ST_UPDATED] += 1
+        out[cnt] = v
+        cnt += 1
+    return cnt
+
+
+@njit_borrowing(cache=True)
+def parked_cells(index, probe):
+    """The cells of the parked grid within ``probe.radius`` of the origin, nearest first.
+
+    Writes them to ``index.cells`` and their least distance to the origin (m) to ``index.dmin``;
+    returns how many. Without pruning there are no parked vehicles: 0.
+    """
+    geom = index.parked.geom
+    cells, dmin = index.cells, index.dmin
+    if not probe.prune:
+        return 0
+    x0, y0, cell = geom[0], geom[1], geom[2]
+    nx, ny = int(geom[3]), int(geom[4])
+    ox, oy, radius = probe.ox, probe.oy, probe.radius
+    cx0 = max(int((ox - radius - x0) / cell), 0)
+    cx1 = min(int((ox + radius - x0) / cell), nx - 1)
+    cy0 = max(int((oy - radius - y0) / cell), 0)
+    cy1 = min(int((oy + radius - y0) / cell), ny - 1)
+    start = index.parked.start
+    n = 0
+    for cy in range(cy0, cy1 + 1):
+        ylo = y0 + cy * cell
+        dy = max(ylo - oy, oy - (ylo + cell), 0.0)
+        for cx in range(cx0, cx1 + 1):
+            c = cy * nx + cx
+            if start[c + 1] == start[c]:
+                continue  # no parked vehicle there
+            xlo = x0 + cx * cell
+            dx = max(xlo - ox, ox - (xlo + cell), 0.0)
+            # insertion sort by distance: a few dozen cells
+            d = np.sqrt(dx * dx + dy * dy)
+            k = n
+            while k > 0 and dmin[k - 1] > d:
+                dmin[k] = dmin[k - 1]
+                cells[k] = cells[k - 1]
+                k -= 1
+            dmin[k] = d
+            cells[k] = c
+            n += 1
+    return n
+
+
+@njit_borrowing(cache=True)
+def join(index, v):
+    """Vehicle ``v`` was assigned a request: a parked one joins the movers for the rest of the interval."""
+    if index.flag[v] == 1:
+        index.flag[v] = 0
+        index.joined[index.n_joined[0]] = v
+        index.n_joined[0] += 1
