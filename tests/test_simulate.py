@@ -175,8 +175,9 @@ def test_pruning_is_exact(small):
     stats_off = json.loads((off / "run.json").read_text())["dispatch_stats"]
     assert stats_off["grid_candidates"] == 2000 * 40  # every vehicle looked at
     assert stats_on["grid_candidates"] < stats_off["grid_candidates"]  # the grid does prune
-    assert stats_on["within_bound"] == stats_off["within_bound"]
-    assert stats_on["insertions_evaluated"] == stats_off["insertions_evaluated"]
+    # the parked vehicles' bound leaves some out unpriced (starsplus.dispatch.parked), never one that wins
+    assert stats_on["insertions_evaluated"] + stats_on["skipped_by_cost_bound"] <= stats_off["within_bound"]
+    assert stats_on["insertions_evaluated"] < stats_off["insertions_evaluated"]
 
 
 @pytest.mark.parametrize("strategy", ["none", "stars", "stars+"])

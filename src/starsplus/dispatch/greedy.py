@@ -25,6 +25,7 @@ from starsplus.dispatch.insertion import (
     Plan,
     Riders,
     Rules,
+    Stops,
     fleet_stops,
     insert_pairs,
     plan_of,
@@ -43,11 +44,14 @@ from starsplus.dispatch.meeting import (
 )
 from starsplus.dispatch.parked import (
     fleet_index,
+    heap_pop,
+    heap_push,
     in_reach,
     join,
     joined_in_reach,
     parked_cells,
     probe_of,
+    spread,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import (
@@ -256,19 +260,61 @@ class Ask(NamedTuple):
     lp: float  # s, latest boarding
 
 
+class Context(NamedTuple):
+    """What pricing a vehicle for a request reads besides the request (:func:`_price`)."""
+
+    stops: Stops
+    riders: Riders
+    rules: Rules
+    time_to: object  # the oracle's travel times
+    points: Points
+    bufs: Buffers
+    args: np.ndarray  # float64 (N_ARGS,): the request's scalars for meeting_insertion
+
+
 @njit(cache=True, inline="always")
-def _price(stops, riders, rules, time_to, points, bufs, args, walking, singleton, exhaustive, ask, v):
-    """The cheapest insertion of the request ``ask`` into vehicle ``v``, as
-    :func:`~starsplus.dispatch.meeting.meeting_insertion` returns it (``args`` set by the caller)."""
+def _price(ctx, walking, singleton, exhaustive, ask, v, start_lb, b):
+    """Price vehicle ``v`` for the request ``ask`` and keep it in ``b`` when it beats ``b``'s.
+
+    ``start_lb`` (s): when ``v`` can start towards the request at the earliest. ``b`` (float64, 8):
+    the best so far: cost, vehicle (-1: none), i, j, m_p, m_d, walk_p (m), walk_d (m); a vehicle
+    beats it with a lower cost, or the same cost and a lower id, so the winner does not depend on
+    the order vehicles are priced in.
+    """
+    stops, riders, rules, time_to, points, bufs, args = ctx
     o, d, p, t_now, lp = ask
+    args[A_T_START_LB] = start_lb
+    args[A_BEST] = b[0]
     if walking is None:
         # RP (every meeting-point set is the node itself): numba prunes the other branches
         # at compile time, so an RP run never compiles meeting_insertion
-        return _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
-    if singleton:
+        cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
+    elif singleton:
         # no walking at either end: the only pair is (o, d); skip the meeting-point loop
-        return _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
-    return meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, exhaustive)
+        cost, i, j, m_p, m_d, wp, wd = _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d)
+    else:
+        cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs,
+                                                         exhaustive)
+    if cost < b[0] or (cost == b[0] and b[1] >= 0 and v < b[1]):
+        b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7] = cost, v, i, j, m_p, m_d, wp, wd
+
+
+@njit(cache=True, inline="always")
+def _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats):
+    """Price the movers in range, ``cand[:cnt]`` (with meeting points: ``order[:cnt]``, each skipped
+    when its ``bound`` is above the best so far), into ``b`` (:func:`_price`)."""
+    t_loc, n_stops, s_kind = ctx.stops.t_loc, ctx.stops.n_stops, ctx.stops.s_kind
+    t_now = ask.t_now
+    for k in range(cnt):
+        v = cand[k]
+        if walking is not None and not singleton:
+            v = order[k]
+            if bound[k] > b[0]:
+                stats[ST_COST_BOUND] += 1  # an idle vehicle that cannot beat the best so far
+                continue
+        stats[ST_EVALUATED] += 1
+        idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
+        _price(ctx, walking, singleton, exhaustive, ask, v, max(t_loc[v], t_now) if idle else t_loc[v], b)
 
 
 @njit(cache=True)
@@ -334,6 +380,10 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
     t_total = params[P_MAX_TOTAL]
     order = np.empty(cand.shape[0], np.int64)  # meeting points: the candidates in evaluation order
     bound = np.empty(cand.shape[0])  # and a lower bound on each one's cost
+    heap_key, heap_item = index.heap_key, index.heap_item
+    mp_nodes = points.nodes
+    ctx = Context(stops, riders, rules, time_to, points, bufs, args)
+    top = np.empty(8)  # the best vehicle so far (_price)
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
@@ -347,8 +397,8 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
         probe = probe_of(node_x, node_y, time_to, points, o, t_now, lp, t_grid, vmax, walk, prune)
         cnt = vehicles_in_reach(f, rq, roads, index.movers, points, reach, o, t_now, lp, cand, stats)
         cnt = joined_in_reach(f, rq, roads, points, probe, index, cand, cnt, stats)
-        best = np.inf
-        bv, bi, bj, bmp, bmd, bwp, bwd = -1, -1, -1, -1, -1, 0.0, 0.0
+        b = top
+        b[0], b[1] = np.inf, -1
         args[A_T_NOW] = t_now
         args[A_LATEST_P] = lp
         args[A_DROPOFF_BASE] = base_d
@@ -362,29 +412,48 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
             cnt, ride_lb = _order_by_bound(cand, cnt, order, bound, loc, n_stops, s_kind, time_to, o, d, points, c1)
             args[A_RIDE_LB] = ride_lb
         ask = Ask(o, d, p, t_now, lp)
-        for k in range(cnt):
-            v = cand[k]
-            if walking is not None and not singleton:
-                v = order[k]
-                if bound[k] > best:
-                    stats[ST_COST_BOUND] += 1  # an idle vehicle that cannot beat the best so far
-                    continue
-            stats[ST_EVALUATED] += 1
-            idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
-            args[A_T_START_LB] = max(t_loc[v], t_now) if idle else t_loc[v]
-            args[A_BEST] = best
-            cost, i, j, m_p, m_d, wp, wd = _price(stops, riders, rules, time_to, points, bufs, args, walking,
-                                                  singleton, exhaustive, ask, v)
-            if cost < best or (cost == best and bv >= 0 and v < bv):
-                best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
-        # the parked vehicles, nearest cells first, up to the first cell that cannot beat the best
         in_range = cnt
-        lb_base = ride_lb - probe.reach_o - BOUND_SLACK_S  # s, add tt(loc, o) (or its great-circle bound)
+        # RP prices the movers first: their best cost then cuts the parked vehicles' visit short. With
+        # meeting points the parked vehicle of least bound comes first: its cost, often the best, lets
+        # meeting_insertion's own bound leave out most movers after one lookup each
+        movers_done = walking is None
+        if walking is None:
+            _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
+        # bounds on a parked vehicle's cost, in s of driving (starsplus.dispatch.parked): the ride (the
+        # larger of two bounds), plus the drive to the pickup point, from tt(loc, o) or |loc - o|
+        spread_o, reach_o, ox, oy = probe.spread_o, probe.reach_o, probe.ox, probe.oy
+        spread_d, reach_d = 0.0, 0.0
+        for kd in range(mp_indptr[d], mp_indptr[d + 1]):
+            m = mp_nodes[kd]
+            g = spread(node_x, node_y, m, node_x[d], node_y[d])
+            if g > spread_d:
+                spread_d = g
+            x = tt(time_to, m, d)
+            if x > reach_d:
+                reach_d = x
+        ride_bound = max(ride_lb, (spread(node_x, node_y, d, ox, oy) - spread_o - spread_d) / vmax) - BOUND_SLACK_S
+        # best first: the parked vehicles in the heap by their own bound, the cells (nearest first) by theirs
         n_cells = parked_cells(index, probe)
-        for q in range(n_cells):
-            if c1 * (dmin[q] / vmax + lb_base) > best:
-                break  # every later cell is as far or farther
+        q = 0
+        n_heap = 0
+        while True:
+            cell_lb = c1 * (max(dmin[q] - spread_o, 0.0) / vmax + ride_bound) if q < n_cells else np.inf
+            if n_heap > 0 and heap_key[0] <= cell_lb:
+                key, v, n_heap = heap_pop(heap_key, heap_item, n_heap)
+                if key > b[0]:
+                    stats[ST_COST_BOUND] += n_heap + 1  # they, and every vehicle not in the heap yet, cannot win
+                    break
+                stats[ST_EVALUATED] += 1
+                _price(ctx, walking, singleton, exhaustive, ask, v, max(t_loc[v], t_now), b)
+                if not movers_done and b[1] >= 0:
+                    _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
+                    movers_done = True
+                continue
+            if q == n_cells or cell_lb > b[0]:
+                stats[ST_COST_BOUND] += n_heap
+                break  # every vehicle left is in a cell as far or farther
             c = cells[q]
+            q += 1
             for k in range(p_start[c], p_start[c + 1]):
                 v = p_items[k]
                 if parked_flag[v] == 0:
@@ -398,16 +467,16 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
                     continue
                 stats[ST_BOUND] += 1
                 in_range += 1
-                if c1 * (tt(time_to, loc[v], o) + lb_base) > best:
-                    stats[ST_COST_BOUND] += 1
-                    continue
-                stats[ST_EVALUATED] += 1
-                args[A_T_START_LB] = max(t_loc[v], t_now)
-                args[A_BEST] = best
-                cost, i, j, m_p, m_d, wp, wd = _price(stops, riders, rules, time_to, points, bufs, args, walking,
-                                                      singleton, exhaustive, ask, v)
-                if cost < best or (cost == best and bv >= 0 and v < bv):
-                    best, bv, bi, bj, bmp, bmd, bwp, bwd = cost, v, i, j, m_p, m_d, wp, wd
+                lv = loc[v]
+                to_p = max(tt(time_to, lv, o) - reach_o, (spread(node_x, node_y, lv, ox, oy) - spread_o) / vmax)
+                key = c1 * (to_p + ride_bound)
+                if walking is not None and not singleton:  # and the bound on the drive to the dropoff point
+                    key = max(key, c1 * (tt(time_to, lv, d) - reach_d - BOUND_SLACK_S))
+                n_heap = heap_push(heap_key, heap_item, n_heap, key, v)
+        if not movers_done:
+            _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
+        bv = np.int64(b[1])
+        bi, bj, bmp, bmd, bwp, bwd = np.int64(b[2]), np.int64(b[3]), np.int64(b[4]), np.int64(b[5]), b[6], b[7]
         if bv >= 0:
             rq.pickup_node[r] = bmp
             rq.dropoff_node[r] = bmd

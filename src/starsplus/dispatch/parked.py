@@ -41,7 +41,8 @@ from starsplus.oracle.query import tt
 if TYPE_CHECKING:
     from starsplus.dispatch.state import SimState
 
-__all__ = ["FleetIndex", "Probe", "fleet_index", "join", "joined_in_reach", "parked_cells", "probe_of"]
+__all__ = ["FleetIndex", "Probe", "fleet_index", "in_reach", "join", "joined_in_reach", "parked_cells", "probe_of",
+           "heap_pop", "heap_push", "spread"]
 
 
 class FleetIndex(NamedTuple):
@@ -54,6 +55,8 @@ class FleetIndex(NamedTuple):
     n_joined: np.ndarray  # int64 (1,): how many of ``joined`` are set
     cells: np.ndarray  # int64 (nx * ny,): scratch, a request's cells in order of distance
     dmin: np.ndarray  # float64 (nx * ny,): scratch, their least distance to the origin (m)
+    heap_key: np.ndarray  # float64 (V,): scratch, a binary heap of parked vehicles by cost bound
+    heap_item: np.ndarray  # int32 (V,): and the vehicles
 
 
 class Probe(NamedTuple):
@@ -67,6 +70,7 @@ class Probe(NamedTuple):
     radius: float  # m, the great-circle radius (``(latest_p - t_grid) v_max + D_w``)
     prune: bool  # the radius applies (dispatch.pruning)
     reach_o: float  # s, the longest drive from a point of M_o to o
+    spread_o: float  # m, the farthest point of M_o from o (great circle, projected)
 
 
 @njit(cache=True)
@@ -132,7 +136,7 @@ def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
     start, items = bucket(sim.node_x, sim.node_y, f.loc, np.flatnonzero(parked).astype(np.int32), geom)
     standing = Grid(start, items, geom)
     return FleetIndex(movers, standing, parked.astype(np.int8), np.empty(v, np.int32), np.zeros(1, np.int64),
-                      np.empty(n_cells, np.int64), np.empty(n_cells))
+                      np.empty(n_cells, np.int64), np.empty(n_cells), np.empty(v), np.empty(v, np.int32))
 
 
 @njit_borrowing(cache=True, inline="always")
@@ -140,12 +144,26 @@ def probe_of(node_x, node_y, time_to, points, o, t_now, latest_p, t_grid, vmax, 
     """The :class:`Probe` of a request from ``o`` decided at ``t_now`` (s), boarding by ``latest_p`` (s)."""
     mp_indptr, mp_nodes = points.indptr, points.nodes
     reach_o = 0.0
+    spread_o = 0.0
+    ox, oy = node_x[o], node_y[o]
     for k in range(mp_indptr[o], mp_indptr[o + 1]):
-        x = tt(time_to, mp_nodes[k], o)
+        m = mp_nodes[k]
+        x = tt(time_to, m, o)
         if x > reach_o:
             reach_o = x
+        g = spread(node_x, node_y, m, ox, oy)
+        if g > spread_o:
+            spread_o = g
     radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
-    return Probe(o, t_now, latest_p, node_x[o], node_y[o], radius, prune, reach_o)
+    return Probe(o, t_now, latest_p, ox, oy, radius, prune, reach_o, spread_o)
+
+
+@njit_borrowing(cache=True, inline="always")
+def spread(node_x, node_y, m, x, y):
+    """The great-circle (projected) distance from node ``m`` to the point ``(x, y)``, metres."""
+    dx = node_x[m] - x
+    dy = node_y[m] - y
+    return np.sqrt(dx * dx + dy * dy)
 
 
 @njit_borrowing(cache=True, inline="always")
@@ -155,7 +173,7 @@ def in_reach(f, time_to, node_x, node_y, points, probe, v):
     Returns 0 (offline, or outside the great-circle radius), 1 (the oracle's bound: no point of
     ``M_o`` reachable by ``probe.latest_p``) or 2 (a candidate).
     """
-    o, t_now, latest_p, ox, oy, radius, prune, reach_o = probe
+    o, t_now, latest_p, ox, oy, radius, prune, reach_o, _ = probe
     if f.active[v] == 0:
         return 0
     lv = f.loc[v]
@@ -273,3 +291,43 @@ def join(index, v):
         index.flag[v] = 0
         index.joined[index.n_joined[0]] = v
         index.n_joined[0] += 1
+
+
+@njit_borrowing(cache=True, inline="always")
+def heap_push(keys, items, n, key, item):
+    """Push ``(key, item)`` onto the binary min-heap ``keys[:n]``, ``items[:n]``; returns the new size."""
+    k = n
+    while k > 0:
+        up = (k - 1) >> 1
+        if keys[up] <= key:
+            break
+        keys[k] = keys[up]
+        items[k] = items[up]
+        k = up
+    keys[k] = key
+    items[k] = item
+    return n + 1
+
+
+@njit_borrowing(cache=True, inline="always")
+def heap_pop(keys, items, n):
+    """Pop the least key of the binary min-heap ``keys[:n]``; returns it, its item and the new size."""
+    key, item = keys[0], items[0]
+    n -= 1
+    last_k, last_i = keys[n], items[n]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= n:
+            break
+        if child + 1 < n and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= last_k:
+            break
+        keys[k] = keys[child]
+        items[k] = items[child]
+        k = child
+    if n > 0:
+        keys[k] = last_k
+        items[k] = last_i
+    return key, item, n
