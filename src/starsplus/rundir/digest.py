@@ -5,7 +5,9 @@ left out (``run.json``'s ``timings_s``, its ``files`` manifest, and ``t_exe*`` /
 ``batches.parquet``: ``t_*`` and ``*_s``), and so is the output folder. Settings that must not
 change the outcome can be left out too: :data:`ORACLE_SETTINGS` are the oracle's kind, its cache
 settings and its key, so a run on the matrix and the same run on the cover cache compare equal
-(``tests/test_cover.py`` checks they do).
+(``tests/test_cover.py`` checks they do); :data:`SEARCH_COUNTERS` and :data:`VERSION` leave out
+how hard the dispatcher searched and which commit ran, to compare a faster version's runs with the
+older one's (``benchmarks/before_after.sh``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,12 @@ import pandas as pd
 
 #: ``run.json`` paths (dotted) of the oracle's choice: the same run on either oracle differs only there
 ORACLE_SETTINGS = ("config.network.oracle", "config.network.cache_*", "network.oracle_key")
+#: the dispatcher's search effort (how many vehicles it listed, tested and priced): a faster search
+#: that makes the same assignments differs only there (``served`` and the rejections stay)
+SEARCH_COUNTERS = tuple(f"dispatch_stats.{k}" for k in ("grid_candidates", "within_radius", "within_bound",
+                                                        "insertions_evaluated", "skipped_by_cost_bound"))
+#: the version that wrote the run (``source``: commit, uncommitted edits)
+VERSION = ("source.commit", "source.dirty")
 
 
 def _strip(d: Any) -> Any:
