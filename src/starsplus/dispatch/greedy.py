@@ -148,11 +148,11 @@ def apply_insertion(f, rq, v, i, j, r, t_now):
     rq.vehicle[r] = v
 
 
-@njit_borrowing(cache=True)
+@njit(cache=True, inline="always")  # inlined into greedy_window, which runs without reference counting: free
 def _pair_insertion(stops, riders, rules, time_to, v, t_now, bufs, lp, p, o, d):
     """The cheapest insertion of the one pair ``bufs.pairs[0]`` = (o, d) into ``v`` (no walking), as
-    :func:`starsplus.dispatch.meeting.meeting_insertion` returns it. A call, not inlined: compiled
-    without reference counting, it costs its caller's loop no incref/decref of the bundles' arrays."""
+    :func:`starsplus.dispatch.meeting.meeting_insertion` returns it. Inlined: a call would pass its
+    bundles' arrays field by field (some 150 words) for every candidate."""
     plan = plan_of(stops, v, time_to, t_now, bufs.scratch)
     cost, i, j, _, _ = insert_pairs(stops, riders, rules, time_to, plan, bufs, I64(1), lp, p)
     return cost, i, j, o, d, 0.0, 0.0
@@ -317,8 +317,29 @@ def _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, 
         _price(ctx, walking, singleton, exhaustive, ask, v, max(t_loc[v], t_now) if idle else t_loc[v], b)
 
 
-@njit(cache=True)
-def greedy_window(f, rq, roads, index, points, walking, window, params, stats, cand, options):
+class Work(NamedTuple):
+    """:func:`greedy_window`'s scratch space, made once per window (:func:`greedy_work`)."""
+
+    scratch: np.ndarray  # float64 (SCRATCH_ROWS, S + 1): the timetable's rows
+    pairs: np.ndarray  # float64 (pairs, 7): the (pickup point, dropoff point) pairs of a vehicle
+    args: np.ndarray  # float64 (N_ARGS,): the request's scalars for meeting_insertion
+    order: np.ndarray  # int64 (V,): meeting points, the candidates in evaluation order
+    bound: np.ndarray  # float64 (V,): and a lower bound on each one's cost
+    top: np.ndarray  # float64 (8,): the best vehicle so far (_price)
+
+
+def greedy_work(sim: SimState, exhaustive: bool) -> Work:
+    """The scratch space of :func:`greedy_window` for a simulation (:func:`search_buffers` and the rest):
+    made outside the kernel, which then allocates nothing and runs without reference counting."""
+    p = sim.params
+    scratch, pairs, args = search_buffers(sim.fleet.s_node.shape[1], sim.meeting_points.indptr, exhaustive,
+                                          p[P_WALK_SPEED], p[P_MAX_EXTRA], p[P_C1], p[P_C2], np.int64(p[P_INSERTION]))
+    v = sim.cand.shape[0]
+    return Work(scratch, pairs, args, np.empty(v, np.int64), np.empty(v), np.empty(8))
+
+
+@njit_borrowing(cache=True)
+def greedy_window(f, rq, roads, index, points, walking, window, params, stats, cand, options, work):
     """Dispatch requests ``window.lo .. window.hi - 1`` one by one (the STaRS+ greedy strategy), with meeting points.
 
     Each request prices the movers in range (:func:`~starsplus.dispatch.candidates.vehicles_in_reach`
@@ -350,6 +371,10 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
         Scratch space for the candidates.
     options : Options
         Pruning on or off, the meeting-point search.
+    work : Work
+        The scratch space (:func:`greedy_work`): the kernel allocates nothing, so it is compiled
+        without reference counting, and neither the bundles nor their fields cost its loops an
+        incref/decref pair.
     """
     lo, hi, t_grid = window
     prune, exhaustive = options
@@ -373,17 +398,13 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
     rules = Rules(max_extra, c1, c2, paper)
     reach = Reach(prune, t_grid, vmax, walk)
     riders = Riders(rq.board_time, rq.direct)
-    scratch, pairs, args = search_buffers(stops.s_node.shape[1], mp_indptr, exhaustive, walk_speed, max_extra, c1,
-                                          c2, paper)
+    scratch, pairs, args, order, bound, top = work
     bufs = Buffers(scratch, pairs)
     lat_p, pas = rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
-    order = np.empty(cand.shape[0], np.int64)  # meeting points: the candidates in evaluation order
-    bound = np.empty(cand.shape[0])  # and a lower bound on each one's cost
     heap_key, heap_item = index.heap_key, index.heap_item
     mp_nodes = points.nodes
     ctx = Context(stops, riders, rules, time_to, points, bufs, args)
-    top = np.empty(8)  # the best vehicle so far (_price)
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
         p = pas[r]
@@ -529,7 +550,7 @@ class GreedyDispatcher(DispatcherBase):
         greedy_window(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y),
                       fleet_index(sim, self.prune),
                       Points(mp.indptr, mp.nodes, mp.dist_m), walking, Window(lo, hi, t_grid), sim.params, sim.stats,
-                      sim.cand, Options(self.prune, self.exhaustive))
+                      sim.cand, Options(self.prune, self.exhaustive), greedy_work(sim, self.exhaustive))
 
 
 __all__ = ["K_PICKUP", "GreedyDispatcher", "apply_insertion", "greedy_window"]
