@@ -11,15 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from starsplus.config import load_config
-from starsplus.dispatch.candidates import Grid, grid_geometry
-from starsplus.dispatch.parked import (
-    FleetIndex,
-    Probe,
-    bucket,
-    heap_pop,
-    heap_push,
-    parked_cells,
-)
+from starsplus.dispatch.candidates import Grid, Probe, bucket, grid_geometry
+from starsplus.dispatch.parked import FleetIndex, heap_pop, heap_push, parked_cells
 from starsplus.run.scenario import run_scenario
 
 OUTPUTS = ("requests.parquet", "stops.parquet", "vehicles.parquet", "metrics.json")

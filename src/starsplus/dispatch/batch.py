@@ -41,8 +41,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
-from starsplus._compile.cache import njit
 from starsplus._compile.ahead import is_cached
+from starsplus._compile.cache import njit
 from starsplus.config import ScenarioConfig
 from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
 from starsplus.dispatch.greedy import (

@@ -53,6 +53,20 @@ class Reach(NamedTuple):
     walk_m: float  # D_w, which widens the radius for meeting points
 
 
+class Probe(NamedTuple):
+    """One request's side of the candidate test, computed once per request (:func:`probe_of`)."""
+
+    o: int  # the origin node
+    t_now: float  # s, the decision time
+    latest_p: float  # s, latest boarding
+    ox: float  # m, the origin's projected coordinates
+    oy: float
+    radius: float  # m, the great-circle radius (``(latest_p - t_grid) v_max + D_w``)
+    prune: bool  # the radius applies (dispatch.pruning)
+    reach_o: float  # s, the longest drive from a point of M_o to o
+    spread_o: float  # m, the farthest point of M_o from o (great circle, projected)
+
+
 def grid_geometry(node_x: np.ndarray, node_y: np.ndarray, cell_m: float) -> np.ndarray:
     """Cell layout covering the network's bounding box (metres)."""
     x0, y0 = float(node_x.min()), float(node_y.min())
@@ -64,53 +78,106 @@ def grid_geometry(node_x: np.ndarray, node_y: np.ndarray, cell_m: float) -> np.n
 @njit(cache=True)
 def build_grid(node_x, node_y, loc, geom):
     """Bucket vehicles by the cell of their ``loc`` (counting sort, O(V))."""
+    return bucket(node_x, node_y, loc, np.arange(loc.shape[0], dtype=np.int32), geom)
+
+
+@njit(cache=True)
+def bucket(node_x, node_y, loc, ids, geom):
+    """Bucket the vehicles ``ids`` (ascending) by the cell of their ``loc`` (counting sort).
+
+    Parameters
+    ----------
+    node_x, node_y : float64 arrays (n,)
+        The nodes' projected coordinates, metres.
+    loc : int32 array (V,)
+        Every vehicle's node.
+    ids : int32 array
+        The vehicles to bucket, ascending (they stay ascending within a cell).
+    geom : float64 array (5,)
+        The cell layout (:func:`grid_geometry`).
+
+    Returns
+    -------
+    start : int64 array (nx * ny + 1,)
+        CSR index over the cells into ``items``.
+    items : int32 array (len(ids),)
+        The vehicles sorted by cell.
+    """
     x0, y0, cell = geom[0], geom[1], geom[2]
     nx, ny = int(geom[3]), int(geom[4])
-    nv = loc.shape[0]
-    cell_of = np.empty(nv, dtype=np.int64)
+    n = ids.shape[0]
+    cell_of = np.empty(n, dtype=np.int64)
     start = np.zeros(nx * ny + 1, dtype=np.int64)
-    for v in range(nv):
-        cx = int((node_x[loc[v]] - x0) / cell)
-        cy = int((node_y[loc[v]] - y0) / cell)
+    for k in range(n):
+        lv = loc[ids[k]]
+        cx = int((node_x[lv] - x0) / cell)
+        cy = int((node_y[lv] - y0) / cell)
         c = min(max(cy, 0), ny - 1) * nx + min(max(cx, 0), nx - 1)
-        cell_of[v] = c
+        cell_of[k] = c
         start[c + 1] += 1
     for c in range(nx * ny):
         start[c + 1] += start[c]
     fill = start[:-1].copy()
-    items = np.empty(nv, dtype=np.int32)
-    for v in range(nv):
-        c = cell_of[v]
-        items[fill[c]] = v
+    items = np.empty(n, dtype=np.int32)
+    for k in range(n):
+        c = cell_of[k]
+        items[fill[c]] = ids[k]
         fill[c] += 1
     return start, items
 
 
-@njit(cache=True, inline="always")
-def _reachable(f, roads, points, v, o, t_now, latest_p, ox, oy, r2, prune, reach_o):
-    """0: pruned by the great-circle radius; 1: pruned by the oracle bound; 2: a candidate.
-
-    ``reach_o`` (s): the longest drive from a point of ``M_o`` to ``o``; by the triangle inequality
-    no point of ``M_o`` is nearer to the vehicle than ``tt(loc, o) - reach_o``, so one lookup
-    prunes most of the vehicles the loop over ``M_o`` would (and only those).
-    """
-    active, loc, t_loc, n_stops, s_kind = f.active, f.loc, f.t_loc, f.n_stops, f.s_kind
-    time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
+@njit_borrowing(cache=True, inline="always")
+def probe_of(node_x, node_y, time_to, points, o, t_now, latest_p, t_grid, vmax, walk_m, prune):
+    """The :class:`Probe` of a request from ``o`` decided at ``t_now`` (s), boarding by ``latest_p`` (s)."""
     mp_indptr, mp_nodes = points.indptr, points.nodes
-    if active[v] == 0:
+    reach_o = 0.0
+    spread_o = 0.0
+    ox, oy = node_x[o], node_y[o]
+    for k in range(mp_indptr[o], mp_indptr[o + 1]):
+        m = mp_nodes[k]
+        x = tt(time_to, m, o)
+        if x > reach_o:
+            reach_o = x
+        g = spread(node_x, node_y, m, ox, oy)
+        if g > spread_o:
+            spread_o = g
+    radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
+    return Probe(o, t_now, latest_p, ox, oy, radius, prune, reach_o, spread_o)
+
+
+@njit_borrowing(cache=True, inline="always")
+def spread(node_x, node_y, m, x, y):
+    """The great-circle (projected) distance from node ``m`` to the point ``(x, y)``, metres."""
+    dx = node_x[m] - x
+    dy = node_y[m] - y
+    return np.sqrt(dx * dx + dy * dy)
+
+
+@njit_borrowing(cache=True, inline="always")
+def in_reach(f, time_to, node_x, node_y, points, probe, v):
+    """The candidate test of :func:`vehicles_in_reach` for vehicle ``v``: 0 (offline, or outside the
+    great-circle radius), 1 (the oracle's bound: no point of ``M_o`` reachable by ``probe.latest_p``)
+    or 2 (a candidate).
+
+    ``probe.reach_o`` (s): the longest drive from a point of ``M_o`` to ``o``; by the triangle
+    inequality no point of ``M_o`` is nearer to the vehicle than ``tt(loc, o) - reach_o``, so one
+    lookup prunes most of the vehicles the loop over ``M_o`` would (and only those).
+    """
+    o, t_now, latest_p, ox, oy, radius, prune, reach_o, _ = probe
+    if f.active[v] == 0:
         return 0
-    lv = loc[v]
+    lv = f.loc[v]
     if prune:
         dx = node_x[lv] - ox
         dy = node_y[lv] - oy
-        if dx * dx + dy * dy > r2:
+        if dx * dx + dy * dy > radius * radius:
             return 0
-    idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
-    t_start = max(t_loc[v], t_now) if idle else t_loc[v]
+    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
+    t_start = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
     if t_start + tt(time_to, lv, o) - reach_o > latest_p + BOUND_SLACK_S:
         return 1
-    for k in range(mp_indptr[o], mp_indptr[o + 1]):
-        if t_start + tt(time_to, lv, mp_nodes[k]) <= latest_p:
+    for k in range(points.indptr[o], points.indptr[o + 1]):
+        if t_start + tt(time_to, lv, points.nodes[k]) <= latest_p:
             return 2
     return 1  # lower bound: even driving straight to any pickup point is too late
 
@@ -153,18 +220,10 @@ def vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, latest_p, out
     """
     time_to, next_hop_to, node_x, node_y = roads
     g_start, g_items, geom = grid
-    mp_indptr, mp_nodes = points.indptr, points.nodes
     prune, t_grid, vmax, walk_m = reach
-    ox = node_x[o]
-    oy = node_y[o]
-    radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
-    r2 = radius * radius
+    probe = probe_of(node_x, node_y, time_to, points, o, t_now, latest_p, t_grid, vmax, walk_m, prune)
+    ox, oy, radius = probe.ox, probe.oy, probe.radius
     n_stops, t_loc = f.n_stops, f.t_loc
-    reach_o = 0.0
-    for k in range(mp_indptr[o], mp_indptr[o + 1]):
-        x = tt(time_to, mp_nodes[k], o)
-        if x > reach_o:
-            reach_o = x
     cnt = 0
     if prune:
         x0, y0, cell = geom[0], geom[1], geom[2]
@@ -186,7 +245,7 @@ def vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_now, latest_p, out
     n_radius = 0
     for k in range(cnt):
         v = out[k]
-        res = _reachable(f, roads, points, v, o, t_now, latest_p, ox, oy, r2, prune, reach_o)
+        res = in_reach(f, time_to, node_x, node_y, points, probe, v)
         if res == 0:
             continue
         n_radius += 1

@@ -18,7 +18,13 @@ import numpy as np
 from starsplus._compile.ahead import is_cached
 from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
+from starsplus.dispatch.candidates import (
+    Reach,
+    Roads,
+    probe_of,
+    spread,
+    vehicles_in_reach,
+)
 from starsplus.dispatch.insertion import (
     BOUND_SLACK_S,
     Buffers,
@@ -43,15 +49,13 @@ from starsplus.dispatch.meeting import (
     search_buffers,
 )
 from starsplus.dispatch.parked import (
+    counted_in_reach,
     fleet_index,
     heap_pop,
     heap_push,
-    in_reach,
     join,
     joined_in_reach,
     parked_cells,
-    probe_of,
-    spread,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import (
@@ -75,13 +79,10 @@ from starsplus.model.layouts import (
     P_WALK,
     P_WALK_SPEED,
     REJECTED,
-    ST_BOUND,
     ST_COST_BOUND,
     ST_EVALUATED,
-    ST_GRID,
     ST_INFEASIBLE,
     ST_NO_RANGE,
-    ST_RADIUS,
     ST_REQUESTS,
     ST_SERVED,
 )
@@ -479,14 +480,8 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
                 v = p_items[k]
                 if parked_flag[v] == 0:
                     continue  # assigned in this interval: priced with the movers
-                stats[ST_GRID] += 1
-                res = in_reach(f, time_to, node_x, node_y, points, probe, v)
-                if res == 0:
+                if not counted_in_reach(f, time_to, node_x, node_y, points, probe, v, stats):
                     continue
-                stats[ST_RADIUS] += 1
-                if res == 1:
-                    continue
-                stats[ST_BOUND] += 1
                 in_range += 1
                 lv = loc[v]
                 to_p = max(tt(time_to, lv, o) - reach_o, (spread(node_x, node_y, lv, ox, oy) - spread_o) / vmax)

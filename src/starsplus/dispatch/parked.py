@@ -31,18 +31,16 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from starsplus._compile.cache import njit, njit_borrowing
-from starsplus.dispatch.candidates import Grid
-from starsplus.dispatch.insertion import BOUND_SLACK_S
-from starsplus.model.fleet import K_ROAM, advance
+from starsplus._compile.cache import njit_borrowing
+from starsplus.dispatch.candidates import Grid, bucket, in_reach
+from starsplus.model.fleet import advance
 from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
-from starsplus.oracle.query import tt
 
 if TYPE_CHECKING:
     from starsplus.dispatch.state import SimState
 
-__all__ = ["FleetIndex", "Probe", "fleet_index", "in_reach", "join", "joined_in_reach", "parked_cells", "probe_of",
-           "heap_pop", "heap_push", "spread"]
+__all__ = ["FleetIndex", "counted_in_reach", "fleet_index", "heap_pop", "heap_push", "join", "joined_in_reach",
+           "parked_cells"]
 
 
 class FleetIndex(NamedTuple):
@@ -57,65 +55,6 @@ class FleetIndex(NamedTuple):
     dmin: np.ndarray  # float64 (nx * ny,): scratch, their least distance to the origin (m)
     heap_key: np.ndarray  # float64 (V,): scratch, a binary heap of parked vehicles by cost bound
     heap_item: np.ndarray  # int32 (V,): and the vehicles
-
-
-class Probe(NamedTuple):
-    """One request's side of the candidate test, computed once per request (:func:`probe_of`)."""
-
-    o: int  # the origin node
-    t_now: float  # s, the decision time
-    latest_p: float  # s, latest boarding
-    ox: float  # m, the origin's projected coordinates
-    oy: float
-    radius: float  # m, the great-circle radius (``(latest_p - t_grid) v_max + D_w``)
-    prune: bool  # the radius applies (dispatch.pruning)
-    reach_o: float  # s, the longest drive from a point of M_o to o
-    spread_o: float  # m, the farthest point of M_o from o (great circle, projected)
-
-
-@njit(cache=True)
-def bucket(node_x, node_y, loc, ids, geom):
-    """Bucket the vehicles ``ids`` (ascending) by the cell of their ``loc`` (counting sort).
-
-    Parameters
-    ----------
-    node_x, node_y : float64 arrays (n,)
-        The nodes' projected coordinates, metres.
-    loc : int32 array (V,)
-        Every vehicle's node.
-    ids : int32 array
-        The vehicles to bucket, ascending (they stay ascending within a cell).
-    geom : float64 array (5,)
-        The cell layout (:func:`starsplus.dispatch.candidates.grid_geometry`).
-
-    Returns
-    -------
-    start : int64 array (nx * ny + 1,)
-        CSR index over the cells into ``items``.
-    items : int32 array (len(ids),)
-        The vehicles sorted by cell.
-    """
-    x0, y0, cell = geom[0], geom[1], geom[2]
-    nx, ny = int(geom[3]), int(geom[4])
-    n = ids.shape[0]
-    cell_of = np.empty(n, dtype=np.int64)
-    start = np.zeros(nx * ny + 1, dtype=np.int64)
-    for k in range(n):
-        lv = loc[ids[k]]
-        cx = int((node_x[lv] - x0) / cell)
-        cy = int((node_y[lv] - y0) / cell)
-        c = min(max(cy, 0), ny - 1) * nx + min(max(cx, 0), nx - 1)
-        cell_of[k] = c
-        start[c + 1] += 1
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    items = np.empty(n, dtype=np.int32)
-    for k in range(n):
-        c = cell_of[k]
-        items[fill[c]] = ids[k]
-        fill[c] += 1
-    return start, items
 
 
 def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
@@ -140,56 +79,17 @@ def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
 
 
 @njit_borrowing(cache=True, inline="always")
-def probe_of(node_x, node_y, time_to, points, o, t_now, latest_p, t_grid, vmax, walk_m, prune):
-    """The :class:`Probe` of a request from ``o`` decided at ``t_now`` (s), boarding by ``latest_p`` (s)."""
-    mp_indptr, mp_nodes = points.indptr, points.nodes
-    reach_o = 0.0
-    spread_o = 0.0
-    ox, oy = node_x[o], node_y[o]
-    for k in range(mp_indptr[o], mp_indptr[o + 1]):
-        m = mp_nodes[k]
-        x = tt(time_to, m, o)
-        if x > reach_o:
-            reach_o = x
-        g = spread(node_x, node_y, m, ox, oy)
-        if g > spread_o:
-            spread_o = g
-    radius = max(latest_p - t_grid, 0.0) * vmax + walk_m
-    return Probe(o, t_now, latest_p, ox, oy, radius, prune, reach_o, spread_o)
-
-
-@njit_borrowing(cache=True, inline="always")
-def spread(node_x, node_y, m, x, y):
-    """The great-circle (projected) distance from node ``m`` to the point ``(x, y)``, metres."""
-    dx = node_x[m] - x
-    dy = node_y[m] - y
-    return np.sqrt(dx * dx + dy * dy)
-
-
-@njit_borrowing(cache=True, inline="always")
-def in_reach(f, time_to, node_x, node_y, points, probe, v):
-    """The candidate test of :func:`starsplus.dispatch.candidates.vehicles_in_reach` for one vehicle.
-
-    Returns 0 (offline, or outside the great-circle radius), 1 (the oracle's bound: no point of
-    ``M_o`` reachable by ``probe.latest_p``) or 2 (a candidate).
-    """
-    o, t_now, latest_p, ox, oy, radius, prune, reach_o, _ = probe
-    if f.active[v] == 0:
-        return 0
-    lv = f.loc[v]
-    if prune:
-        dx = node_x[lv] - ox
-        dy = node_y[lv] - oy
-        if dx * dx + dy * dy > radius * radius:
-            return 0
-    idle = f.n_stops[v] == 0 or f.s_kind[v, 0] == K_ROAM
-    t_start = max(f.t_loc[v], t_now) if idle else f.t_loc[v]
-    if t_start + tt(time_to, lv, o) - reach_o > latest_p + BOUND_SLACK_S:
-        return 1
-    for k in range(points.indptr[o], points.indptr[o + 1]):
-        if t_start + tt(time_to, lv, points.nodes[k]) <= latest_p:
-            return 2
-    return 1
+def counted_in_reach(f, time_to, node_x, node_y, points, probe, v, stats):
+    """:func:`in_reach`, counted in ``stats`` (listed, within the radius, within the bound): True for a candidate."""
+    stats[ST_GRID] += 1
+    res = in_reach(f, time_to, node_x, node_y, points, probe, v)
+    if res == 0:
+        return False
+    stats[ST_RADIUS] += 1
+    if res == 1:
+        return False
+    stats[ST_BOUND] += 1
+    return True
 
 
 @njit_borrowing(cache=True)
@@ -226,14 +126,8 @@ def joined_in_reach(f, rq, roads, points, probe, index, out, cnt, stats):
     t_now = probe.t_now
     for k in range(index.n_joined[0]):
         v = joined[k]
-        stats[ST_GRID] += 1
-        res = in_reach(f, time_to, node_x, node_y, points, probe, v)
-        if res == 0:
+        if not counted_in_reach(f, time_to, node_x, node_y, points, probe, v, stats):
             continue
-        stats[ST_RADIUS] += 1
-        if res == 1:
-            continue
-        stats[ST_BOUND] += 1
         if f.n_stops[v] > 0 and f.t_loc[v] <= t_now:
             advance(f, rq, time_to, next_hop_to, I64(v), t_now)
             stats[ST_UPDATED] += 1
