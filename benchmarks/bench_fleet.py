@@ -27,7 +27,9 @@ from pathlib import Path
 
 from _machine import cpu_name
 
-MODES = {"rp": [], "rpmp400": ["--set", "constraints.max_walk_m=400"]}
+MODES = {"rp": [], "rpmp400": ["--set", "constraints.max_walk_m=400"],
+         "wstars": ["--set", "dispatch.strategy=wstars+"], "ustars": ["--set", "dispatch.strategy=ustars+"],
+         "wstars-cheapest": ["--set", "dispatch.strategy=wstars+", "--set", "dispatch.batch_candidates=cheapest"]}
 
 
 def run(tree: Path, cache: Path, out: Path, fleet: int, extra: list[str]) -> dict:
@@ -45,7 +47,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trees", nargs="+", type=Path, default=[Path(__file__).resolve().parents[1]])
     ap.add_argument("--fleets", nargs="+", type=int, default=[1000, 10000])
-    ap.add_argument("--modes", nargs="+", choices=list(MODES), default=list(MODES))
+    ap.add_argument("--modes", nargs="+", choices=list(MODES), default=["rp", "rpmp400"])
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_fleet"))
     args = ap.parse_args()
     sys.path.insert(0, str(args.trees[-1] / "src"))

@@ -46,18 +46,22 @@ NODES = {"manhattan": 4091, "nyc_dimacs": 57387, "dimacs_ny": 264346}
 BASE = {"fleet": 1000, "demand": 1.0, "network": "manhattan"}
 
 
-def points(networks: list[str], walks: list[float], grid: bool, axes: tuple[str, ...] = ("fleet", "demand", "network")
-           ) -> list[dict]:
-    """The sweep's points: one axis at a time around ``BASE`` (those of ``axes``), or every combination."""
+def points(networks: list[str], walks: list[float], grid: bool, axes: tuple[str, ...] = ("fleet", "demand", "network"),
+           base_network: str = "manhattan") -> list[dict]:
+    """The sweep's points: one axis at a time around ``BASE`` (those of ``axes``), or every combination.
+
+    ``base_network`` moves the base point's network (the fleet and demand axes then run there).
+    """
+    base = {**BASE, "network": base_network}
     out: list[dict] = []
     for walk in walks:
         if grid:
             combos = itertools.product(FLEETS, DEMANDS, networks)
             out += [{"fleet": f, "demand": d, "network": n, "walk_m": walk} for f, d, n in combos]
             continue
-        row = [{**BASE, "fleet": f} for f in FLEETS] * ("fleet" in axes)
-        row += [{**BASE, "demand": d} for d in DEMANDS] * ("demand" in axes)
-        row += [{**BASE, "network": n} for n in networks] * ("network" in axes)
+        row = [{**base, "fleet": f} for f in FLEETS] * ("fleet" in axes)
+        row += [{**base, "demand": d} for d in DEMANDS] * ("demand" in axes)
+        row += [{**base, "network": n} for n in networks] * ("network" in axes)
         for p in row:
             q = {**p, "walk_m": walk}
             if q not in out and q["network"] in networks:
@@ -98,22 +102,25 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    axes = (("fleet", "vehicles", lambda r: r["demand"] == BASE["demand"] and r["network"] == BASE["network"]),
+    axes = (("fleet", "vehicles", lambda r: r["demand"] == BASE["demand"]),  # a line per network
             ("demand", "demand (x the real trips)", lambda r: r["fleet"] == BASE["fleet"]
              and r["network"] == BASE["network"]),
             ("network", "network nodes", lambda r: r["fleet"] == BASE["fleet"] and r["demand"] == BASE["demand"]))
     spread = any('fleet.start="demand"' in r.get("sets", []) for r in rows)
     fig, ax = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
     for col, (axis, label, on_axis) in enumerate(axes):
-        for walk, window, sets in sorted({(r["walk_m"], tuple(r["window"]), tuple(r.get("sets", []))) for r in rows}):
+        nets = sorted({r["network"] for r in rows}, key=NODES.get) if axis == "fleet" else [None]
+        for walk, window, sets, net in sorted({(r["walk_m"], tuple(r["window"]), tuple(r.get("sets", [])), n)
+                                               for r in rows for n in nets}, key=str):
             sel = sorted((r for r in rows if r["walk_m"] == walk and tuple(r["window"]) == window
-                          and tuple(r.get("sets", [])) == sets and on_axis(r)),
+                          and tuple(r.get("sets", [])) == sets and on_axis(r) and net in (None, r["network"])),
                          key=lambda r: NODES[r["network"]] if axis == "network" else r[axis])
             if len(sel) < 2 or (axis == "network" and spread and 'fleet.start="demand"' not in sets):
                 continue  # across networks, a fleet spread over the five boroughs is mostly stranded
             x = [NODES[r["network"]] if axis == "network" else r[axis] for r in sel]
             span = "whole day" if window == ("00:00", "24:00") else "-".join(window)
             name = f"{'RP' if walk == 0 else f'RPMP {walk:g} m'}, {span}" + "".join(f", {x}" for x in sets)
+            name += f", {net}" if net not in (None, BASE["network"]) else ""
             ax[0, col].plot(x, [r["req_per_s"] for r in sel], "o-", label=name)
             ax[1, col].plot(x, [r["peak_rss_mb"] for r in sel], "o-", label=name)
         ticks = sorted({NODES[r["network"]] if axis == "network" else r[axis] for r in rows if on_axis(r)})
@@ -139,6 +146,8 @@ def main() -> None:
     ap.add_argument("--walk", type=float, default=400.0, help="RPMP's D_w, metres (RP is always run)")
     ap.add_argument("--grid", action="store_true", help="every combination, not one axis at a time")
     ap.add_argument("--set", dest="sets", action="append", default=[], help="config overrides of every point")
+    ap.add_argument("--base-network", default=BASE["network"], choices=list(NETWORKS),
+                    help="the base point's network: the fleet and demand axes run on it")
     ap.add_argument("--axes", nargs="*", default=["fleet", "demand", "network"], choices=["fleet", "demand", "network"])
     ap.add_argument("--out", type=Path, default=Path("docs/figures/cost_sweep.jsonl"))
     ap.add_argument("--plot", type=Path, help="draw this results file (next to it, .png) and run nothing")
@@ -148,7 +157,7 @@ def main() -> None:
         return
     lines = a.out.read_text().splitlines() if a.out.exists() else []
     done = {key(r, r["window"], r.get("sets", [])) for r in map(json.loads, filter(str.strip, lines))}
-    todo = [p for p in points(a.networks, [0.0, a.walk], a.grid, tuple(a.axes))
+    todo = [p for p in points(a.networks, [0.0, a.walk], a.grid, tuple(a.axes), a.base_network)
             if key(p, a.window, a.sets) not in done]
     print(f"# {cpu_name()}, {os.cpu_count()} cores; {len(todo)} points to run, {len(done)} done", flush=True)
     with tempfile.TemporaryDirectory() as tmp:

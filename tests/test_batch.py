@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 
 import numpy as np
 import pandas as pd
@@ -137,3 +138,42 @@ def test_a_batch_decided_one_interval_late(tmp_path, strategy):
     assert served.groupby([served["vehicle_id"], batch]).size().max() == 1
     on_time, _ = run_scenario(load_config(None, common)[0], base, tmp_path / "on-time")
     assert metrics["t_wait_s"] > on_time["t_wait_s"]  # half an interval more on average, at least
+
+
+@pytest.mark.parametrize("walk", [0, 300])
+def test_cheapest_candidates_keep_the_least_cost_matching(tmp_path, monkeypatch, walk):
+    """``dispatch.batch_candidates = "cheapest"``: each request keeps its pairs up to the batch-size-th
+    cheapest, the parked vehicles visited best first. No least-cost matching uses a pair left out:
+    up to the first batch whose matching differs, WSTaRS+ and USTaRS+'s min-cost matching have the
+    same total cost there (a tie between vehicles, which the solver breaks by the columns it is
+    given), the cost-blind Hopcroft-Karp as many matches; fewer vehicles are priced, and every run
+    is valid."""
+    import starsplus.dispatch.batch as batch
+
+    common = ["demand.n_requests=1500", "fleet.size=300", "demand.duration_s=3600", f"constraints.max_walk_m={walk}"]
+    real_match = batch.match
+    for strategy, matching in (("wstars+", "hopcroft-karp"), ("ustars+", "min-cost"), ("ustars+", "hopcroft-karp")):
+        runs = {}
+        for cand in ("all", "cheapest"):
+            log: list[tuple] = []
+
+            def logged(req, veh, cost, weighted, how="hopcroft-karp", log=log):
+                chosen = real_match(req, veh, cost, weighted, how)
+                log.append((float(cost[chosen].sum()), chosen.size, sorted(zip(req[chosen], veh[chosen]))))
+                return chosen
+
+            monkeypatch.setattr(batch, "match", logged)
+            cfg, base = load_config(None, [*common, f'dispatch.strategy="{strategy}"', f'dispatch.matching="{matching}"',
+                                           f'dispatch.batch_candidates="{cand}"'])
+            metrics, out = run_scenario(cfg, base, tmp_path / f"{strategy}-{matching}-{cand}")
+            report = audit_run(out)
+            assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+            info = json.loads((out / "run.json").read_text())
+            runs[cand] = (log, info["dispatch_stats"]["insertions_evaluated"])
+        (every, priced_all), (cheap, priced_cheap) = runs["all"], runs["cheapest"]
+        assert priced_cheap < 0.75 * priced_all, (strategy, matching, priced_cheap, priced_all)
+        first = next((k for k, (a, b) in enumerate(zip(every, cheap)) if a[2] != b[2]), None)
+        for a, b in zip(every[:first + 1 if first is not None else None], cheap):
+            assert a[1] == b[1]  # as many matches
+            if strategy == "wstars+" or matching == "min-cost":
+                assert a[0] == pytest.approx(b[0], abs=1e-6)  # at the same least total cost

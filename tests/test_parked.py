@@ -44,7 +44,8 @@ def test_cells_come_nearest_first_and_bound_their_vehicles():
     n_cells = int(geom[3] * geom[4])
     grid = Grid(start, items, geom)
     index = FleetIndex(grid, grid, np.ones(300, np.int8), np.empty(300, np.int32), np.zeros(1, np.int64),
-                       np.empty(n_cells, np.int64), np.empty(n_cells), np.empty(300), np.empty(300, np.int32))
+                       np.empty(n_cells, np.int64), np.empty(n_cells), np.empty(300), np.empty(300, np.int32),
+                       np.zeros(4, np.int64))
     o = 17
     probe = Probe(o, 0.0, 0.0, x[o], y[o], 1800.0, True, 0.0, 0.0)
     n = parked_cells(index, probe)

@@ -245,6 +245,12 @@ class DispatchConfig(_Section):
         "interval-end", description="USTaRS+ / WSTaRS+: a batch of the requests of one interval is decided at the end of "
                                     "that interval, or at the end of the next one (collected for Δ, decided while the "
                                     "next batch is collected)")
+    batch_candidates: Literal["all", "cheapest"] = Field(
+        "all", description="USTaRS+ / WSTaRS+: every feasible (request, vehicle) pair of a batch goes to the matching "
+                           "(the paper's), or each request's cheapest ones up to the batch-size-th (and ties), the "
+                           "parked vehicles visited best first: the same least total cost for WSTaRS+ and the "
+                           "min-cost matching, the same number of matches for the others, at a cost that does not "
+                           "grow with the parked fleet")
     batch_carry_over: bool = Field(
         True, description="batch: carry unmatched requests to the next batch while their pickup window allows")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(

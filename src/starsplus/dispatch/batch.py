@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 from starsplus._compile.ahead import is_cached
 from starsplus._compile.cache import njit
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import Reach, Roads, vehicles_in_reach
+from starsplus.dispatch.candidates import Reach, Roads, probe_of, vehicles_in_reach
 from starsplus.dispatch.greedy import (
     R_CAPACITY,
     R_INFEASIBLE,
@@ -64,6 +64,7 @@ from starsplus.dispatch.meeting import (
     meeting_insertion,
     search_buffers,
 )
+from starsplus.dispatch.parked import fleet_index, heap_pop, heap_push, next_parked, open_visit, parked_bound
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import K_ROAM, RequestState
 from starsplus.model.layouts import (
@@ -95,6 +96,8 @@ class Batch(NamedTuple):
     reqs: np.ndarray  # int64, the requests (the interval's, and those carried over)
     t_dec: float  # s, when they are decided (the vehicles are brought up to it)
     t_grid: float  # s, when the interval starts (and its vehicle grid was built)
+    keep: int  # the pairs a request keeps: its ``keep`` cheapest (and ties), or every one when 0
+
 
 
 class Found(NamedTuple):
@@ -104,9 +107,44 @@ class Found(NamedTuple):
     costs: np.ndarray  # float64 (rows, 3): cost, walk_p (m), walk_d (m)
 
 
+@njit(cache=True, inline="always")
+def _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p):
+    """Vehicle ``v``'s cheapest insertion of the request (``meeting_insertion``'s tuple; cost inf: none)."""
+    idle = stops.n_stops[v] == 0 or stops.s_kind[v, 0] == K_ROAM
+    args[A_T_START_LB] = max(stops.t_loc[v], t_dec) if idle else stops.t_loc[v]
+    return meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, exhaustive)
+
+
+@njit(cache=True, inline="always")
+def _found(found, k, r, v, res):
+    """Write the pair (request ``r``, vehicle ``v``) priced ``res`` to row ``k`` of ``found``."""
+    ids, costs = found.ids, found.costs
+    ids[k, 0], ids[k, 1], ids[k, 2], ids[k, 3], ids[k, 4], ids[k, 5] = r, v, res[1], res[2], res[3], res[4]
+    costs[k, 0], costs[k, 1], costs[k, 2] = res[0], res[5], res[6]
+
+
+@njit(cache=True, inline="always")
+def _cheapest(keys, items, n, keep, cost):
+    """Add ``cost`` to the max-heap (of negated keys) of a request's ``keep`` cheapest costs; returns
+    its size and the ``keep``-th cheapest so far (inf while fewer)."""
+    n = heap_push(keys, items, n, -cost, 0)
+    if n > keep:
+        _, _, n = heap_pop(keys, items, n)
+    return n, (-keys[0] if n == keep else np.inf)
+
+
 @njit(cache=True)
-def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options, found):
-    """Every feasible (request, vehicle) pair of the requests ``batch.reqs`` decided at ``batch.t_dec``.
+def batch_pairs(f, rq, roads, index, points, batch, params, stats, cand, options, found):
+    """The feasible (request, vehicle) pairs of the requests ``batch.reqs`` decided at ``batch.t_dec``.
+
+    With ``batch.keep = 0`` every feasible pair (the vehicles of ``index.movers``, the whole
+    fleet's grid then). With ``keep > 0`` a request keeps its pairs up to its ``keep``-th cheapest
+    (and those tied with it): the movers are priced, then the parked vehicles best first
+    (:func:`starsplus.dispatch.parked.next_parked`) until none left can cost the ``keep``-th cheapest
+    so far or less, so the pairs kept do not depend on the order of the visit. With ``keep`` the
+    batch's size no optimal matching uses a pair left out: a request matched to a dearer vehicle
+    has one of its ``keep`` cheapest free (the others hold at most ``keep - 1``), and moving to it
+    costs less.
 
     Parameters
     ----------
@@ -114,12 +152,13 @@ def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options,
     rq : RequestState
     roads : Roads
         The oracle and the nodes' coordinates (:class:`starsplus.dispatch.candidates.Roads`).
-    grid : Grid
-        The vehicles by grid cell, built at ``batch.t_grid``.
+    index : FleetIndex
+        The vehicles by grid cell, made at ``batch.t_grid``: the movers' grid, and the parked
+        vehicles' (read only with ``keep > 0``).
     points : Points
         The meeting points (:class:`starsplus.dispatch.meeting.Points`).
     batch : Batch
-        The requests, their decision time and the grid's time.
+        The requests, their decision time, the grid's time and ``keep``.
     params : float64 array
         The scenario's scalars (``P_*``), the cost weights as the matching wants them.
     stats : int64 array
@@ -137,20 +176,21 @@ def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options,
     int
         The number of pairs; requests without any are marked rejected.
     """
-    reqs, t_dec, t_grid = batch
+    reqs, t_dec, t_grid, keep = batch
     prune, exhaustive = options
-    out_i, out_f = found
+    out_f = found.costs
     c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
     vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
     stops = stops_of(f)
-    cap, t_loc, n_stops, s_kind = stops.cap, stops.t_loc, stops.n_stops, stops.s_kind
     scratch, pairs, args = search_buffers(stops.s_node.shape[1], points.indptr, exhaustive, params[P_WALK_SPEED],
                                           max_extra, c1, c2, params[P_INSERTION])
     bufs = Buffers(scratch, pairs)
     riders = Riders(rq.board_time, rq.direct)
     reach = Reach(prune, t_grid, vmax, walk)
-    time_to = roads.time_to
-    max_cap = cap.max()
+    time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
+    mp_indptr = points.indptr
+    top_key, top_item = np.empty(keep + 1), np.empty(keep + 1, np.int32)
+    max_cap = stops.cap.max()
     k = 0
     for r in reqs:
         stats[ST_REQUESTS] += 1
@@ -163,24 +203,45 @@ def batch_pairs(f, rq, roads, grid, points, batch, params, stats, cand, options,
         args[A_T_NOW] = t_dec
         args[A_LATEST_P] = lp
         args[A_DROPOFF_BASE] = rq.time[r] + t_total
-        cnt = vehicles_in_reach(f, rq, roads, grid, points, reach, o, t_dec, lp, cand, stats)
-        found_r = 0
+        cnt = vehicles_in_reach(f, rq, roads, index.movers, points, reach, o, t_dec, lp, cand, stats)
+        k0, n_top, beat = k, 0, np.inf
         for c in range(cnt):
             v = cand[c]
             stats[ST_EVALUATED] += 1
-            idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
-            args[A_T_START_LB] = max(t_loc[v], t_dec) if idle else t_loc[v]
-            cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs,
-                                                             exhaustive)
-            if cost < np.inf:
-                out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5] = r, v, i, j, m_p, m_d
-                out_f[k, 0], out_f[k, 1], out_f[k, 2] = cost, wp, wd
+            res = _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p)
+            if res[0] < np.inf:
+                _found(found, k, r, v, res)
                 k += 1
-                found_r += 1
+                if keep > 0:
+                    n_top, beat = _cheapest(top_key, top_item, n_top, keep, res[0])
+        if keep > 0 and prune:  # the parked vehicles, best first, while one can cost ``beat`` or less
+            probe = probe_of(node_x, node_y, time_to, points, o, t_dec, lp, t_grid, vmax, walk, prune)
+            walking = mp_indptr[o + 1] - mp_indptr[o] > 1 or mp_indptr[d + 1] - mp_indptr[d] > 1
+            open_visit(index, probe)
+            pb = parked_bound(node_x, node_y, time_to, points, probe, d, c1, vmax, walking)
+            while True:
+                v = next_parked(f, roads, points, probe, index, pb, beat, stats)
+                if v < 0:
+                    break
+                stats[ST_EVALUATED] += 1
+                res = _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p)
+                if res[0] < np.inf:
+                    _found(found, k, r, v, res)
+                    k += 1
+                    n_top, beat = _cheapest(top_key, top_item, n_top, keep, res[0])
+            cnt += index.visit[3]
+        if beat < np.inf:  # keep > 0: the pairs up to the keep-th cheapest
+            m = k0
+            for q in range(k0, k):
+                if out_f[q, 0] <= beat:
+                    found.ids[m, :] = found.ids[q, :]
+                    out_f[m, :] = out_f[q, :]
+                    m += 1
+            k = m
         if cnt == 0:
             reject(rq, I64(r), I64(R_NO_RANGE))
             stats[ST_NO_RANGE] += 1
-        elif found_r == 0:
+        elif k == k0:
             reject(rq, I64(r), I64(R_INFEASIBLE))
             stats[ST_INFEASIBLE] += 1
     return k
@@ -330,6 +391,7 @@ class BatchDispatcher(DispatcherBase):
         self.weighted = weighted
         self.matching = cfg.dispatch.matching
         self.vmt_cost = cfg.dispatch.batch_cost == "vmt"
+        self.cheapest = cfg.dispatch.batch_candidates == "cheapest"
         self.dt = cfg.rebalance.interval_s
         self.carry_over = bool(cfg.dispatch.batch_carry_over)
         self.carried = np.zeros(0, dtype=np.int64)  # requests waiting for the next batch
@@ -366,8 +428,11 @@ class BatchDispatcher(DispatcherBase):
             params[P_C1], params[P_C2] = 1.0, 0.0  # added driving time only: the VMT the match adds
         t_dec = t_grid + self.dt  # the whole batch is decided at the end of its interval
         mp = sim.meeting_points
-        k = batch_pairs(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), sim.grid,
-                        Points(mp.indptr, mp.nodes, mp.dist_m), Batch(reqs, t_dec, t_grid), params, sim.stats,
+        # "cheapest": the parked vehicles apart, visited best first; else every vehicle in the grid
+        index = fleet_index(sim, self.prune and self.cheapest)
+        keep = int(reqs.size) if self.cheapest else 0
+        k = batch_pairs(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), index,
+                        Points(mp.indptr, mp.nodes, mp.dist_m), Batch(reqs, t_dec, t_grid, keep), params, sim.stats,
                         sim.cand, Options(self.prune, self.exhaustive), Found(out_i, out_f))
         chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted, self.matching)
         apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)

@@ -22,7 +22,6 @@ from starsplus.dispatch.candidates import (
     Reach,
     Roads,
     probe_of,
-    spread,
     vehicles_in_reach,
 )
 from starsplus.dispatch.insertion import (
@@ -49,13 +48,12 @@ from starsplus.dispatch.meeting import (
     search_buffers,
 )
 from starsplus.dispatch.parked import (
-    counted_in_reach,
     fleet_index,
-    heap_pop,
-    heap_push,
     join,
     joined_in_reach,
-    parked_cells,
+    next_parked,
+    open_visit,
+    parked_bound,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import (
@@ -389,8 +387,6 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
     stops = stops_of(f)
     loc, t_loc, n_stops, s_kind = stops.loc, stops.t_loc, stops.n_stops, stops.s_kind
     cap = stops.cap
-    p_start, p_items, parked_flag, dmin, cells = (index.parked.start, index.parked.items, index.flag, index.dmin,
-                                                  index.cells)
     max_cap = 0
     for v in range(cap.shape[0]):  # a loop, not f.cap.max(): numba's max takes ~1 s to compile on a first run
         if cap[v] > max_cap:
@@ -403,8 +399,6 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
     bufs = Buffers(scratch, pairs)
     lat_p, pas = rq.latest_pickup, rq.pas
     t_total = params[P_MAX_TOTAL]
-    heap_key, heap_item = index.heap_key, index.heap_item
-    mp_nodes = points.nodes
     ctx = Context(stops, riders, rules, time_to, points, bufs, args)
     for r in range(lo, hi):
         stats[ST_REQUESTS] += 1
@@ -441,54 +435,21 @@ def greedy_window(f, rq, roads, index, points, walking, window, params, stats, c
         movers_done = walking is None
         if walking is None:
             _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
-        # bounds on a parked vehicle's cost, in s of driving (starsplus.dispatch.parked): the ride (the
-        # larger of two bounds), plus the drive to the pickup point, from tt(loc, o) or |loc - o|
-        spread_o, reach_o, ox, oy = probe.spread_o, probe.reach_o, probe.ox, probe.oy
-        spread_d, reach_d = 0.0, 0.0
-        for kd in range(mp_indptr[d], mp_indptr[d + 1]):
-            m = mp_nodes[kd]
-            g = spread(node_x, node_y, m, node_x[d], node_y[d])
-            if g > spread_d:
-                spread_d = g
-            x = tt(time_to, m, d)
-            if x > reach_d:
-                reach_d = x
-        ride_bound = max(ride_lb, (spread(node_x, node_y, d, ox, oy) - spread_o - spread_d) / vmax) - BOUND_SLACK_S
-        # best first: the parked vehicles in the heap by their own bound, the cells (nearest first) by theirs
-        n_cells = parked_cells(index, probe)
-        q = 0
-        n_heap = 0
+        # best first: the parked vehicles by a bound on their cost (starsplus.dispatch.parked), until
+        # none left can beat the best so far
+        to_d = walking is not None and not singleton  # with meeting points: the drive to the dropoff point too
+        open_visit(index, probe)
+        pb = parked_bound(node_x, node_y, time_to, points, probe, d, c1, vmax, to_d)
         while True:
-            cell_lb = c1 * (max(dmin[q] - spread_o, 0.0) / vmax + ride_bound) if q < n_cells else np.inf
-            if n_heap > 0 and heap_key[0] <= cell_lb:
-                key, v, n_heap = heap_pop(heap_key, heap_item, n_heap)
-                if key > b[0]:
-                    stats[ST_COST_BOUND] += n_heap + 1  # they, and every vehicle not in the heap yet, cannot win
-                    break
-                stats[ST_EVALUATED] += 1
-                _price(ctx, walking, singleton, exhaustive, ask, v, max(t_loc[v], t_now), b)
-                if not movers_done and b[1] >= 0:
-                    _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
-                    movers_done = True
-                continue
-            if q == n_cells or cell_lb > b[0]:
-                stats[ST_COST_BOUND] += n_heap
-                break  # every vehicle left is in a cell as far or farther
-            c = cells[q]
-            q += 1
-            for k in range(p_start[c], p_start[c + 1]):
-                v = p_items[k]
-                if parked_flag[v] == 0:
-                    continue  # assigned in this interval: priced with the movers
-                if not counted_in_reach(f, time_to, node_x, node_y, points, probe, v, stats):
-                    continue
-                in_range += 1
-                lv = loc[v]
-                to_p = max(tt(time_to, lv, o) - reach_o, (spread(node_x, node_y, lv, ox, oy) - spread_o) / vmax)
-                key = c1 * (to_p + ride_bound)
-                if walking is not None and not singleton:  # and the bound on the drive to the dropoff point
-                    key = max(key, c1 * (tt(time_to, lv, d) - reach_d - BOUND_SLACK_S))
-                n_heap = heap_push(heap_key, heap_item, n_heap, key, v)
+            v = next_parked(f, roads, points, probe, index, pb, b[0], stats)
+            if v < 0:
+                break
+            stats[ST_EVALUATED] += 1
+            _price(ctx, walking, singleton, exhaustive, ask, v, max(t_loc[v], t_now), b)
+            if not movers_done and b[1] >= 0:
+                _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
+                movers_done = True
+        in_range += index.visit[3]
         if not movers_done:
             _price_movers(ctx, walking, singleton, exhaustive, ask, cand, order, bound, cnt, b, stats)
         bv = np.int64(b[1])

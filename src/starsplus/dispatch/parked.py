@@ -23,6 +23,11 @@ rebalancing trip, or offline) in another, which the candidate search scans as be
 vehicle that a request of the interval is assigned to becomes a mover: it is *joined* to a short
 list that every later request of the interval scans with the movers, and left out of the parked
 grid. A mover that empties its stop list during the interval stays a mover until the next index.
+
+A request visits the parked vehicles through a cursor: :func:`open_visit`, then
+:func:`next_parked` until it returns -1, each call given the cost to beat (the greedy: the best so
+far; the batch dispatchers with ``dispatch.batch_candidates = "cheapest"``: the batch-size-th
+cheapest so far). The bounds are the request's :class:`ParkedBound` (:func:`parked_bound`).
 """
 
 from __future__ import annotations
@@ -32,15 +37,24 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from starsplus._compile.cache import njit_borrowing
-from starsplus.dispatch.candidates import Grid, bucket, in_reach
+from starsplus.dispatch.candidates import Grid, bucket, in_reach, spread
+from starsplus.dispatch.insertion import BOUND_SLACK_S
 from starsplus.model.fleet import advance
-from starsplus.model.layouts import I64, ST_BOUND, ST_GRID, ST_RADIUS, ST_UPDATED
+from starsplus.model.layouts import (
+    I64,
+    ST_BOUND,
+    ST_COST_BOUND,
+    ST_GRID,
+    ST_RADIUS,
+    ST_UPDATED,
+)
+from starsplus.oracle.query import tt
 
 if TYPE_CHECKING:
     from starsplus.dispatch.state import SimState
 
-__all__ = ["FleetIndex", "counted_in_reach", "fleet_index", "heap_pop", "heap_push", "join", "joined_in_reach",
-           "parked_cells"]
+__all__ = ["FleetIndex", "ParkedBound", "counted_in_reach", "fleet_index", "heap_pop", "heap_push", "join",
+           "joined_in_reach", "next_parked", "open_visit", "parked_bound", "parked_cells"]
 
 
 class FleetIndex(NamedTuple):
@@ -55,6 +69,18 @@ class FleetIndex(NamedTuple):
     dmin: np.ndarray  # float64 (nx * ny,): scratch, their least distance to the origin (m)
     heap_key: np.ndarray  # float64 (V,): scratch, a binary heap of parked vehicles by cost bound
     heap_item: np.ndarray  # int32 (V,): and the vehicles
+    visit: np.ndarray  # int64 (4,): scratch, a request's visit: next cell, cells, heap size, vehicles in reach
+
+
+class ParkedBound(NamedTuple):
+    """A request's lower bound on the cost of a parked vehicle (:func:`parked_bound`)."""
+
+    c1: float  # the cost of a second of driving
+    ride: float  # s, a lower bound on the ride from any pickup point to any dropoff point
+    vmax: float  # m/s, the largest great-circle speed of any edge
+    d: int  # the destination node
+    reach_d: float  # s, the longest drive from a point of M_d to d
+    to_d: bool  # also bound the drive to the dropoff point (worth it when M_d is more than d)
 
 
 def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
@@ -75,7 +101,8 @@ def fleet_index(sim: SimState, prune: bool) -> FleetIndex:
     start, items = bucket(sim.node_x, sim.node_y, f.loc, np.flatnonzero(parked).astype(np.int32), geom)
     standing = Grid(start, items, geom)
     return FleetIndex(movers, standing, parked.astype(np.int8), np.empty(v, np.int32), np.zeros(1, np.int64),
-                      np.empty(n_cells, np.int64), np.empty(n_cells), np.empty(v), np.empty(v, np.int32))
+                      np.empty(n_cells, np.int64), np.empty(n_cells), np.empty(v), np.empty(v, np.int32),
+                      np.zeros(4, np.int64))
 
 
 @njit_borrowing(cache=True, inline="always")
@@ -225,3 +252,106 @@ def heap_pop(keys, items, n):
         keys[k] = last_k
         items[k] = last_i
     return key, item, n
+
+
+@njit_borrowing(cache=True, inline="always")
+def parked_bound(node_x, node_y, time_to, points, probe, d, c1, vmax, to_d):
+    """The :class:`ParkedBound` of the request of ``probe`` to ``d`` (module docstring).
+
+    The ride's bound is the larger of ``min_{m_p in M_o} tt(m_p, d) - max_{m_d in M_d} tt(m_d, d)``
+    (the triangle inequality; ``tt(o, d)`` in RP) and the great-circle distance between the two sets
+    over ``vmax``, less :data:`~starsplus.dispatch.insertion.BOUND_SLACK_S`.
+    """
+    mp_indptr, mp_nodes = points.indptr, points.nodes
+    spread_d, reach_d = 0.0, 0.0
+    for kd in range(mp_indptr[d], mp_indptr[d + 1]):
+        m = mp_nodes[kd]
+        g = spread(node_x, node_y, m, node_x[d], node_y[d])
+        if g > spread_d:
+            spread_d = g
+        x = tt(time_to, m, d)
+        if x > reach_d:
+            reach_d = x
+    ride_lb = np.inf
+    for kp in range(mp_indptr[probe.o], mp_indptr[probe.o + 1]):
+        x = tt(time_to, mp_nodes[kp], d)
+        if x < ride_lb:
+            ride_lb = x
+    ride_lb -= reach_d
+    great_circle = (spread(node_x, node_y, d, probe.ox, probe.oy) - probe.spread_o - spread_d) / vmax
+    return ParkedBound(c1, max(ride_lb, great_circle) - BOUND_SLACK_S, vmax, d, reach_d, to_d)
+
+
+@njit_borrowing(cache=True, inline="always")
+def open_visit(index, probe):
+    """Start the request's visit of the parked vehicles (:func:`next_parked`): its cells, nearest first."""
+    visit = index.visit
+    visit[0], visit[1], visit[2], visit[3] = 0, parked_cells(index, probe), 0, 0
+
+
+@njit_borrowing(cache=True, inline="always")
+def next_parked(f, roads, points, probe, index, bound, beat, stats):
+    """The next parked vehicle for the request to price, least bound first; -1 once none left can cost
+    ``beat`` or less.
+
+    Parameters
+    ----------
+    f : Fleet
+    roads : Roads
+        The oracle and the nodes' coordinates.
+    points : Points
+        The meeting-point sets.
+    probe : Probe
+        The request.
+    index : FleetIndex
+        The parked vehicles; ``index.visit`` holds the visit (:func:`open_visit`), and its last
+        field counts the vehicles that passed the candidate test.
+    bound : ParkedBound
+        The request's bounds.
+    beat : float
+        The cost to beat: a vehicle whose bound is above it is not returned (nor any after it).
+    stats : int64 array
+        Counters (``ST_*``), added to (``ST_COST_BOUND``: the vehicles left out by the bound).
+
+    Returns
+    -------
+    int
+        A vehicle, or -1.
+    """
+    time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
+    visit, heap_key, heap_item, dmin, cells = index.visit, index.heap_key, index.heap_item, index.dmin, index.cells
+    p_start, p_items, flag, loc = index.parked.start, index.parked.items, index.flag, f.loc
+    c1, ride, vmax = bound.c1, bound.ride, bound.vmax
+    o, ox, oy, reach_o, spread_o = probe.o, probe.ox, probe.oy, probe.reach_o, probe.spread_o
+    n_cells = visit[1]
+    while True:
+        q, n_heap = visit[0], visit[2]
+        cell_lb = c1 * (max(dmin[q] - spread_o, 0.0) / vmax + ride) if q < n_cells else np.inf
+        if n_heap > 0 and heap_key[0] <= cell_lb:
+            key, v, n_heap = heap_pop(heap_key, heap_item, n_heap)
+            visit[2] = n_heap
+            if key > beat:
+                stats[ST_COST_BOUND] += n_heap + 1  # they, and every vehicle not in the heap yet, cannot win
+                visit[0], visit[2] = n_cells, 0
+                return -1
+            return v
+        if q == n_cells or cell_lb > beat:
+            stats[ST_COST_BOUND] += n_heap
+            visit[0], visit[2] = n_cells, 0
+            return -1  # every vehicle left is in a cell as far or farther
+        c = cells[q]
+        visit[0] = q + 1
+        for k in range(p_start[c], p_start[c + 1]):
+            v = p_items[k]
+            if flag[v] == 0:
+                continue  # assigned in this interval: priced with the movers
+            if not counted_in_reach(f, time_to, node_x, node_y, points, probe, v, stats):
+                continue
+            visit[3] += 1
+            lv = loc[v]
+            to_p = max(tt(time_to, lv, o) - reach_o, (spread(node_x, node_y, lv, ox, oy) - spread_o) / vmax)
+            key = c1 * (to_p + ride)
+            if bound.to_d:  # and the bound on the drive to the dropoff point
+                key = max(key, c1 * (tt(time_to, lv, bound.d) - bound.reach_d - BOUND_SLACK_S))
+            n_heap = heap_push(heap_key, heap_item, n_heap, key, v)
+        visit[2] = n_heap
