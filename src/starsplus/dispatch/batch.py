@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import maximum_bipartite_matching
 from starsplus._compile.ahead import is_cached
 from starsplus._compile.cache import njit
 from starsplus.config import ScenarioConfig
-from starsplus.dispatch.candidates import Reach, Roads, probe_of, vehicles_in_reach
+from starsplus.dispatch.candidates import Probe, Reach, Roads, probe_of, vehicles_in_reach
 from starsplus.dispatch.greedy import (
     R_CAPACITY,
     R_INFEASIBLE,
@@ -64,7 +64,15 @@ from starsplus.dispatch.meeting import (
     meeting_insertion,
     search_buffers,
 )
-from starsplus.dispatch.parked import fleet_index, heap_pop, heap_push, next_parked, open_visit, parked_bound
+from starsplus.dispatch.parked import (
+    ParkedBound,
+    fleet_index,
+    heap_pop,
+    heap_push,
+    next_parked,
+    open_visit,
+    parked_bound,
+)
 from starsplus.dispatch.protocol import DispatcherBase, SimState
 from starsplus.model.fleet import K_ROAM, RequestState
 from starsplus.model.layouts import (
@@ -105,22 +113,6 @@ class Found(NamedTuple):
 
     ids: np.ndarray  # int64 (rows, 6): request, vehicle, i, j, m_p, m_d
     costs: np.ndarray  # float64 (rows, 3): cost, walk_p (m), walk_d (m)
-
-
-@njit(cache=True, inline="always")
-def _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p):
-    """Vehicle ``v``'s cheapest insertion of the request (``meeting_insertion``'s tuple; cost inf: none)."""
-    idle = stops.n_stops[v] == 0 or stops.s_kind[v, 0] == K_ROAM
-    args[A_T_START_LB] = max(stops.t_loc[v], t_dec) if idle else stops.t_loc[v]
-    return meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, exhaustive)
-
-
-@njit(cache=True, inline="always")
-def _found(found, k, r, v, res):
-    """Write the pair (request ``r``, vehicle ``v``) priced ``res`` to row ``k`` of ``found``."""
-    ids, costs = found.ids, found.costs
-    ids[k, 0], ids[k, 1], ids[k, 2], ids[k, 3], ids[k, 4], ids[k, 5] = r, v, res[1], res[2], res[3], res[4]
-    costs[k, 0], costs[k, 1], costs[k, 2] = res[0], res[5], res[6]
 
 
 @njit(cache=True, inline="always")
@@ -178,10 +170,11 @@ def batch_pairs(f, rq, roads, index, points, batch, params, stats, cand, options
     """
     reqs, t_dec, t_grid, keep = batch
     prune, exhaustive = options
-    out_f = found.costs
+    out_i, out_f = found
     c1, c2, max_extra = params[P_C1], params[P_C2], params[P_MAX_EXTRA]
     vmax, walk, t_total = params[P_VMAX], params[P_WALK], params[P_MAX_TOTAL]
     stops = stops_of(f)
+    cap, t_loc, n_stops, s_kind = stops.cap, stops.t_loc, stops.n_stops, stops.s_kind
     scratch, pairs, args = search_buffers(stops.s_node.shape[1], points.indptr, exhaustive, params[P_WALK_SPEED],
                                           max_extra, c1, c2, params[P_INSERTION])
     bufs = Buffers(scratch, pairs)
@@ -189,8 +182,10 @@ def batch_pairs(f, rq, roads, index, points, batch, params, stats, cand, options
     reach = Reach(prune, t_grid, vmax, walk)
     time_to, node_x, node_y = roads.time_to, roads.node_x, roads.node_y
     mp_indptr = points.indptr
+    movers = index.movers
+    visit = keep > 0 and prune  # the parked vehicles apart, best first
     top_key, top_item = np.empty(keep + 1), np.empty(keep + 1, np.int32)
-    max_cap = stops.cap.max()
+    max_cap = cap.max()
     k = 0
     for r in reqs:
         stats[ST_REQUESTS] += 1
@@ -203,38 +198,44 @@ def batch_pairs(f, rq, roads, index, points, batch, params, stats, cand, options
         args[A_T_NOW] = t_dec
         args[A_LATEST_P] = lp
         args[A_DROPOFF_BASE] = rq.time[r] + t_total
-        cnt = vehicles_in_reach(f, rq, roads, index.movers, points, reach, o, t_dec, lp, cand, stats)
-        k0, n_top, beat = k, 0, np.inf
-        for c in range(cnt):
-            v = cand[c]
-            stats[ST_EVALUATED] += 1
-            res = _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p)
-            if res[0] < np.inf:
-                _found(found, k, r, v, res)
-                k += 1
-                if keep > 0:
-                    n_top, beat = _cheapest(top_key, top_item, n_top, keep, res[0])
-        if keep > 0 and prune:  # the parked vehicles, best first, while one can cost ``beat`` or less
+        cnt = vehicles_in_reach(f, rq, roads, movers, points, reach, o, t_dec, lp, cand, stats)
+        walking = mp_indptr[o + 1] - mp_indptr[o] > 1 or mp_indptr[d + 1] - mp_indptr[d] > 1
+        probe = Probe(o, t_dec, lp, 0.0, 0.0, 0.0, False, 0.0, 0.0)  # read only with visit
+        pb = ParkedBound(c1, 0.0, vmax, d, 0.0, walking)
+        if visit:
             probe = probe_of(node_x, node_y, time_to, points, o, t_dec, lp, t_grid, vmax, walk, prune)
-            walking = mp_indptr[o + 1] - mp_indptr[o] > 1 or mp_indptr[d + 1] - mp_indptr[d] > 1
             open_visit(index, probe)
             pb = parked_bound(node_x, node_y, time_to, points, probe, d, c1, vmax, walking)
-            while True:
+        k0, n_top, beat = k, 0, np.inf
+        c = 0
+        while True:  # the movers in range, then (visit) the parked vehicles while one can cost beat or less
+            if c < cnt:
+                v = cand[c]
+                c += 1
+            elif visit:
                 v = next_parked(f, roads, points, probe, index, pb, beat, stats)
                 if v < 0:
                     break
-                stats[ST_EVALUATED] += 1
-                res = _priced(stops, riders, time_to, points, bufs, args, exhaustive, v, t_dec, o, d, p)
-                if res[0] < np.inf:
-                    _found(found, k, r, v, res)
-                    k += 1
-                    n_top, beat = _cheapest(top_key, top_item, n_top, keep, res[0])
+            else:
+                break
+            stats[ST_EVALUATED] += 1
+            idle = n_stops[v] == 0 or s_kind[v, 0] == K_ROAM
+            args[A_T_START_LB] = max(t_loc[v], t_dec) if idle else t_loc[v]
+            cost, i, j, m_p, m_d, wp, wd = meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs,
+                                                             exhaustive)
+            if cost < np.inf:
+                out_i[k, 0], out_i[k, 1], out_i[k, 2], out_i[k, 3], out_i[k, 4], out_i[k, 5] = r, v, i, j, m_p, m_d
+                out_f[k, 0], out_f[k, 1], out_f[k, 2] = cost, wp, wd
+                k += 1
+                if keep > 0:
+                    n_top, beat = _cheapest(top_key, top_item, n_top, keep, cost)
+        if visit:
             cnt += index.visit[3]
         if beat < np.inf:  # keep > 0: the pairs up to the keep-th cheapest
             m = k0
             for q in range(k0, k):
                 if out_f[q, 0] <= beat:
-                    found.ids[m, :] = found.ids[q, :]
+                    out_i[m, :] = out_i[q, :]
                     out_f[m, :] = out_f[q, :]
                     m += 1
             k = m
