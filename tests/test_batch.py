@@ -177,3 +177,39 @@ def test_cheapest_candidates_keep_the_least_cost_matching(tmp_path, monkeypatch,
             assert a[1] == b[1]  # as many matches
             if strategy == "wstars+" or matching == "min-cost":
                 assert a[0] == pytest.approx(b[0], abs=1e-6)  # at the same least total cost
+
+
+@pytest.mark.parametrize("decision", ["interval-end", "next-interval"])
+def test_limits_from_the_batch_decision(tmp_path, decision):
+    """``dispatch.batch_limits_from = "decision"``: T_wait and T_total count from the batch's decision
+    time, so waits go past T_wait by up to the batch's delay and never past the decision + T_wait;
+    run.json says where the limits start and the audit checks them from there (and, told nothing,
+    finds the waits over T_wait)."""
+    common = ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="wstars+"',
+              f'dispatch.batch_decision="{decision}"']
+    cfg, base = load_config(None, [*common, 'dispatch.batch_limits_from="decision"'])
+    _, out = run_scenario(cfg, base, tmp_path / "decision")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    info = json.loads((out / "run.json").read_text())
+    late = 2.0 if decision == "next-interval" else 1.0
+    assert info["resolved"]["limits_from"] == {"interval_s": cfg.rebalance.interval_s,
+                                               "compute_delay_s": cfg.constraints.compute_delay_s, "intervals": late}
+    req = pd.read_parquet(out / "requests.parquet")
+    served = req[req["status"] == "served"]
+    dt, c = cfg.rebalance.interval_s, cfg.constraints.compute_delay_s
+    start = (np.floor((served["request_time"] + c) / dt) + late) * dt
+    wait = served["pickup_time"] - served["request_time"]
+    assert (wait > cfg.constraints.max_wait_s + 1e-6).any()  # the reading lets waits past T_wait ...
+    assert (served["pickup_time"] - start <= cfg.constraints.max_wait_s + 1e-6).all()  # ... from the decision on
+    assert (wait <= cfg.constraints.max_wait_s + late * dt + c + 1e-6).all()
+    # the audit, told the limits start at the request time, finds the waits past T_wait
+    info["resolved"].pop("limits_from")
+    (out / "run.json").write_text(json.dumps(info))
+    told_nothing = audit_run(out)
+    assert not told_nothing.ok
+    assert any("> max_wait_s" in v for ch in told_nothing.checks for v in map(str, ch.violations))
+    # and the default leaves run.json without the key
+    cfg, base = load_config(None, common)
+    _, out = run_scenario(cfg, base, tmp_path / "request")
+    assert "limits_from" not in json.loads((out / "run.json").read_text())["resolved"]

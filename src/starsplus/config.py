@@ -253,6 +253,11 @@ class DispatchConfig(_Section):
                            "grow with the parked fleet")
     batch_carry_over: bool = Field(
         True, description="batch: carry unmatched requests to the next batch while their pickup window allows")
+    batch_limits_from: Literal["request", "decision"] = Field(
+        "request", description="USTaRS+ / WSTaRS+: the pickup limit (T_wait) and the total-delay limit (T_total) "
+                               "count from the request time (the paper's definition of t_wait) or from the "
+                               "batch's decision time, so a wait can exceed T_wait by up to Δ + C_run (a reading "
+                               "that gives the paper's batch waits; docs/benchmarks.md)")
     meeting_points: Literal["two-stage", "exhaustive"] = Field(
         "two-stage", description="RPMP search: the paper's two-stage heuristic, or every (pickup, dropoff) pair")
     insertion: Literal["two-stage", "joint", "exhaustive"] = Field(

@@ -101,10 +101,25 @@ class _Audit(_RunArrays):
         vdup = pd.Series(self.vid).duplicated().to_numpy()
         c.flag(vdup, lambda i: f"vehicle {self.vid[i]}: appears more than once in vehicles.parquet")
 
+    def _limits_start(self) -> np.ndarray:
+        """When each request's wait and total-delay limits start (s): its request time, or, with run.json's
+        ``resolved.limits_from`` (a batch's limits from its decision), the decision time of the interval
+        ``floor((t + compute_delay_s) / interval_s)`` it falls in, ``intervals`` interval ends later."""
+        lf = self.limits.get("limits_from")
+        if not lf:
+            return self.rtime
+        dt = lf["interval_s"]
+        return (np.floor((self.rtime + lf["compute_delay_s"]) / dt) + lf["intervals"]) * dt
+
+    def _from(self, start: np.ndarray, i: int) -> str:
+        """The words a time-window message adds when the limits start after the request time."""
+        return "" if start is self.rtime else f"from its batch's decision at {_g(start[i])} s "
+
     def check_time_windows(self) -> None:
         c = self.checks[TIME_WINDOWS]
         lim = self.limits
         s = self.served & np.isfinite(self.ptime) & np.isfinite(self.dtime) & np.isfinite(self.rtime)
+        start = self._limits_start()
         with np.errstate(invalid="ignore"):
             wait = self.ptime - self.rtime
             c.flag(s & (wait < -1e-9), lambda i: f"{self._r(i)}: boards at {_g(self.ptime[i])} s, before its "
@@ -112,9 +127,9 @@ class _Audit(_RunArrays):
             c.flag(s & (self.dtime < self.ptime - 1e-9),
                    lambda i: f"{self._r(i)}: dropped off at {_g(self.dtime[i])} s, before boarding at "
                              f"{_g(self.ptime[i])} s")
-            c.flag(s & (wait > lim["max_wait_s"] + 1e-6),
-                   lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): wait {_g(wait[i])} s > max_wait_s "
-                             f"{_g(lim['max_wait_s'])}")
+            c.flag(s & (self.ptime - start > lim["max_wait_s"] + 1e-6),
+                   lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): wait {_g(self.ptime[i] - start[i])} s "
+                             f"{self._from(start, i)}> max_wait_s {_g(lim['max_wait_s'])}")
             direct = self.direct_audit
             known = (self.ra >= 0) & (self.rb >= 0)  # a missing direct_time_s is an accounting violation
             bad = known & np.isfinite(self.direct) & ~_close(self.direct, direct, TIME_ABS, TIME_REL)
@@ -126,10 +141,10 @@ class _Audit(_RunArrays):
             c.flag(s & known & (ride - direct < -TIME_ABS - TIME_REL * np.abs(self.dtime)),
                    lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): rides {_g(ride[i])} s, less than the "
                              f"shortest time {_g(direct[i])} s from pickup to dropoff")
-            total = self.dtime - self.rtime - direct
+            total = self.dtime - start - direct
             c.flag(s & known & (total > lim["max_total_delay_s"] + 1e-3),
-                   lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): total delay {_g(total[i])} s > "
-                             f"max_total_delay_s {_g(lim['max_total_delay_s'])}")
+                   lambda i: f"{self._r(i)} (vehicle {self.rveh[i]}): total delay {_g(total[i])} s "
+                             f"{self._from(start, i)}> max_total_delay_s {_g(lim['max_total_delay_s'])}")
             if isinstance(self.max_extra, (int, float)) and not isinstance(self.max_extra, bool):
                 extra = ride - direct
                 c.flag(s & known & (extra > self.max_extra + 1e-3),

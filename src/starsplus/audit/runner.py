@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 from starsplus.audit.checks import _Audit
 from starsplus.audit.paths import _build_graph, _walk_graph
@@ -42,8 +43,9 @@ def audit_run(run_dir: str | Path) -> AuditReport:
     metrics = read_json(run_dir, "metrics.json")
     run_info = read_json(run_dir, "run.json")
     run_path, met_path = run_dir / "run.json", run_dir / "metrics.json"
-    limits = {k: _number(run_info, f"resolved.{k}", run_path)
+    limits: dict[str, Any] = {k: _number(run_info, f"resolved.{k}", run_path)
               for k in ("max_wait_s", "max_total_delay_s", "max_walk_m", "walk_speed_mps")}
+    limits["limits_from"] = _limits_from(run_info, run_path)
     max_extra = (run_info.get("config", {}).get("constraints", {}) or {}).get("max_extra_s")
     n_demand = _number(run_info, "demand.requests", run_path)
 
@@ -61,3 +63,15 @@ def audit_run(run_dir: str | Path) -> AuditReport:
     summary = (f"{len(req_df):,} requests, {len(veh_df):,} vehicles, {len(stops_df):,} stops checked "
                f"({a.n_legs:,} legs, network of {net.n:,} nodes)")
     return AuditReport(run_dir, checks, summary, time.perf_counter() - t0)
+
+
+def _limits_from(run_info: dict, run_path: Path) -> dict[str, float] | None:
+    """run.json's ``resolved.limits_from`` (the limits count from a batch's decision), checked; None: absent."""
+    lf = (run_info.get("resolved") or {}).get("limits_from")
+    if lf is None:
+        return None
+    keys = ("interval_s", "compute_delay_s", "intervals")
+    if not isinstance(lf, dict) or not all(isinstance(lf.get(k), (int, float)) for k in keys) or lf["interval_s"] <= 0:
+        raise StarsError(f"resolved.limits_from must hold the numbers {', '.join(keys)} (interval_s > 0), "
+                         f"got {lf!r}", source=str(run_path))
+    return {k: float(lf[k]) for k in keys}

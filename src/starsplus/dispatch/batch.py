@@ -25,6 +25,13 @@ next one (a batch is collected for Δ, then decided while the next is collected:
 one interval more). The paper: "requests and potential matching vehicles are grouped into batching
 windows of Δ time. Then, we assign vehicles to requests that optimizes a cost function".
 
+Where the limits count from (``dispatch.batch_limits_from``): ``request``, T_wait and T_total from the
+request time, as the paper defines t_wait ("computed as the difference between pickup time and
+request time"), or ``decision``, from the time its first batch is decided (our reading of the paper's
+batch rows, whose waits are 14-23 s longer than this module's with ``request``): a wait may then
+exceed T_wait by up to Δ + C_run (2Δ + C_run with ``next-interval``); run.json's
+``resolved.limits_from`` says so, and the audit checks the limits from there.
+
 A request left without a vehicle is rejected (``not_matched`` when it had candidates), or, with
 ``dispatch.batch_carry_over``, carried to the next batch while its pickup window still allows
 (``latest_pickup`` after the next decision time); it is retried there with the new batch, on the
@@ -398,6 +405,11 @@ class BatchDispatcher(DispatcherBase):
         self.carried = np.zeros(0, dtype=np.int64)  # requests waiting for the next batch
         self.iterations: list[float] = []
         self.late = cfg.dispatch.batch_decision == "next-interval"
+        self.from_decision = cfg.dispatch.batch_limits_from == "decision"
+        self.t_from = np.zeros(0)  # "decision": the time each request's limits count from (s)
+        if self.from_decision:
+            self.limits_from = {"interval_s": float(self.dt), "compute_delay_s": float(cfg.constraints.compute_delay_s),
+                                "intervals": 2.0 if self.late else 1.0}
         self.held = np.zeros(0, dtype=np.int64)  # late: the last interval's requests, decided in the next one
         self.decided: tuple[int, int] | None = (0, 0) if self.late else None
         self._held_range = (0, 0)
@@ -428,21 +440,34 @@ class BatchDispatcher(DispatcherBase):
         if self.weighted and self.vmt_cost:
             params[P_C1], params[P_C2] = 1.0, 0.0  # added driving time only: the VMT the match adds
         t_dec = t_grid + self.dt  # the whole batch is decided at the end of its interval
+        rq = self._limits(sim.rq, new, t_dec)
         mp = sim.meeting_points
         # "cheapest": the parked vehicles apart, visited best first; else every vehicle in the grid
         index = fleet_index(sim, self.prune and self.cheapest)
         keep = int(reqs.size) if self.cheapest else 0
-        k = batch_pairs(sim.fleet, sim.rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), index,
+        k = batch_pairs(sim.fleet, rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), index,
                         Points(mp.indptr, mp.nodes, mp.dist_m), Batch(reqs, t_dec, t_grid, keep), params, sim.stats,
                         sim.cand, Options(self.prune, self.exhaustive), Found(out_i, out_f))
         chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted, self.matching)
-        apply_matches(sim.fleet, sim.rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
+        apply_matches(sim.fleet, rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
         sim.rq.status[unmatched] = RequestStatus.REJECTED
         sim.rq.reason[unmatched] = R_NOT_MATCHED
         if self.carry_over:
             self._carry(sim.rq, reqs, t_dec + self.dt)
         self.iterations.append(time.perf_counter() - t0)
+
+    def _limits(self, rq: RequestState, new: np.ndarray, t_dec: float) -> RequestState:
+        """The requests as the kernels see them: with ``decision``, a new request's limits move to this
+        batch's decision time ``t_dec`` (s), its pickup limit in ``rq`` itself (the carry-over reads it), its
+        total-delay limit in the ``time`` the kernels count it from (``rq.time`` stays the request time)."""
+        if not self.from_decision:
+            return rq
+        if self.t_from.size != rq.time.size:
+            self.t_from = rq.time.copy()
+        rq.latest_pickup[new] += t_dec - self.t_from[new]
+        self.t_from[new] = t_dec
+        return rq._replace(time=self.t_from)
 
     def _carry(self, rq: RequestState, reqs: np.ndarray, t_next: float) -> None:
         """Keep this batch's rejected requests that can still be picked up after ``t_next``."""
@@ -459,3 +484,4 @@ class BatchDispatcher(DispatcherBase):
             self.dispatch_window(sim, hi, hi, self._t_next)
         sim.rq.status[self.carried] = RequestStatus.REJECTED
         self.carried = self.carried[:0]
+

@@ -58,6 +58,11 @@ class DispatcherBase:
     #: not that interval's own (a batch decided one interval late); the rebalancer reads what they left
     #: unserved. None: the interval's own requests
     decided: tuple[int, int] | None = None
+    #: optional: where the requests' pickup and total-delay limits count from when not from their request
+    #: time, for run.json (``resolved.limits_from``) and the audit: ``{"interval_s", "compute_delay_s",
+    #: "intervals"}``, the limits counting from ``(floor((t + compute_delay_s) / interval_s) + intervals) *
+    #: interval_s`` for a request made at ``t``. None: from the request time
+    limits_from: dict[str, float] | None = None
 
     def dispatch_window(self, sim: SimState, lo: int, hi: int, t_grid: float) -> None:
         """Assign or reject requests ``lo .. hi-1`` (see :class:`Dispatcher`)."""

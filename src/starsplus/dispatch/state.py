@@ -80,3 +80,4 @@ class Simulation:
     timings: dict[str, Any] = field(default_factory=dict)
     rebalanced: int = 0
     batch_log: list[dict[str, Any]] = field(default_factory=list)  # per-batch records of dispatchers that keep them (ILP)
+    limits_from: dict[str, float] | None = None  # the dispatcher's, when the limits count from its decisions

@@ -232,6 +232,7 @@ def simulate(cfg: ScenarioConfig, net: Network, oracle: Oracle, requests: Reques
         # simulate_s is this process's alone; the three steps' times include the earlier processes'
         sim.timings["resumed_at_tick"] = checkpoint.resumed_at
     sim.batch_log = list(dispatcher.batches)
+    sim.limits_from = getattr(dispatcher, "limits_from", None)
     if sim.batch_log:  # the ILP: mean time of each step per batch, and how the solver did
         log = sim.batch_log
         steps = [k for k in log[0] if k.endswith("_s") and k != "t_decision_s"]
