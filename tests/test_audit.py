@@ -373,3 +373,23 @@ def test_tiny_unknown_node_and_missing_key(tmp_path):
     (d / "run.json").write_text(json.dumps(run))
     with pytest.raises(StarsError, match=r"run\.json.*resolved\.max_wait_s"):
         audit_run(d)
+
+
+def test_tiny_limits_from_a_batch_decision(tmp_path):
+    """run.json's resolved.limits_from moves where the audit starts T_wait (the batch's decision); a
+    malformed one is refused, naming run.json and the key."""
+    d = _tiny(tmp_path)
+    assert audit_run(d).ok
+    run = json.loads((d / "run.json").read_text())
+    req = pd.read_parquet(d / "requests.parquet")
+    served = req[req["status"] == "served"]
+    # limits from a decision long before every request: each served wait is then over T_wait
+    run["resolved"]["limits_from"] = {"interval_s": 1e9, "compute_delay_s": -1e9, "intervals": 0}
+    (d / "run.json").write_text(json.dumps(run))
+    msgs = [m for m in audit_run(d).check(TIME_WINDOWS).violations if "from its batch's decision" in m]
+    assert sum("> max_wait_s" in m for m in msgs) == len(served), msgs[:3]
+    assert sum("> max_total_delay_s" in m for m in msgs) == len(served), msgs[:3]
+    run["resolved"]["limits_from"] = {"interval_s": 30}
+    (d / "run.json").write_text(json.dumps(run))
+    with pytest.raises(StarsError, match=r"run\.json.*limits_from"):
+        audit_run(d)
