@@ -484,4 +484,3 @@ class BatchDispatcher(DispatcherBase):
             self.dispatch_window(sim, hi, hi, self._t_next)
         sim.rq.status[self.carried] = RequestStatus.REJECTED
         self.carried = self.carried[:0]
-
