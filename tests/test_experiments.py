@@ -40,6 +40,9 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
     table = run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
     text = table.read_text()
     assert text.count("\n| ") == 5  # header + 4 cells
+    done = [m for m in said if m.strip().startswith("done:")]  # each with the count so far and the time left
+    assert [m.split("(")[-1].split(" runs")[0] for m in done] == ["1/4", "2/4", "3/4", "4/4"], done
+    assert all(" left)" in m for m in done[:3]) and done[3].endswith("4/4 runs)")
     assert (tmp_path / "out" / "g_vmt_mi.png").exists()  # one figure per column
     cells = sorted(p.name for p in (tmp_path / "out" / "cells").iterdir())
     assert len(cells) == 4 and all((tmp_path / "out" / "cells" / c / "requests.parquet").exists() for c in cells)
@@ -57,6 +60,12 @@ def test_grid_runs_resumes_and_tabulates(tmp_path: Path):
     said.clear()
     run_experiment(str(tmp_path / "grid.toml"), tmp_path / "out", jobs=2, say=said.append)
     assert "4 already done" in said[0]  # resumed: nothing ran again
+
+
+def test_pace_says_the_time_left():
+    from starsplus.analysis.experiments import _duration
+
+    assert [_duration(s) for s in (12.4, 600, 7500)] == ["12 s", "10 min", "2 h 05 min"]
 
 
 def test_builtin_grids_and_errors(tmp_path: Path):

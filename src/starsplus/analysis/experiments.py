@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 from collections.abc import Callable
 from concurrent.futures import as_completed
 from pathlib import Path
@@ -119,6 +120,29 @@ def _copy_run(src: Path, dst: Path) -> None:
     shutil.copytree(src, dst, copy_function=link)
 
 
+class _Pace:
+    """The progress of an experiment's runs and the time left at its pace so far (wall clock: with
+    ``jobs`` in parallel, elapsed time over runs finished already counts the parallelism)."""
+
+    def start(self, total: int) -> None:
+        self.total, self.done, self.t0 = total, 0, time.monotonic()
+
+    def tick(self) -> str:
+        """One run more finished: ``"k/N runs, about 12 min left"``."""
+        self.done += 1
+        left = (time.monotonic() - self.t0) / self.done * (self.total - self.done)
+        return f"{self.done}/{self.total} runs" + (f", about {_duration(left)} left" if self.done < self.total else "")
+
+
+def _duration(s: float) -> str:
+    """``s`` seconds as ``"45 s"``, ``"12 min"`` or ``"2 h 05 min"``."""
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.0f} min"
+    return f"{int(s // 3600)} h {int(s % 3600 // 60):02d} min"
+
+
 def _clear_cell(cell: Path) -> None:
     """Remove what an interrupted cell left (its ``.done`` sibling, its partial run directory) except
     the checkpoint of its run, from which the cell resumes."""
@@ -182,6 +206,8 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
     index = Path(index_dir) if index_dir is not None else out / ".runs"
     ids = {c.key: _identity(base, c.overrides + list(extra or [])) for c in todo}
 
+    pace = _Pace()
+
     def finished(c: Cell, shared: Path | None = None) -> None:
         cell = out / "cells" / c.key
         if cell.exists():
@@ -190,7 +216,7 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
         if shared is None:
             _register(index, ids[c.key], cell)
         say(f"  done: {c.key}" + (f" (the same run as {shared.parent.parent.name}/{shared.name}: copied)" if shared
-                                  else ""))
+                                  else f" ({pace.tick()})"))
 
     def share(c: Cell) -> bool:
         """A run of the same identity finished before (this experiment or another of the suite): copy it."""
@@ -211,6 +237,7 @@ def run_experiment(name_or_path: str, out: str | os.PathLike, *, jobs: int = 2, 
         else:
             leaders[ids[c.key]] = c
     todo = list(leaders.values())
+    pace.start(len(todo))
     jobs_args = [(base, c.overrides + list(extra or []), str(out / "cells" / c.key)) for c in todo]
     if cluster and todo:
         from distributed import Client
