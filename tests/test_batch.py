@@ -213,3 +213,39 @@ def test_limits_from_the_batch_decision(tmp_path, decision):
     cfg, base = load_config(None, common)
     _, out = run_scenario(cfg, base, tmp_path / "request")
     assert "limits_from" not in json.loads((out / "run.json").read_text())["resolved"]
+
+
+def test_route_cost_counts_each_vehicles_whole_plan():
+    """``dispatch.batch_cost = "route"``: a pair costs its vehicle's whole plan with the request, so
+    of two vehicles adding the same driving time the one with the shorter plan is matched."""
+    from test_insertion import LINE, make_network, make_requests
+
+    from starsplus.dispatch.batch import route_durations
+    from starsplus.dispatch.greedy import apply_insertion
+    from starsplus.model.fleet import new_fleet
+    from starsplus.oracle.matrix import compute_matrices
+
+    time_to, _ = compute_matrices(make_network(5, LINE))
+    f = new_fleet(np.array([4, 4], np.int32), np.array([0, 0], np.int32), 16, 64)
+    rq = make_requests([{"t": 0.0, "o": 1, "d": 3, "p": 1, "wait": 1000, "total": 1000, "hold": 0}], time_to)
+    apply_insertion(f, rq, 1, 0, 0, 0, 0.0)  # vehicle 1: pick up at 1 (3 s), drop at 3 (5 + 7 s)
+    assert list(route_durations(f, np.array([1, 0, 1]), 0.0, time_to)) == [15.0, 0.0, 15.0]
+    assert list(route_durations(f, np.array([0]), 10.0, time_to)) == [0.0]  # an idle vehicle has no plan
+    # the same added cost on both vehicles: by itself a tie (vehicle 0 wins by index); with the plans
+    # added, the idle vehicle 0 wins whatever the order
+    req, veh, added = np.array([0, 0]), np.array([1, 0]), np.array([10.0, 10.0])
+    route = added + route_durations(f, veh, 0.0, time_to)
+    assert veh[match(req, veh, route, True)].tolist() == [0]
+
+
+@pytest.mark.parametrize("walk", [0, 300])
+def test_route_cost_runs_are_valid_and_differ(tmp_path, walk):
+    common = ["demand.n_requests=1500", "fleet.size=30", "demand.duration_s=3600", 'dispatch.strategy="wstars+"',
+              f"constraints.max_walk_m={walk}"]
+    runs = {}
+    for cost in ("vmt", "route"):
+        cfg, base = load_config(None, [*common, f'dispatch.batch_cost="{cost}"'])
+        runs[cost], out = run_scenario(cfg, base, tmp_path / cost)
+        report = audit_run(out)
+        assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    assert runs["vmt"]["vmt_mi"] != runs["route"]["vmt_mi"]

@@ -235,8 +235,10 @@ class DispatchConfig(_Section):
     cost_hold: float = Field(1.0, ge=0, description="c2: weight of the added hold time")
     max_stops: int = Field(16, ge=2, le=64, description="longest stop list a vehicle may hold")
     pruning: bool = Field(True, description="great-circle pruning of candidate vehicles")
-    batch_cost: Literal["vmt", "insertion"] = Field(
-        "vmt", description="WSTaRS+ cost: added driving time (the paper's VMT), or c1*delta + c2*t_hold")
+    batch_cost: Literal["vmt", "insertion", "route"] = Field(
+        "vmt", description="WSTaRS+ cost of a pair: the driving time it adds (the paper's VMT), the driving "
+                           "time of the vehicle's whole route with it (route: the other reading of 'the vehicle "
+                           "miles driven'), or c1*delta + c2*t_hold (insertion)")
     matching: Literal["hopcroft-karp", "nearest-first", "min-cost"] = Field(
         "hopcroft-karp", description="USTaRS+: which maximum matching of a batch it takes: Hopcroft-Karp's (blind to "
                                      "cost), augmenting paths over each request's candidates cheapest insertion "

@@ -17,7 +17,9 @@ the paper's linear-assignment framing), so every chosen insertion stays valid.
 * ``wstars+``: the least total cost (scipy's ``linear_sum_assignment``); an infeasible pair
   costs more than any feasible one, so it also matches as many requests as it can. The cost is
   pluggable (``dispatch.batch_cost``): ``vmt`` (default, the paper: added driving time, a proxy
-  of vehicle miles) or ``insertion`` (c1·δ + c2·t_hold).
+  of vehicle miles), ``route`` (the driving time of the pair's vehicle's whole route with the
+  request: the other reading of "the vehicle miles driven" as an edge's weight, which prefers
+  vehicles with short plans) or ``insertion`` (c1·δ + c2·t_hold).
 
 When a batch is decided (``dispatch.batch_decision``): ``interval-end``, at the end of the interval
 its requests fall in (on the vehicles as they are then), or ``next-interval``, at the end of the
@@ -61,7 +63,8 @@ from starsplus.dispatch.greedy import (
     compile_apply_insertion,
     reject,
 )
-from starsplus.dispatch.insertion import Buffers, Riders, stops_of
+from starsplus.dispatch.ilp.reassign import plan_durations
+from starsplus.dispatch.insertion import Buffers, Riders, fleet_stops, stops_of
 from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,
@@ -81,7 +84,7 @@ from starsplus.dispatch.parked import (
     parked_bound,
 )
 from starsplus.dispatch.protocol import DispatcherBase, SimState
-from starsplus.model.fleet import K_ROAM, RequestState
+from starsplus.model.fleet import K_ROAM, Fleet, RequestState
 from starsplus.model.layouts import (
     I64,
     P_C1,
@@ -390,6 +393,16 @@ def match(req: np.ndarray, veh: np.ndarray, cost: np.ndarray, weighted: bool,
     return np.sort(pair_of[rows, col_of_row[rows]])
 
 
+def route_durations(f: Fleet, vehicles: np.ndarray, t_dec: float, time_to: object) -> np.ndarray:
+    """Duration (s) of each of ``vehicles``' plans as they stand at the decision time ``t_dec`` (s), a
+    vehicle once however often it is listed (:func:`starsplus.dispatch.ilp.reassign.plan_durations`:
+    0 for an idle vehicle)."""
+    veh = np.unique(vehicles).astype(np.int64)
+    dur = np.empty(veh.size)
+    plan_durations(fleet_stops(f), veh, t_dec, time_to, dur)
+    return dur[np.searchsorted(veh, vehicles)]
+
+
 class BatchDispatcher(DispatcherBase):
     """USTaRS+ (``weighted=False``) and WSTaRS+ (``weighted=True``)."""
 
@@ -398,7 +411,8 @@ class BatchDispatcher(DispatcherBase):
         self.exhaustive = cfg.dispatch.meeting_points == "exhaustive"
         self.weighted = weighted
         self.matching = cfg.dispatch.matching
-        self.vmt_cost = cfg.dispatch.batch_cost == "vmt"
+        self.vmt_cost = cfg.dispatch.batch_cost in ("vmt", "route")  # the added driving time, no hold
+        self.route_cost = cfg.dispatch.batch_cost == "route"
         self.cheapest = cfg.dispatch.batch_candidates == "cheapest"
         self.dt = cfg.rebalance.interval_s
         self.carry_over = bool(cfg.dispatch.batch_carry_over)
@@ -448,7 +462,10 @@ class BatchDispatcher(DispatcherBase):
         k = batch_pairs(sim.fleet, rq, Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y), index,
                         Points(mp.indptr, mp.nodes, mp.dist_m), Batch(reqs, t_dec, t_grid, keep), params, sim.stats,
                         sim.cand, Options(self.prune, self.exhaustive), Found(out_i, out_f))
-        chosen = match(out_i[:k, 0], out_i[:k, 1], out_f[:k, 0], self.weighted, self.matching)
+        cost = out_f[:k, 0]
+        if self.weighted and self.route_cost:  # each pair's vehicle's whole route, not only what it adds
+            cost = cost + route_durations(sim.fleet, out_i[:k, 1], t_dec, sim.time_to)
+        chosen = match(out_i[:k, 0], out_i[:k, 1], cost, self.weighted, self.matching)
         apply_matches(sim.fleet, rq, sim.time_to, out_i, out_f, chosen, t_dec, sim.params, sim.stats)
         unmatched = np.setdiff1d(np.unique(out_i[:k, 0]), out_i[chosen, 0])
         sim.rq.status[unmatched] = RequestStatus.REJECTED
