@@ -117,3 +117,12 @@ def test_api_reference_builds_without_warnings(tmp_path):
     modules = {p.relative_to(SRC.parent).with_suffix("").as_posix().removesuffix("/__init__")
                for p in SRC.rglob("*.py") if p.name != "__main__.py"}
     assert modules <= pages, f"modules without a page: {sorted(modules - pages)}"
+
+
+def test_benchmarks_quote_the_committed_paper_report():
+    """docs/benchmarks.md's section "The report, quoted" is docs/paper/paper.md as the script quotes
+    it (figures and per-cell readings tables left to the report): a report committed without its
+    quote, or a quote edited by hand, fails here."""
+    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "quote_report.py"), "--check"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr + " (run: python docs/quote_report.py)"
