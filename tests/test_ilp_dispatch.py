@@ -42,6 +42,20 @@ def test_ilp_runs_are_valid(tmp_path, walk, search):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("walk", [0, 300])
+def test_ilp_delay_cost_runs_are_valid(tmp_path, walk):
+    """``ilp.cost = "delay"`` (Alonso-Mora et al.'s cost, not the paper's): audited, every chosen
+    route replayed, and a different assignment from the route cost's."""
+    over = [*SMALL, f"constraints.max_walk_m={walk}", 'rebalance.strategy="lp"']
+    m_d, out = run_scenario(*load_config(None, [*over, 'ilp.cost="delay"']), tmp_path / "delay")
+    report = audit_run(out)
+    assert report.ok, [(c.name, c.violations[:3]) for c in report.checks if c.violations]
+    assert (pd.read_parquet(out / "batches.parquet")["apply_failed"] == 0).all()
+    m_r, _ = run_scenario(*load_config(None, over), tmp_path / "route")
+    assert m_d["n_served"] > 0 and (m_d["t_wait_s"], m_d["vmt_mi"]) != (m_r["t_wait_s"], m_r["vmt_mi"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("walk", [0, 300])
 def test_ilp_serves_more_than_one_to_one_matching_in_a_batch(tmp_path, walk):
     """One batch (every decision before t = 30 s), the same state: the ILP's feasible set holds every
     one-to-one matching, so it serves at least as many as USTaRS+ (the most matches), and more

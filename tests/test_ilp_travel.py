@@ -723,3 +723,61 @@ def test_route_longer_than_the_stop_slots_is_refused():
                 TravelRules(5.0, 1e6, 1.4, 10**6), 0, workspace(8, 2, 1))
         dur, _, _ = trip_route(*args)
         assert (dur < math.inf) == expect_route
+
+
+# ----------------------------------------------------------------------------------------------
+# ilp.cost = "delay": the same route, costed by its riders' delay
+
+
+def route_delay_ref(inst: Instance, order: list, nodes: list) -> tuple[float, float]:
+    """(the riders' delay along the route, along the vehicle's current plan), s: per dropoff its
+    arrival minus the earliest arrival, request time + direct time for a new rider, ``latest -
+    T_total`` for an existing one."""
+    t0, start, _, _, _, stops = reference_stops(inst)
+
+    def replay(seq):
+        t, prev, pick, delay = t0, start, {}, 0.0
+        for i, node in seq:
+            s = stops[i]
+            a = t + tt(prev, node)
+            t = max(a, dict(s.cands)[node])
+            if s.pickup and s.slot is not None:
+                pick[s.slot] = node
+            elif not s.pickup:
+                delay += a - ((s.base - inst.t_total + tt(pick[s.slot], node)) if s.slot is not None
+                              else (s.latest - inst.t_total))
+            prev = node
+        return delay
+
+    n = len(inst.stops) if inst.v >= 0 else 0
+    return replay(zip(order, nodes)), replay((q, stops[q].cands[0][0]) for q in range(n))
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(sh=shapes(max_exist=4, max_k=3, max_m=8), seed=st.integers(0, 2**32 - 1),
+       max_walk=st.sampled_from([0.0, 150.0]))
+def test_delay_cost_is_the_riders_delay_along_the_same_route(sh, seed, max_walk):
+    """With ``delay_cost`` the route found is the duration search's, and it costs the sum of its
+    riders' delays; ``added`` is that less the current plan's, which
+    :func:`~starsplus.dispatch.ilp.reassign.plan_costs` computes the same from the fleet's lists."""
+    from starsplus.dispatch.ilp.reassign import plan_costs
+
+    inst = make_instance(seed, **sh, max_walk=max_walk, t_total=None)
+    dur, _, _, order, nodes = run_kernel(inst)
+    ws = ws_for(inst.max_walk)
+    args = list(kernel_args(inst, ws=ws))
+    args[7] = args[7]._replace(delay_cost=True)
+    cost, added, _ = trip_route(*args)
+    if dur == INF:
+        assert cost == INF and added == INF
+        return
+    m = len(order)
+    assert [int(x) for x in ws.route.order[:m]] == order
+    assert [int(ws.table.point_node[c]) for c in ws.route.point[:m]] == nodes
+    ref, plan = route_delay_ref(inst, order, nodes)
+    assert cost == pytest.approx(ref, abs=TOL)
+    assert added == pytest.approx(ref - plan, abs=TOL)
+    if inst.v >= 0:
+        out = np.empty(1)
+        plan_costs(args[0], np.array([inst.v], np.int64), T_DEC, network()[1], inst.t_total, out)
+        assert out[0] == pytest.approx(plan, abs=TOL)

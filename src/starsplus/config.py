@@ -321,11 +321,13 @@ class IlpConfig(_Section):
                           "not yet picked up are decided again in each batch (same time windows; the ILP must "
                           "assign each again, its vehicle's current plan is always an option); a rider told where "
                           "to walk keeps her pickup and dropoff points. false: earlier assignments stay fixed")
-    cost: Literal["route", "added"] = Field(
+    cost: Literal["route", "added", "delay"] = Field(
         "route", description="ILP cost of a trip-vehicle edge: the route's whole duration, a vehicle without a "
                              "trip costing its plan's (the paper's), or the time the trip adds to the plan, "
                              "clamped at 0 (earlier versions); the same optimum unless a reordered route beats "
-                             "the plan")
+                             "the plan; or delay: the sum of its riders' delays (arrival at the dropoff minus "
+                             "request time + direct time) along the same route, Alonso-Mora et al.'s cost, "
+                             "not the paper's")
 
 
 class RebalanceConfig(_Section):

@@ -50,6 +50,7 @@ class TravelRules(NamedTuple):
     t_total: float  # s, T_total: a new dropoff is due by time + T_total + tt(pickup point, dropoff point)
     walk_speed: float  # m/s
     budget: int  # layer expansions one route search may make
+    delay_cost: bool = False  # ilp.cost = "delay": a route costs its riders' delay, not its duration
 
 
 class RouteStart(NamedTuple):

@@ -49,7 +49,7 @@ from starsplus.dispatch.ilp.bundles import (
 )
 from starsplus.dispatch.ilp.reassign import (
     find_keys,
-    plan_durations,
+    plan_costs,
     reassignable,
     rollback,
     settle_emptied,
@@ -121,7 +121,8 @@ class IlpDispatcher(BatchDispatcher):
         self.chain = cfg.ilp.trip_search == "chain" or (cfg.ilp.trip_search == "auto" and walk)
         self._points: Points | None = None  # RP's sets, made on first use
         self.reassign = cfg.ilp.reassign
-        self.route_cost = cfg.ilp.cost == "route"
+        self.route_cost = cfg.ilp.cost in ("route", "delay")  # a vehicle without a trip costs its plan's
+        self.delay_cost = cfg.ilp.cost == "delay"
         self._ends: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # per request, made on first use
 
     def _prefilter(self, sim: SimState, reqs: np.ndarray, cands: Candidates, req_idx: np.ndarray, plans: Stops,
@@ -195,11 +196,12 @@ class IlpDispatcher(BatchDispatcher):
         return plans
 
     def _fallbacks(self, f, plans, t_dec, time_to, olds, homes, n_new, vehicles, out_key, out_n, keys, added,
-                   edge_vehicle):
+                   edge_vehicle, t_total):
         """Each vehicle with re-assignable requests keeps its current plan as an RTV edge: the search's
         edge for that trip when it found one as good, else the plan itself (``restore``: applied by
         leaving the vehicle's list as it is). Returns the vehicles, edges, restore flags and each
-        batch request's required (fallback) edge, -1 for a new request."""
+        batch request's required (fallback) edge, -1 for a new request. ``t_total`` as
+        :func:`~starsplus.dispatch.ilp.reassign.plan_costs` (negative: durations)."""
         hv, first = np.unique(homes, return_index=True)
         group = np.repeat(np.arange(hv.size), np.diff(np.append(first, homes.size)))
         slot = np.arange(homes.size) - first[group]
@@ -215,8 +217,8 @@ class IlpDispatcher(BatchDispatcher):
         find_keys(out_key, out_n, rows, hkeys, found)
         # the plan's added time over the list without its requests (>= 0: taking stops off never delays)
         full, red = np.empty(hv.size), np.empty(hv.size)
-        plan_durations(fleet_stops(f), hv, t_dec, time_to, full)
-        plan_durations(plans, hv, t_dec, time_to, red)
+        plan_costs(fleet_stops(f), hv, t_dec, time_to, t_total, full)
+        plan_costs(plans, hv, t_dec, time_to, t_total, red)
         current = np.maximum(full - red, 0.0)
         offset = np.concatenate([[0], np.cumsum(out_n)[:-1]]).astype(np.int64)
         edge = np.where(found >= 0, offset[np.maximum(rows, 0)] + found, -1)
@@ -256,7 +258,8 @@ class IlpDispatcher(BatchDispatcher):
         roads = Roads(sim.time_to, sim.next_hop_to, sim.node_x, sim.node_y)
         points = Points(mp.indptr, mp.nodes, mp.dist_m)
         reach = Reach(self.prune, t_grid, float(p[P_VMAX]), float(p[P_WALK]))
-        rules = TravelRules(t_dec, float(p[P_MAX_TOTAL]), float(p[P_WALK_SPEED]), cfg.search_budget)
+        rules = TravelRules(t_dec, float(p[P_MAX_TOTAL]), float(p[P_WALK_SPEED]), cfg.search_budget, self.delay_cost)
+        plan_t_total = rules.t_total if self.delay_cost else -1.0  # plan_costs: delays, or durations
         search = TripSearch(self.insertion, max_set, self.max_trip, cfg.max_calls_per_vehicle, self.chain)
         cands = self._candidates(sim, new, t_dec, roads, points, reach, sim.stats)
         if olds.size:  # their candidates too, neither counted nor rejected: they keep their vehicle at worst
@@ -304,11 +307,11 @@ class IlpDispatcher(BatchDispatcher):
         if olds.size:
             vehicles, keys, added, edge_vehicle, restore, required = self._fallbacks(
                 f, plans, t_dec, sim.time_to, olds, homes, n_new, vehicles, rtv.key, rtv.n, keys, added,
-                edge_vehicle)
+                edge_vehicle, plan_t_total)
         vehicle_cost = None
         if self.route_cost:  # the paper's: a route's whole duration; a vehicle without a trip, its plan's
             vehicle_cost = np.empty(vehicles.size)
-            plan_durations(plans, vehicles, t_dec, sim.time_to, vehicle_cost)
+            plan_costs(plans, vehicles, t_dec, sim.time_to, plan_t_total, vehicle_cost)
             edge_cost = np.maximum(added + vehicle_cost[edge_vehicle], 0.0)
         else:  # a reordered route can beat the vehicle's current plan: such a trip costs 0, not less
             edge_cost = np.maximum(added, 0.0)

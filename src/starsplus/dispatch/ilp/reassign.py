@@ -113,8 +113,27 @@ def plan_durations(plans, vehicles, t_dec, time_to, out):
     out : float64 array (n,)
         Receives the durations (s).
     """
-    loc, t_loc, n_stops, s_node, s_kind, s_earliest = (plans.loc, plans.t_loc, plans.n_stops, plans.s_node,
-                                                       plans.s_kind, plans.s_earliest)
+    plan_costs(plans, vehicles, t_dec, time_to, -1.0, out)
+
+
+@njit(cache=True)
+def plan_costs(plans, vehicles, t_dec, time_to, t_total, out):
+    """Each vehicle's plan as it stands: its duration (s, ``t_total < 0``, :func:`plan_durations`) or
+    its riders' delay (``ilp.cost = "delay"``): the sum over its dropoffs of the arrival minus the
+    earliest arrival the rider could have had, request time + direct time, read back from the
+    dropoff's deadline as ``s_latest - t_total`` (every ILP dropoff is due by request time +
+    ``t_total`` + direct time, :func:`~starsplus.dispatch.ilp.travel.write_route`).
+
+    Parameters
+    ----------
+    plans, vehicles, t_dec, time_to, out
+        As :func:`plan_durations` (``s_latest`` is read too).
+    t_total : float, s
+        T_total; negative: the durations instead.
+    """
+    loc, t_loc, n_stops, s_node, s_kind, s_earliest, s_latest = (plans.loc, plans.t_loc, plans.n_stops,
+                                                                 plans.s_node, plans.s_kind, plans.s_earliest,
+                                                                 plans.s_latest)
     for i in range(vehicles.shape[0]):
         v = vehicles[i]
         n = n_stops[v]
@@ -122,11 +141,14 @@ def plan_durations(plans, vehicles, t_dec, time_to, out):
             n = 0
         t0 = max(t_loc[v], t_dec) if n == 0 else t_loc[v]
         t = t0
+        delay = 0.0
         prev = loc[v]
         for q in range(n):
             t = max(t + tt(time_to, prev, s_node[v, q]), s_earliest[v, q])
+            if s_kind[v, q] == K_DROPOFF:
+                delay += t - (s_latest[v, q] - t_total)
             prev = s_node[v, q]
-        out[i] = t - t0
+        out[i] = t - t0 if t_total < 0 else delay
 
 
 @njit(cache=True)

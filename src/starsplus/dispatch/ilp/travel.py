@@ -10,7 +10,9 @@ Along the route the vehicle leaves a stop at ``max(arrival, ready)`` (it holds f
 Transition-hold). Constraints: each boarding by its latest boarding time, each arrival
 at a dropoff by its deadline; for a new request that deadline is ``time + T_total + tt(m_p, m_d)``
 with ``m_p`` the pickup point chosen on the route. Cost: the route's duration (driving plus
-holds, i.e. ``c1 = c2 = 1``), from the time the vehicle can leave its node.
+holds, i.e. ``c1 = c2 = 1``), from the time the vehicle can leave its node; with
+``ilp.cost = "delay"`` (not the paper's) the route found is the same, and it costs its riders' delay
+(:func:`route_delay`).
 
 Search (:func:`route_search`): a depth-first search over stop orders, which for each order prefix
 runs one layer of the paper's Algorithm 1 on the layered DAG of meeting points (root = the
@@ -265,7 +267,7 @@ def build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, 
      s_latest) = plans
     rq_origin, rq_dest, rq_pas, rq_latest_p, rq_time, rq_fixed = requests
     mp_indptr, mp_nodes, mp_dist = points
-    t_dec, t_total, walk_speed, _ = rules
+    t_dec, t_total, walk_speed = rules.t_dec, rules.t_total, rules.walk_speed
     st_kind, st_pass, st_pre, st_seq, st_lo, st_hi, st_slot, st_latest, st_base, c_node, c_ready, c_walk = table
     cap = cap_all[v]
     start = loc_all[v]
@@ -375,7 +377,9 @@ def trip_route(plans, v, trip, k, requests, points, time_to, rules, insertion, w
 
     Returns
     -------
-    (duration_s, added_s, truncated) : (float, float, bool)
+    (cost_s, added_s, truncated) : (float, float, bool)
+        The route's duration and its added duration over the current plan (with
+        ``rules.delay_cost``: its riders' delay, :func:`route_delay`, and the delay it adds);
         ``inf`` when infeasible.
     """
     return _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, False)
@@ -443,7 +447,58 @@ def _travel(plans, v, trip, k, requests, points, time_to, rules, insertion, ws, 
             for q in range(m):
                 order[q] = alt_order[q]
                 point[q] = alt_point[q]
+    if rules.delay_cost and dur < INF and not first_only:
+        d_route = route_delay(table, route, m, start, rules.t_total, time_to, False)
+        return d_route, d_route - route_delay(table, route, n_old, start, rules.t_total, time_to, True), trunc
     return dur, dur - plan, trunc
+
+
+@njit(cache=True)
+def route_delay(table, route, m, start, t_total, time_to, as_listed):
+    """The riders' delay along a route (s, ``ilp.cost = "delay"``, Alonso-Mora et al.'s cost): the sum over
+    its dropoffs of the arrival minus the earliest the rider could have arrived (request time + direct
+    time between her points), as :func:`starsplus.dispatch.ilp.reassign.plan_costs` counts it.
+
+    Parameters
+    ----------
+    table : StopTable
+        The stops (:func:`build_stops`): a new dropoff's earliest arrival is ``base - t_total`` plus the
+        direct time from its route's pickup point, an existing one's ``latest - t_total``.
+    route : Route
+        The stop order and points (:func:`route_search`); read unless ``as_listed``.
+    m : int
+        Stops in the route.
+    start : RouteStart
+        Where and when the vehicle leaves (``t0`` in s, ``node``).
+    t_total : float, s
+        T_total.
+    time_to : TravelTimes
+        The oracle.
+    as_listed : bool
+        The first ``m`` stops of the table in their order at their first point: the vehicle's current
+        plan (its existing stops).
+    """
+    st_kind, _, _, _, st_lo, _, st_slot, st_latest, st_base, c_node, c_ready, _ = table
+    order, point = route
+    pick = np.full(max(m, 1), -1, np.int64)  # per trip slot, the pickup point the route chose
+    t = start.t0
+    prev = start.node
+    delay = 0.0
+    for q in range(m):
+        s = q if as_listed else order[q]
+        c = st_lo[s] if as_listed else point[q]
+        node = c_node[c]
+        a = t + tt(time_to, prev, node)
+        t = max(a, c_ready[c])
+        if st_kind[s] == T_PICKUP:
+            if st_slot[s] >= 0:
+                pick[st_slot[s]] = node
+        elif st_slot[s] >= 0:
+            delay += a - (st_base[s] - t_total + tt(time_to, pick[st_slot[s]], node))
+        else:
+            delay += a - (st_latest[s] - t_total)
+        prev = node
+    return delay
 
 
 @njit(cache=True)
