@@ -25,6 +25,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+#: stop kinds in a :class:`StopTable`
+T_PICKUP, T_DROPOFF = 0, 1
+
 
 class Requests(NamedTuple):
     """Per request (``(R,)``, by request index) what ``travel`` reads.
