@@ -34,7 +34,7 @@ from hypothesis.control import currently_in_test_context
 
 from starsplus.dispatch.ilp.bundles import Requests, TravelRules
 from starsplus.dispatch.ilp.travel import trip_route, workspace
-from starsplus.dispatch.insertion import Stops
+from starsplus.dispatch.plans import Stops
 from starsplus.dispatch.meeting import Points
 from starsplus.inputs.synthetic import manhattan_grid
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP
@@ -703,7 +703,7 @@ def test_route_longer_than_the_stop_slots_is_refused():
 
     from starsplus.dispatch.ilp.bundles import Requests, TravelRules
     from starsplus.dispatch.ilp.travel import trip_route, workspace
-    from starsplus.dispatch.insertion import Stops
+    from starsplus.dispatch.plans import Stops
     from starsplus.dispatch.meeting import Points
     from starsplus.inputs.synthetic import manhattan_grid
     from starsplus.oracle.matrix import compute_matrices

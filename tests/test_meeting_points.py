@@ -33,12 +33,8 @@ from test_insertion import schedule, stop_list  # the independent re-simulation,
 from starsplus.audit.runner import audit_run
 from starsplus.config import load_config
 from starsplus.dispatch.greedy import _bound_order, apply_insertion
-from starsplus.dispatch.insertion import (
-    BOUND_SLACK_S,
-    SCRATCH_ROWS,
-    best_insertion,
-    timetable,
-)
+from starsplus.dispatch.insertion import BOUND_SLACK_S, best_insertion
+from starsplus.dispatch.plans import SCRATCH_ROWS, timetable
 from starsplus.dispatch.meeting import (
     A_C1,
     A_C2,

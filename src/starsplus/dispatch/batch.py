@@ -64,7 +64,7 @@ from starsplus.dispatch.greedy import (
     reject,
 )
 from starsplus.dispatch.ilp.reassign import plan_durations
-from starsplus.dispatch.insertion import Buffers, Riders, fleet_stops, stops_of
+from starsplus.dispatch.plans import Buffers, Riders, fleet_stops, stops_of
 from starsplus.dispatch.meeting import (
     A_DROPOFF_BASE,
     A_LATEST_P,

@@ -24,18 +24,8 @@ from starsplus.dispatch.candidates import (
     probe_of,
     vehicles_in_reach,
 )
-from starsplus.dispatch.insertion import (
-    BOUND_SLACK_S,
-    Buffers,
-    Plan,
-    Riders,
-    Rules,
-    Stops,
-    fleet_stops,
-    insert_pairs,
-    plan_of,
-    stops_of,
-)
+from starsplus.dispatch.insertion import BOUND_SLACK_S, insert_pairs
+from starsplus.dispatch.plans import Buffers, Plan, Riders, Rules, Stops, fleet_stops, plan_of, stops_of
 from starsplus.dispatch.meeting import (
     A_BEST,
     A_DROPOFF_BASE,

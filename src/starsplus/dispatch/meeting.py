@@ -26,16 +26,8 @@ from typing import NamedTuple
 import numpy as np
 
 from starsplus._compile.cache import njit, njit_borrowing
-from starsplus.dispatch.insertion import (
-    SCRATCH_ROWS,
-    Buffers,
-    Riders,
-    Rules,
-    Stops,
-    cost_bound,
-    insert_pairs,
-    plan_of,
-)
+from starsplus.dispatch.insertion import cost_bound, insert_pairs
+from starsplus.dispatch.plans import SCRATCH_ROWS, Buffers, Riders, Rules, Stops, plan_of
 from starsplus.model.layouts import I64
 from starsplus.oracle.query import tt
 
@@ -113,7 +105,7 @@ def meeting_insertion(stops, riders, time_to, v, o, d, p, points, args, bufs, ex
     Parameters
     ----------
     stops : Stops
-        The fleet's stop lists (:class:`starsplus.dispatch.insertion.Stops`).
+        The fleet's stop lists (:class:`starsplus.dispatch.plans.Stops`).
     riders : Riders
         Per request: boarding time and direct time (the T_extra re-check).
     time_to : oracle

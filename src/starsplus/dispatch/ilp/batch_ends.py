@@ -13,7 +13,7 @@ from starsplus.dispatch.candidates import vehicles_in_reach
 from starsplus.dispatch.greedy import R_CAPACITY, R_NO_RANGE
 from starsplus.dispatch.ilp.rtv import MAX_TRIP, unpack
 from starsplus.dispatch.ilp.travel import apply_route, trip_route, workspace
-from starsplus.dispatch.insertion import stops_of
+from starsplus.dispatch.plans import stops_of
 from starsplus.model.layouts import (
     REJECTED,
     ST_EVALUATED,

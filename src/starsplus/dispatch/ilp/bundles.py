@@ -1,7 +1,7 @@
 """The named bundles of arrays the ILP baseline's kernels take (numba-compatible ``NamedTuple``\\ s).
 
 Besides the project's own (:class:`~starsplus.model.fleet.Fleet`, :class:`~starsplus.model.fleet.RequestState`,
-the vehicles' stop lists :class:`~starsplus.dispatch.insertion.Stops`, the meeting-point sets
+the vehicles' stop lists :class:`~starsplus.dispatch.plans.Stops`, the meeting-point sets
 :class:`~starsplus.dispatch.meeting.Points`, and the candidate search's
 :class:`~starsplus.dispatch.candidates.Roads`, :class:`~starsplus.dispatch.candidates.Grid` and
 :class:`~starsplus.dispatch.candidates.Reach`), the ILP's kernels take:

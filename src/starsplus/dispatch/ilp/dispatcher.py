@@ -64,7 +64,7 @@ from starsplus.dispatch.ilp.rtv import (
     rv_costs,
     shared_vehicle_pairs,
 )
-from starsplus.dispatch.insertion import Stops, fleet_stops
+from starsplus.dispatch.plans import Stops, fleet_stops
 from starsplus.dispatch.meeting import Points
 from starsplus.dispatch.protocol import SimState
 from starsplus.model.fleet import advance_all

@@ -73,7 +73,7 @@ def take_off(plans, homes, is_old):
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`); ``n_stops`` and the
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`); ``n_stops`` and the
         ``s_*`` arrays ``(V, S)`` (``s_node``, ``s_kind``, ``s_req``, ``s_pass``, ``s_earliest`` and
         ``s_latest`` in s) are changed (the caller passes copies).
     homes : int array
@@ -102,7 +102,7 @@ def plan_durations(plans, vehicles, t_dec, time_to, out):
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`); ``loc``, ``t_loc``
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`); ``loc``, ``t_loc``
         (s), ``n_stops``, ``s_node``, ``s_kind`` and ``s_earliest`` (s) are read.
     vehicles : int array (n,)
         The vehicles.

@@ -37,7 +37,7 @@ from starsplus.dispatch.ilp.travel import (
     workspace,
     write_route,
 )
-from starsplus.dispatch.insertion import Stops
+from starsplus.dispatch.plans import Stops
 from starsplus.model.fleet import K_ROAM
 from starsplus.oracle.query import tt
 
@@ -79,7 +79,7 @@ def unpack(key, out):
 
 @njit(cache=True)
 def _one_vehicle(max_stops):
-    """An empty one-vehicle :class:`~starsplus.dispatch.insertion.Stops` of ``max_stops`` slots: a route in
+    """An empty one-vehicle :class:`~starsplus.dispatch.plans.Stops` of ``max_stops`` slots: a route in
     the making, or the RR graph's hypothetical vehicle."""
     s = max_stops
     return Stops(np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int32),
@@ -165,7 +165,7 @@ def rv_costs(plans, reqs, candidates, requests, roads, time_to, points, rules, i
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``, ``loc``,
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`: ``cap``, ``loc``,
         ``t_loc`` (s), ``n_stops``, ``onboard``, ``arrived``; ``s_node``, ``s_kind``, ``s_req``,
         ``s_pass``, ``s_earliest`` (s), ``s_latest`` (s), ``(V, S)``), with the re-assignable
         requests taken off.

@@ -26,7 +26,7 @@ import numpy as np
 from starsplus._compile.cache import njit, njit_borrowing
 from starsplus.dispatch.ilp.bundles import T_DROPOFF, T_PICKUP, Route, RouteStart, StopTable, Workspace
 from starsplus.dispatch.ilp.search import route_delay, route_search
-from starsplus.dispatch.insertion import stops_of
+from starsplus.dispatch.plans import stops_of
 from starsplus.model.fleet import K_DROPOFF, K_PICKUP, K_ROAM, depart, pop_stop
 from starsplus.model.layouts import ASSIGNED, I64
 from starsplus.oracle.query import tt
@@ -36,7 +36,7 @@ INF = np.inf
 
 @njit_borrowing(cache=True)
 def build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, table):
-    """Fill the stop table of vehicle ``v`` of ``plans`` (:class:`~starsplus.dispatch.insertion.Stops`) plus
+    """Fill the stop table of vehicle ``v`` of ``plans`` (:class:`~starsplus.dispatch.plans.Stops`) plus
     trip ``trip[:k]`` (request indices of ``requests``, a :class:`Requests`).
 
     The table's ``point_*`` arrays receive the candidate points. ``requests.fixed_ready[r]`` (s) is
@@ -54,7 +54,7 @@ def build_stops(plans, v, trip, k, requests, points, time_to, rules, insertion, 
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``,
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`: ``cap``,
         ``loc``, ``t_loc`` in s, ``n_stops``, ``onboard``, ``arrived``, the ``s_*``
         arrays ``(V, S)``, ``s_earliest`` and ``s_latest`` in s); a rebalancing trip
         is left out.
@@ -177,7 +177,7 @@ def trip_route(plans, v, trip, k, requests, points, time_to, rules, insertion, w
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`: ``cap``, ``loc``,
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`: ``cap``, ``loc``,
         ``t_loc`` in s, ``n_stops``, ``onboard``, ``arrived``, the ``s_*`` arrays ``(V, S)``). An
         empty hypothetical vehicle (the RR graph's) is a one-vehicle ``Stops`` with no stops.
     v : int
@@ -219,7 +219,7 @@ def trip_feasible(plans, v, trip, k, requests, points, time_to, rules, insertion
     Parameters
     ----------
     plans : Stops
-        The vehicles' stop lists (:class:`starsplus.dispatch.insertion.Stops`, times in
+        The vehicles' stop lists (:class:`starsplus.dispatch.plans.Stops`, times in
         s); the RR graph's is a one-vehicle ``Stops``, empty, at a request's origin.
     v : int
         The vehicle (row of ``plans``).
@@ -295,7 +295,7 @@ def workspace(max_stops, max_trip, max_set):
 @njit(cache=True)
 def write_route(ws, trip, n, k, src, v_src, dst, v_dst, rq_time, t_total, time_to):
     """Write the route left in ``ws`` (``n`` old stops of vehicle ``v_src`` of ``src``, plus ``trip[:k]``)
-    as the stop list of vehicle ``v_dst`` of ``dst`` (both :class:`~starsplus.dispatch.insertion.Stops`).
+    as the stop list of vehicle ``v_dst`` of ``dst`` (both :class:`~starsplus.dispatch.plans.Stops`).
 
     ``src`` and ``dst`` may be the same row. A new dropoff is due by request time (``rq_time``, s)
     + ``t_total`` (s) + the direct time between the route's pickup and dropoff points. Returns the
