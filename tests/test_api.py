@@ -18,7 +18,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from starsplus import api
 from starsplus.analysis.experiments import builtin_grids, cells_of, load_grid
 from starsplus.api import (
     Result,
@@ -30,6 +29,7 @@ from starsplus.api import (
 )
 from starsplus.config import load_config, scenario_file
 from starsplus.errors import StarsError
+from starsplus.run import progress
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {"fleet.size": 10, "demand.n_requests": 200, "demand.duration_s": 600}
@@ -190,13 +190,13 @@ def test_progress_callable_and_no_bar_off_a_terminal(capsys):
 
 
 def test_plain_progress_lines(capsys):
-    lines = api._Lines("simulating", every_s=0.0)
+    lines = progress.Lines("simulating", every_s=0.0)
     lines(50, 200, 3720.0)
     lines(200, 200, 7200.0)
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 2 and "\x1b" not in "".join(err)  # plain text, no terminal codes
     assert err[0].startswith("simulating: 50 / 200 (25%), sim 01:02,") and "req/s" in err[0]
-    quiet = api._Lines("simulating", every_s=3600.0)
+    quiet = progress.Lines("simulating", every_s=3600.0)
     quiet(1, 200, 0.0)
     quiet(200, 200, 10.0)  # nothing printed before: nothing to close either
     assert capsys.readouterr().err == ""
@@ -208,14 +208,14 @@ def test_a_bar_on_a_terminal(monkeypatch):
             return True
 
     monkeypatch.setattr(sys, "stderr", Tty())
-    with api._reporter("auto", "simulating", sim_clock=True) as on_progress:
-        assert on_progress is not None and not isinstance(on_progress, api._Lines)
+    with progress.reporter("auto", "simulating", sim_clock=True) as on_progress:
+        assert on_progress is not None and not isinstance(on_progress, progress.Lines)
         on_progress(10, 20, 60.0)
     assert "simulating" in sys.stderr.getvalue()
     monkeypatch.setattr(sys, "stderr", io.StringIO())
-    with api._reporter("auto", "simulating", sim_clock=True) as on_progress:
-        assert isinstance(on_progress, api._Lines)
-    with api._reporter(False, "simulating", sim_clock=True) as on_progress:
+    with progress.reporter("auto", "simulating", sim_clock=True) as on_progress:
+        assert isinstance(on_progress, progress.Lines)
+    with progress.reporter(False, "simulating", sim_clock=True) as on_progress:
         assert on_progress is None
 
 
