@@ -194,7 +194,9 @@ def write_paper_report(suite: dict, folder: Path, out: Path, only: list[str] | N
                               f"{' with local changes' if made['dirty'] else ''} on {made['date']}. Cells by commit: "
                               + ", ".join(f"`{k}` {v}" for k, v in prov["commits"].items())
                               + "; by machine: " + ", ".join(f"{k} ({v})" for k, v in prov["machines"].items())
-                              + f"; seeds {', '.join(map(str, prov['seeds']))}. Ours: the seeds' mean (least-largest).")]
+                              + f"; seeds {', '.join(map(str, prov['seeds']))}. Ours: the seeds' mean (least-largest). "
+                              "Timings (t_exe, t_iteration) are the cells' as they ran, up to one per core with "
+                              "others beside them, so slower than a run alone: docs/benchmarks.md times runs alone.")]
     twin: dict[str, Any] = {"suite": suite["name"], "made": made, "members": {}}
     gaps: list[dict[str, Any]] = []
     missing: dict[str, dict[str, list[str]]] = {}
