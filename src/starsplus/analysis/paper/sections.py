@@ -142,29 +142,38 @@ def readings_section(m: Member, defaults: dict[str, Any]) -> tuple[list[B.Block]
     return out, {"reading": key, "default": default, "distances": table}
 
 
-def stranding(m: Member) -> pd.DataFrame:
-    """Per finished cell: how much of the fleet is stranded (from ``requests.parquet``): vehicles that
-    never pick anyone up, whose last pickup is before 06:00, and that pick up after 20:00, and the
-    service before and after 06:00."""
-    rows = []
-    for c in m.cells:
-        req = pd.read_parquet(m.out / "cells" / c.key / "requests.parquet",
-                              columns=["request_time", "status", "vehicle_id", "pickup_time"])
-        import json
+def stranding_of(cell: Path) -> dict[str, Any]:
+    """How much of one finished cell's fleet is stranded: vehicles that never pick anyone up, whose
+    last pickup is before 06:00, and that pick up after 20:00, and the service before and after
+    06:00 (from ``requests.parquet``, or the cell's ``stranding.json`` where only its summary is
+    kept: ``benchmarks/paper_suite.py``)."""
+    import json
 
-        fleet = int(json.loads((m.out / "cells" / c.key / "run.json").read_text())["config"]["fleet"]["size"])
-        served = req[req["status"] == "served"]
-        last = served.groupby("vehicle_id")["pickup_time"].max()
-        late = served.loc[served["pickup_time"] >= 20 * 3600, "vehicle_id"].nunique()
-        day = req["request_time"] >= 6 * 3600
-        rows.append({**{k: v for k, v in c.values.items() if k != "seed"}, "seed": c.values.get("seed"),
-                     "never_pick_up": fleet - last.size, "last_pickup_before_6h": int((last < 6 * 3600).sum()),
-                     "pick_up_after_20h": int(late),
-                     "service_before_6h_pct": 100.0 * float((req.loc[~day, "status"] == "served").mean()) if (~day).any()
-                     else np.nan,
-                     "service_after_6h_pct": 100.0 * float((req.loc[day, "status"] == "served").mean()) if day.any()
-                     else np.nan})
-    return pd.DataFrame(rows)
+    kept = cell / "stranding.json"
+    if kept.is_file():
+        return dict(json.loads(kept.read_text()))
+    req = pd.read_parquet(cell / "requests.parquet", columns=["request_time", "status", "vehicle_id", "pickup_time"])
+    fleet = int(json.loads((cell / "run.json").read_text())["config"]["fleet"]["size"])
+    served = req[req["status"] == "served"]
+    last = served.groupby("vehicle_id")["pickup_time"].max()
+    late = served.loc[served["pickup_time"] >= 20 * 3600, "vehicle_id"].nunique()
+    day = req["request_time"] >= 6 * 3600
+    return {"never_pick_up": fleet - last.size, "last_pickup_before_6h": int((last < 6 * 3600).sum()),
+            "pick_up_after_20h": int(late),
+            "service_before_6h_pct": 100.0 * float((req.loc[~day, "status"] == "served").mean()) if (~day).any()
+            else None,
+            "service_after_6h_pct": 100.0 * float((req.loc[day, "status"] == "served").mean()) if day.any()
+            else None}
+
+
+def stranding(m: Member) -> pd.DataFrame:
+    """Per finished cell: how much of the fleet is stranded (:func:`stranding_of`)."""
+    rows = [{**{k: v for k, v in c.values.items() if k != "seed"}, "seed": c.values.get("seed"),
+             **stranding_of(m.out / "cells" / c.key)} for c in m.cells]
+    out = pd.DataFrame(rows)
+    for col in () if out.empty else ("service_before_6h_pct", "service_after_6h_pct"):  # None: no request there
+        out[col] = pd.to_numeric(out[col], errors="coerce")
+    return out
 
 
 def ilp_section(strategies: Member | None, swapped: Member) -> tuple[list[B.Block], dict[str, Any]]:
