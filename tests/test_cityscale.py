@@ -43,6 +43,24 @@ def test_fleet_use_boroughs_and_split_figures(tmp_path):
     # the demand by region beside the paper's table (2015-09-07): its Manhattan row and ours
     boroughs = (out / "g_boroughs.md").read_text()
     assert "| Manhattan |" in boroughs and "246,029" in boroughs and "| all |" in boroughs
+    # kept as summaries (analysis.paper.keep), the run directories' tables gone: the same outputs
+    import json
+    import shutil
+
+    from starsplus.analysis.cityscale import KEPT, city_summary
+    from starsplus.analysis.grid import grid_cells, load_grid
+    from starsplus.inputs.clip import read_named_polygons
+
+    grid, _ = load_grid(str(tmp_path / "grid.toml"))
+    before = {n: (out / n).read_text() for n in ("g_fleet_use.md", "g_boroughs.md", "g_by_region.md")}
+    for c in grid_cells(grid):
+        d = out / "cells" / c.key
+        (d / KEPT).write_text(json.dumps(city_summary(grid, d, read_named_polygons(regions))))
+        for f in d.glob("*.parquet"):
+            f.unlink()
+    shutil.rmtree(out / ".runs")
+    run_experiment(str(tmp_path / "grid.toml"), out, jobs=1, say=said.append, run=False)
+    assert {n: (out / n).read_text() for n in before} == before
 
 
 def test_toml_value_writes_tables_inline():

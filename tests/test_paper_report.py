@@ -136,22 +136,16 @@ def test_kept_cells_restore_and_give_the_same_report(report, tmp_path):
 
     out, _ = report
     suite = str(out.parent / "suite.toml")
-    from starsplus.analysis.paper.keep import needs_runs, suite_cells
-
-    assert {name for name, grid, *_ in suite_cells(suite) if needs_runs(grid)} == {"nyc"}  # not kept
-    (out.parent / "kept.toml").write_text('name = "mini"\nreport = "paper"\n'
-                                          'suite = ["strat.toml", "reb.toml", "read.toml", "strand.toml"]\n')
-    suite = str(out.parent / "kept.toml")
     kept = tmp_path / "kept"
     n = archive_cells(suite, out, kept)
-    assert n == len([p for p in out.glob("*/cells/*/metrics.json") if p.parts[-4] != "nyc"]) and archive_cells(suite, out, kept) == 0
+    assert n == len(list(out.glob("*/cells/*/metrics.json"))) and archive_cells(suite, out, kept) == 0
     assert not list(kept.rglob("*.parquet")) and list(kept.rglob("stranding.json"))
+    assert len(list(kept.glob("nyc/*/cityscale.json"))) == 2  # the city-scale member's fleet use
     again = tmp_path / "again"
     assert restore_cells(suite, kept, again) == n
     said: list[str] = []
     run_experiment(suite, again, jobs=1, say=said.append, run=False)
     assert not any("  done:" in s for s in said)  # nothing ran
-    run_experiment(suite, out, jobs=1, say=said.append, run=False)  # the same suite from the run folders
     a, b = (json.loads((d / "mini.json").read_text()) for d in (out, again))
     for twin in (a, b):
         twin.pop("made")

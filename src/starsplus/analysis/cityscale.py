@@ -14,7 +14,8 @@
   ``variant`` tells the Manhattan-scale cells (``"manhattan"``: Manhattan's network and
   demand alone) from the city-scale ones (``"city"``).
 
-Everything here reads finished cells (run directories) only.
+Everything here reads finished cells: run directories, or the summary :func:`city_summary` keeps
+of one (``cityscale.json``: :mod:`starsplus.analysis.paper.keep`) where only that is left.
 """
 
 from __future__ import annotations
@@ -31,6 +32,31 @@ from starsplus.config import PAPER_BOROUGH_COUNTS
 from starsplus.diskcache import write_atomic
 
 _BLOCKS = [(0, 4), (4, 8), (8, 12), (12, 16), (16, 20), (20, 24)]
+#: a cell's city-scale summary, kept in place of its run directory's tables
+KEPT = "cityscale.json"
+
+
+def _kept(cell: Path, part: str) -> Any:
+    """One part of a cell's kept summary (:func:`city_summary`), or None where the cell has none."""
+    import json
+
+    f = cell / KEPT
+    return json.loads(f.read_text()).get(part) if f.is_file() else None
+
+
+def city_summary(grid: dict, cell: Path, regions: dict[str, list] | None) -> dict[str, Any]:
+    """What this module reads of a run directory, for a grid: its :func:`fleet_use` and, with the
+    grid's ``regions`` (named polygons), its requests by region of origin and its
+    :func:`~starsplus.analysis.tables.region_table` (records)."""
+    from starsplus.analysis.tables import region_tables
+
+    out: dict[str, Any] = {"fleet_use": fleet_use(cell)}
+    if regions is not None:
+        names, counts = np.unique(_origins(cell, regions).astype(str), return_counts=True)
+        out["origins"] = dict(zip(names.tolist(), counts.tolist()))
+        one = Cell(key=cell.name, overrides=[], values={})
+        out["regions"] = region_tables(grid, [one], cell.parent.parent, regions)[cell.name].to_dict("records")
+    return out
 
 
 @dataclass
@@ -82,6 +108,9 @@ def fleet_use(cell: Path) -> dict[str, Any]:
         without requests; ``served_by_block_pct``: the same over the 4-hour blocks of
         :data:`_BLOCKS`; ``service_rate_pct``.
     """
+    kept = _kept(cell, "fleet_use")
+    if kept is not None:
+        return dict(kept)
     vehicles = pd.read_parquet(cell / "vehicles.parquet", columns=["served_requests", "distance_m"])
     req = pd.read_parquet(cell / "requests.parquet", columns=["request_time", "status"])
     hour = np.clip((req["request_time"].to_numpy() // 3600).astype(np.int64), 0, 23)
@@ -151,9 +180,11 @@ def _origins(cell: Path, regions: dict[str, list]) -> np.ndarray:
 
 def boroughs_part(grid: dict, cells: list[Cell], out: Path, regions: dict[str, list]) -> Part:
     """The first cell's requests by region of origin beside the paper's borough table."""
-    where = _origins(out / "cells" / cells[0].key, regions)
-    names, counts = np.unique(where.astype(str), return_counts=True)
-    ours = dict(zip(names.tolist(), counts.tolist()))
+    first = out / "cells" / cells[0].key
+    ours = _kept(first, "origins")
+    if ours is None:
+        names, counts = np.unique(_origins(first, regions).astype(str), return_counts=True)
+        ours = dict(zip(names.tolist(), counts.tolist()))
     n, n_paper = sum(ours.values()), sum(PAPER_BOROUGH_COUNTS.values())
     rows = []
     for b in [*PAPER_BOROUGH_COUNTS, *sorted(set(ours) - set(PAPER_BOROUGH_COUNTS))]:

@@ -94,6 +94,10 @@ def region_tables(grid: dict, cells: list[Cell], out: Path, regions: dict[str, l
     groups = {r: g for g, members in grid.get("region_groups", {}).items() for r in members}
     tables = {}
     for cell in cells:
+        kept = out / "cells" / cell.key / "cityscale.json"  # the cell's summary (analysis.cityscale.city_summary)
+        if kept.is_file():
+            tables[cell.key] = pd.DataFrame(json.loads(kept.read_text())["regions"])
+            continue
         run = RunDir(out / "cells" / cell.key)
         lon, lat = run.lonlat(run.requests["origin_node"].to_numpy(np.float64))
         tables[cell.key] = region_table(run.requests, region_of(lon, lat, regions), groups)

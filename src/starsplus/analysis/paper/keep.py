@@ -1,17 +1,15 @@
 """Keep a suite's finished cells as summaries, to write its report later without its run folders.
 
 A suite's cells are whole run directories (``requests.parquet`` and the rest, megabytes each); its
-report reads only each cell's ``metrics.json`` and ``run.json`` and, for a ``stranding`` member,
-the stranding counts (:func:`starsplus.analysis.paper.sections.stranding_of`, kept for every
-cell: a stranding member's cell may be a copy of another member's). :func:`archive_cells`
+report reads only each cell's ``metrics.json`` and ``run.json``, the stranding counts of a
+``stranding`` member (:func:`starsplus.analysis.paper.sections.stranding_of`, kept for every
+cell: a stranding member's cell may be a copy of another member's) and the city-scale members'
+fleet use and requests by region of origin (:func:`starsplus.analysis.cityscale.city_summary`,
+kept for a grid with ``fleet_use`` or ``regions``). :func:`archive_cells`
 copies those into a small folder that can be committed (``docs/paper/cells``) and
 :func:`restore_cells` puts them back into a run folder, each registered in the suite's index of
 identical runs, so that a suite made over several sittings resumes where the last one stopped and
 its report is written from the cells alone (``starsplus experiment paper --tables-only``).
-
-The city-scale members (a grid with ``regions``, ``fleet_use`` or section ``cityscale``) read each
-request's origin and each vehicle's use from the run folders: they are not kept here (their cells
-are made, and their report written, in one sitting).
 """
 from __future__ import annotations
 
@@ -23,25 +21,17 @@ from pathlib import Path
 
 from starsplus.analysis.grid import Cell, grid_cells, load_grid
 
-#: the files of a cell its report reads (the stranding counts stand for ``requests.parquet``)
-KEPT = ("metrics.json", "run.json", "stranding.json")
+#: the files of a cell its report reads (the summaries stand for the parquet tables)
+KEPT = ("metrics.json", "run.json", "stranding.json", "cityscale.json")
 
 
-def needs_runs(grid: dict) -> bool:
-    """Whether a member's tables read more of its cells than the kept summaries (city scale)."""
-    return bool(grid.get("regions") or grid.get("fleet_use") or grid.get("section") == "cityscale")
-
-
-def suite_cells(suite: str, kept_only: bool = False) -> Iterator[tuple[str, dict, Path, Cell]]:
-    """Every cell of a suite (a built-in name or a TOML path): ``(member name, grid, grid folder,
-    cell)``; with ``kept_only``, only those of members whose summaries stand for their run folders."""
+def suite_cells(suite: str) -> Iterator[tuple[str, dict, Path, Cell]]:
+    """Every cell of a suite (a built-in name or a TOML path): ``(member name, grid, grid folder, cell)``."""
     from starsplus.analysis.experiments import _suite_member  # the experiments module imports the report
 
     grid, folder = load_grid(suite)
     for ref in grid["suite"]:
         member, member_folder = load_grid(_suite_member(ref, folder))
-        if kept_only and needs_runs(member):
-            continue
         for c in grid_cells(member, None, True, member["name"]):
             yield member["name"], member, member_folder, c
 
@@ -49,11 +39,16 @@ def suite_cells(suite: str, kept_only: bool = False) -> Iterator[tuple[str, dict
 def archive_cells(suite: str, out: str | os.PathLike, cells: str | os.PathLike) -> int:
     """Copy each finished cell's summary from ``out/<member>/cells/<cell>`` to ``cells/<member>/<cell>``
     (a cell kept already is left as it is). Returns how many cells were new."""
+    from starsplus.analysis.cityscale import KEPT as CITY
+    from starsplus.analysis.cityscale import city_summary
     from starsplus.analysis.paper.sections import stranding_of
+    from starsplus.datadir import resolve_path
+    from starsplus.inputs.clip import read_named_polygons
 
     out, cells = Path(out), Path(cells)
     new = 0
-    for name, _, _, c in suite_cells(suite, kept_only=True):
+    regions: dict[str, dict[str, list] | None] = {}  # each city-scale member's named polygons, read once
+    for name, grid, folder, c in suite_cells(suite):
         src, dst = out / name / "cells" / c.key, cells / name / c.key
         if not (src / "metrics.json").is_file() or (dst / "metrics.json").is_file():
             continue
@@ -64,6 +59,11 @@ def archive_cells(suite: str, out: str | os.PathLike, cells: str | os.PathLike) 
             shutil.copy2(src / f, tmp / f)
         if (src / "requests.parquet").is_file():  # every cell: a stranding member may copy any of them
             (tmp / "stranding.json").write_text(json.dumps(stranding_of(src), indent=1) + "\n")
+        if grid.get("fleet_use") or grid.get("regions"):
+            if name not in regions:
+                regions[name] = (read_named_polygons(resolve_path(grid["regions"], base=folder), grid.get("region_field"))
+                                 if grid.get("regions") else None)
+            (tmp / CITY).write_text(json.dumps(city_summary(grid, src, regions[name]), indent=1) + "\n")
         shutil.rmtree(dst, ignore_errors=True)
         os.replace(tmp, dst)  # metrics.json last of all: a cell half copied is not a cell
         new += 1
@@ -79,7 +79,7 @@ def restore_cells(suite: str, cells: str | os.PathLike, out: str | os.PathLike) 
 
     cells, out = Path(cells), Path(out)
     n = 0
-    for name, grid, folder, c in suite_cells(suite, kept_only=True):
+    for name, grid, folder, c in suite_cells(suite):
         src, dst = cells / name / c.key, out / name / "cells" / c.key
         if not (src / "metrics.json").is_file() or (dst / "metrics.json").is_file():
             continue
