@@ -15,7 +15,11 @@ that every cell records that one commit::
 
 ``run`` runs the chosen members (default: all) in the suite's order, each cell audited as in
 ``starsplus experiment``, archiving the finished cells after each member and every ``--archive-s``
-seconds. The report is then written from the cells alone::
+seconds. A cell longer than a sitting (the whole-day ILP: hours) checkpoints every 10 minutes;
+``checkpoints`` keeps each unfinished cell's last checkpoint, xz-compressed (10-20 MB against
+80 MB), beside the kept cells, and ``restore`` puts it back, so the cell resumes where it was at
+the next sitting (a checkpoint is only read back by the same source, config and inputs). The
+report is then written from the cells alone::
 
     .venv/bin/python benchmarks/paper_suite.py restore --cells docs/paper/cells --out runs/experiments/paper
     starsplus experiment paper --out runs/experiments --tables-only
@@ -23,12 +27,55 @@ seconds. The report is then written from the cells alone::
 from __future__ import annotations
 
 import argparse
+import lzma
+import shutil
 import threading
 import time
 from pathlib import Path
 
 from starsplus.analysis.experiments import run_experiment
 from starsplus.analysis.paper.keep import archive_cells, restore_cells, suite_cells
+
+
+#: an unfinished cell's checkpoint (``output.checkpoint_s``): ``<cell>/partial.checkpoint``
+CHECKPOINT = "partial.checkpoint"
+
+
+def keep_checkpoints(suite: str, out: Path, cells: Path) -> list[Path]:
+    """Compress each unfinished cell's checkpoint into ``cells/<member>/<cell>/partial.checkpoint.xz``."""
+    kept = []
+    for name, _, _, c in suite_cells(suite):
+        if (cells / name / c.key / "metrics.json").is_file():  # finished and kept: its checkpoint is spent
+            shutil.rmtree(cells / name / f"{c.key}.partial", ignore_errors=True)
+            continue
+        src = out / name / "cells" / c.key / CHECKPOINT
+        if not src.is_file() or (out / name / "cells" / c.key / "metrics.json").is_file():
+            continue
+        dst = cells / name / f"{c.key}.partial" / f"{CHECKPOINT}.xz"  # not a cell folder: no metrics.json
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dst.with_suffix(".tmp")
+        with open(src, "rb") as fin, lzma.open(tmp, "wb", preset=6) as fout:
+            shutil.copyfileobj(fin, fout, 1 << 24)
+        tmp.replace(dst)
+        kept.append(dst)
+    return kept
+
+
+def restore_checkpoints(suite: str, cells: Path, out: Path) -> list[Path]:
+    """Put each kept checkpoint back where its cell resumes from, unless the cell is done or has a
+    checkpoint of its own already."""
+    put = []
+    for name, _, _, c in suite_cells(suite):
+        src = cells / name / f"{c.key}.partial" / f"{CHECKPOINT}.xz"
+        cell = out / name / "cells" / c.key
+        if not src.is_file() or (cell / "metrics.json").is_file() or (cell / CHECKPOINT).is_file():
+            continue
+        cell.mkdir(parents=True, exist_ok=True)
+        with lzma.open(src, "rb") as fin, open(cell / f"{CHECKPOINT}.tmp", "wb") as fout:
+            shutil.copyfileobj(fin, fout, 1 << 24)
+        (cell / f"{CHECKPOINT}.tmp").replace(cell / CHECKPOINT)
+        put.append(cell / CHECKPOINT)
+    return put
 
 
 def run(suite: str, out: Path, cells: Path, chosen: list[str], only: list[str], jobs: int, archive_s: float) -> None:
@@ -56,7 +103,7 @@ def run(suite: str, out: Path, cells: Path, chosen: list[str], only: list[str], 
 def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     sub = p.add_subparsers(dest="what", required=True)
-    for name in ("restore", "archive", "run"):
+    for name in ("restore", "archive", "checkpoints", "run"):
         s = sub.add_parser(name)
         s.add_argument("--suite", default="paper", help="the suite (a built-in name or a TOML path)")
         s.add_argument("--out", type=Path, required=True, help="the suite's run folder (runs/experiments/paper)")
@@ -69,6 +116,11 @@ def main() -> None:
     a = p.parse_args()
     if a.what == "restore":
         print(f"restored {restore_cells(a.suite, a.cells, a.out)} cell(s)")
+        for f in restore_checkpoints(a.suite, a.cells, a.out):
+            print(f"restored the checkpoint {f}")
+    elif a.what == "checkpoints":
+        for f in keep_checkpoints(a.suite, a.out, a.cells):
+            print(f"kept {f} ({f.stat().st_size / 1e6:.1f} MB)")
     elif a.what == "archive":
         print(f"archived {archive_cells(a.suite, a.out, a.cells)} new cell(s)")
     else:
