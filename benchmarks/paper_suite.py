@@ -13,7 +13,7 @@ that every cell records that one commit::
         --only 'strategy!=ilp' --members paper-strategies paper-rebalancing
     # then in ../main: git add docs/paper/cells && git commit
 
-``run`` runs the chosen members (default: all) in the suite's order, each cell audited as in
+``status`` tells what is kept and what is left. ``run`` runs the chosen members (default: all) in the suite's order, each cell audited as in
 ``starsplus experiment``, archiving the finished cells after each member and every ``--archive-s``
 seconds. A cell longer than a sitting (the whole-day ILP: hours) checkpoints every 10 minutes;
 ``checkpoints`` keeps each unfinished cell's last checkpoint, xz-compressed (10-20 MB against
@@ -78,6 +78,34 @@ def restore_checkpoints(suite: str, cells: Path, out: Path) -> list[Path]:
     return put
 
 
+def status(suite: str, cells: Path, out: Path | None) -> None:
+    """Print each member's cells kept (and finished in ``out`` but not kept yet) of its total, and
+    the batch each kept checkpoint is at."""
+    import pickle
+
+    rows: dict[str, list[int]] = {}
+    for name, _, _, c in suite_cells(suite):
+        r = rows.setdefault(name, [0, 0, 0])
+        r[0] += 1
+        if (cells / name / c.key / "metrics.json").is_file():
+            r[1] += 1
+        elif out is not None and (out / name / "cells" / c.key / "metrics.json").is_file():
+            r[2] += 1
+    for name, (total, kept, done) in rows.items():
+        print(f"{name:32s} {kept:3d} kept {f'+ {done} done ' if done else ''}of {total}")
+    print(f"{'all':32s} {sum(r[1] for r in rows.values()):3d} kept of {sum(r[0] for r in rows.values())}")
+
+    class _Header(pickle.Unpickler):  # the loop's counter only: the simulation's arrays are not needed
+        def persistent_load(self, pid: object) -> None:
+            return None
+
+    for f in sorted(cells.glob(f"*/*.partial/{CHECKPOINT}.xz")) + (sorted(out.glob(f"*/cells/*/{CHECKPOINT}"))
+                                                                     if out is not None else []):
+        with (lzma.open(f, "rb") if f.suffix == ".xz" else open(f, "rb")) as fh:
+            k = _Header(fh).load()["loop"]["k"]
+        print(f"checkpoint at interval {k}: {f}")
+
+
 def run(suite: str, out: Path, cells: Path, chosen: list[str], only: list[str], jobs: int, archive_s: float) -> None:
     """Run the chosen members in the suite's order, archiving as cells finish."""
     stop = threading.Event()
@@ -103,10 +131,11 @@ def run(suite: str, out: Path, cells: Path, chosen: list[str], only: list[str], 
 def main() -> None:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     sub = p.add_subparsers(dest="what", required=True)
-    for name in ("restore", "archive", "checkpoints", "run"):
+    for name in ("restore", "archive", "checkpoints", "run", "status"):
         s = sub.add_parser(name)
         s.add_argument("--suite", default="paper", help="the suite (a built-in name or a TOML path)")
-        s.add_argument("--out", type=Path, required=True, help="the suite's run folder (runs/experiments/paper)")
+        s.add_argument("--out", type=Path, required=name != "status",
+                       help="the suite's run folder (runs/experiments/paper)")
         s.add_argument("--cells", type=Path, required=True, help="the kept cells (docs/paper/cells of a checkout)")
         if name == "run":
             s.add_argument("--members", nargs="*", default=[], help="the members to run (default: all)")
@@ -118,6 +147,8 @@ def main() -> None:
         print(f"restored {restore_cells(a.suite, a.cells, a.out)} cell(s)")
         for f in restore_checkpoints(a.suite, a.cells, a.out):
             print(f"restored the checkpoint {f}")
+    elif a.what == "status":
+        status(a.suite, a.cells, a.out)
     elif a.what == "checkpoints":
         for f in keep_checkpoints(a.suite, a.out, a.cells):
             print(f"kept {f} ({f.stat().st_size / 1e6:.1f} MB)")
