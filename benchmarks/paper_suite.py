@@ -16,9 +16,11 @@ that every cell records that one commit::
 ``status`` tells what is kept and what is left. ``run`` runs the chosen members (default: all) in the suite's order, each cell audited as in
 ``starsplus experiment``, archiving the finished cells after each member and every ``--archive-s``
 seconds. A cell longer than a sitting (the whole-day ILP: hours) checkpoints every 10 minutes;
-``checkpoints`` keeps each unfinished cell's last checkpoint, xz-compressed (10-20 MB against
-80 MB), beside the kept cells, and ``restore`` puts it back, so the cell resumes where it was at
-the next sitting (a checkpoint is only read back by the same source, config and inputs). The
+``checkpoints --keep DIR`` copies each unfinished cell's last checkpoint, xz-compressed (about
+15 MB against 83 MB), into ``DIR``, a folder outside the repository that outlasts the machine
+(checkpoints are data, not source: never commit them), and ``restore --keep DIR`` puts them back,
+so the cell resumes where it was (a checkpoint is only read back by the same source, config and
+inputs). The
 report is then written from the cells alone::
 
     .venv/bin/python benchmarks/paper_suite.py restore --cells docs/paper/cells --out runs/experiments/paper
@@ -41,17 +43,18 @@ from starsplus.analysis.paper.keep import archive_cells, restore_cells, suite_ce
 CHECKPOINT = "partial.checkpoint"
 
 
-def keep_checkpoints(suite: str, out: Path, cells: Path) -> list[Path]:
-    """Compress each unfinished cell's checkpoint into ``cells/<member>/<cell>/partial.checkpoint.xz``."""
+def keep_checkpoints(suite: str, out: Path, cells: Path, keep: Path) -> list[Path]:
+    """Compress each unfinished cell's checkpoint into ``keep/<member>/<cell>/partial.checkpoint.xz``
+    (and drop those of cells kept as finished in ``cells``)."""
     kept = []
     for name, _, _, c in suite_cells(suite):
         if (cells / name / c.key / "metrics.json").is_file():  # finished and kept: its checkpoint is spent
-            shutil.rmtree(cells / name / f"{c.key}.partial", ignore_errors=True)
+            shutil.rmtree(keep / name / c.key, ignore_errors=True)
             continue
         src = out / name / "cells" / c.key / CHECKPOINT
         if not src.is_file() or (out / name / "cells" / c.key / "metrics.json").is_file():
             continue
-        dst = cells / name / f"{c.key}.partial" / f"{CHECKPOINT}.xz"  # not a cell folder: no metrics.json
+        dst = keep / name / c.key / f"{CHECKPOINT}.xz"
         dst.parent.mkdir(parents=True, exist_ok=True)
         tmp = dst.with_suffix(".tmp")
         with open(src, "rb") as fin, lzma.open(tmp, "wb", preset=6) as fout:
@@ -61,12 +64,12 @@ def keep_checkpoints(suite: str, out: Path, cells: Path) -> list[Path]:
     return kept
 
 
-def restore_checkpoints(suite: str, cells: Path, out: Path) -> list[Path]:
+def restore_checkpoints(suite: str, keep: Path, out: Path) -> list[Path]:
     """Put each kept checkpoint back where its cell resumes from, unless the cell is done or has a
     checkpoint of its own already."""
     put = []
     for name, _, _, c in suite_cells(suite):
-        src = cells / name / f"{c.key}.partial" / f"{CHECKPOINT}.xz"
+        src = keep / name / c.key / f"{CHECKPOINT}.xz"
         cell = out / name / "cells" / c.key
         if not src.is_file() or (cell / "metrics.json").is_file() or (cell / CHECKPOINT).is_file():
             continue
@@ -78,7 +81,7 @@ def restore_checkpoints(suite: str, cells: Path, out: Path) -> list[Path]:
     return put
 
 
-def status(suite: str, cells: Path, out: Path | None) -> None:
+def status(suite: str, cells: Path, out: Path | None, keep: Path | None = None) -> None:
     """Print each member's cells kept (and finished in ``out`` but not kept yet) of its total, and
     the batch each kept checkpoint is at."""
     import pickle
@@ -99,7 +102,7 @@ def status(suite: str, cells: Path, out: Path | None) -> None:
         def persistent_load(self, pid: object) -> None:
             return None
 
-    for f in sorted(cells.glob(f"*/*.partial/{CHECKPOINT}.xz")) + (sorted(out.glob(f"*/cells/*/{CHECKPOINT}"))
+    for f in (sorted(keep.glob(f"*/*/{CHECKPOINT}.xz")) if keep is not None else []) + (sorted(out.glob(f"*/cells/*/{CHECKPOINT}"))
                                                                      if out is not None else []):
         with (lzma.open(f, "rb") if f.suffix == ".xz" else open(f, "rb")) as fh:
             k = _Header(fh).load()["loop"]["k"]
@@ -137,6 +140,8 @@ def main() -> None:
         s.add_argument("--out", type=Path, required=name != "status",
                        help="the suite's run folder (runs/experiments/paper)")
         s.add_argument("--cells", type=Path, required=True, help="the kept cells (docs/paper/cells of a checkout)")
+        s.add_argument("--keep", type=Path, required=name == "checkpoints",
+                       help="where unfinished cells' checkpoints are kept: a folder outside the repository")
         if name == "run":
             s.add_argument("--members", nargs="*", default=[], help="the members to run (default: all)")
             s.add_argument("--only", nargs="*", default=[], help="cell filters, as starsplus experiment --only")
@@ -145,12 +150,12 @@ def main() -> None:
     a = p.parse_args()
     if a.what == "restore":
         print(f"restored {restore_cells(a.suite, a.cells, a.out)} cell(s)")
-        for f in restore_checkpoints(a.suite, a.cells, a.out):
+        for f in restore_checkpoints(a.suite, a.keep, a.out) if a.keep is not None else []:
             print(f"restored the checkpoint {f}")
     elif a.what == "status":
-        status(a.suite, a.cells, a.out)
+        status(a.suite, a.cells, a.out, a.keep)
     elif a.what == "checkpoints":
-        for f in keep_checkpoints(a.suite, a.out, a.cells):
+        for f in keep_checkpoints(a.suite, a.out, a.cells, a.keep):
             print(f"kept {f} ({f.stat().st_size / 1e6:.1f} MB)")
     elif a.what == "archive":
         print(f"archived {archive_cells(a.suite, a.out, a.cells)} new cell(s)")
